@@ -2,3 +2,7 @@
 
 Importing this package registers the `rlaf/` gymnasium environments.
 """
+
+from rlaf_learn.envs.registry import register_envs as _register_envs
+
+_register_envs()

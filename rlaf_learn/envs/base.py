@@ -1,0 +1,237 @@
+"""What every rlaf environment offers: labels, distances, and (if discrete) a tabular model.
+
+Environments know nothing of DFAs (the product wrapper in
+:mod:`rlaf_learn.product` couples them). Each one has
+
+- ``task``: the name of its default spec (``specs/<task>.ltl``),
+- ``props``: the propositions its labelling function can make true,
+- ``labels()``: the set of propositions true in the current state (also in
+  ``info["labels"]`` after ``reset`` and ``step``); at most one holds at a time,
+- ``distance(prop)``: distance from the current state to the nearest state
+  where ``prop`` holds (steps on the state graph for discrete envs, so
+  shortest paths around obstacles on grids; Euclidean in the plane),
+- ``reset(options={"state": s})`` / ``reset(options={"random_start": True})``:
+  start from a given or a uniformly random valid state (the coverage
+  distribution of DESIGN 5.1), drawn from ``self.np_random``.
+
+Discrete environments (:class:`TabularEnv`) are deterministic and carry their
+whole model as arrays in a :class:`TabularModel`, so that the product MDP, the
+tabular agents and the exact planner work on arrays.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+__all__ = ["LabelledEnv", "TabularEnv", "TabularModel", "graph_distances"]
+
+
+def graph_distances(transitions: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Fewest steps from each state to a target state under ``transitions[s, a]``.
+
+    Breadth-first search backwards from ``targets`` (a boolean mask); states
+    that cannot reach a target get ``inf``.
+
+    >>> t = np.array([[1, 0], [2, 0], [2, 1]])  # a 3-state chain: right, left
+    >>> graph_distances(t, np.array([False, False, True])).tolist()
+    [2.0, 1.0, 0.0]
+    """
+    n = transitions.shape[0]
+    preds: list[list[int]] = [[] for _ in range(n)]
+    for s, row in enumerate(transitions.tolist()):
+        for s2 in set(row):
+            preds[s2].append(s)
+    dist = np.full(n, np.inf)
+    queue = deque(int(s) for s in np.flatnonzero(targets))
+    dist[list(queue)] = 0.0
+    while queue:
+        s = queue.popleft()
+        for p in preds[s]:
+            if dist[p] == np.inf:
+                dist[p] = dist[s] + 1
+                queue.append(p)
+    return dist
+
+
+def _reachable(transitions: np.ndarray, start: int) -> np.ndarray:
+    seen = np.zeros(transitions.shape[0], dtype=bool)
+    seen[start] = True
+    stack = [start]
+    while stack:
+        for s2 in transitions[stack.pop()].tolist():
+            if not seen[s2]:
+                seen[s2] = True
+                stack.append(s2)
+    return seen
+
+
+@dataclass(frozen=True, eq=False)
+class TabularModel:
+    """The full deterministic model of a discrete environment, as arrays.
+
+    ``transitions[s, a]`` is the next state; ``label_ids[s]`` indexes
+    ``label_sets`` (``label_sets[0]`` is the empty set), so the labels of
+    ``s`` are ``label_sets[label_ids[s]]``; ``features[s]`` is the feature
+    vector of ``s`` for networks; ``valid_states`` lists the states reachable
+    from ``initial`` (a coverage distribution draws from them);
+    ``distances[p][s]`` is the fewest steps from ``s`` to a state where ``p``
+    holds (``inf`` if none is reachable).
+    """
+
+    props: tuple[str, ...]
+    transitions: np.ndarray
+    label_ids: np.ndarray
+    label_sets: tuple[frozenset[str], ...]
+    initial: int
+    features: np.ndarray
+    valid_states: np.ndarray
+    distances: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    @classmethod
+    def build(
+        cls,
+        props: Sequence[str],
+        transitions: np.ndarray,
+        state_labels: Sequence[frozenset[str]],
+        initial: int,
+        features: np.ndarray,
+    ) -> TabularModel:
+        """Index the label sets, compute distances, freeze the arrays.
+
+        The valid states are those reachable from ``initial``.
+        """
+        label_sets: list[frozenset[str]] = [frozenset()]
+        index: dict[frozenset[str], int] = {frozenset(): 0}
+        ids = np.empty(len(state_labels), dtype=np.int64)
+        for s, lab in enumerate(state_labels):
+            if lab not in index:
+                index[lab] = len(label_sets)
+                label_sets.append(lab)
+            ids[s] = index[lab]
+        trans = np.ascontiguousarray(transitions, dtype=np.int64)
+        valid_states = np.flatnonzero(_reachable(trans, int(initial)))
+        dists = {
+            p: graph_distances(trans, np.array([p in lab for lab in state_labels]))
+            for p in props
+        }
+        for arr in (trans, ids, features, valid_states, *dists.values()):
+            arr.setflags(write=False)
+        return cls(
+            props=tuple(props),
+            transitions=trans,
+            label_ids=ids,
+            label_sets=tuple(label_sets),
+            initial=int(initial),
+            features=np.asarray(features, dtype=np.float32),
+            valid_states=np.asarray(valid_states, dtype=np.int64),
+            distances=dists,
+        )
+
+    @property
+    def n_states(self) -> int:
+        """Number of states (the size of the ``Discrete`` observation space)."""
+        return int(self.transitions.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        """Number of actions."""
+        return int(self.transitions.shape[1])
+
+    def labels(self, s: int) -> frozenset[str]:
+        """The propositions true in state ``s``."""
+        return self.label_sets[int(self.label_ids[s])]
+
+
+class LabelledEnv(gym.Env[Any, Any]):
+    """Base of the rlaf environments: a labelling function and a distance hook."""
+
+    metadata: dict[str, Any] = {"render_modes": ["ansi", "rgb_array"], "render_fps": 8}
+
+    #: Name of the default spec, ``specs/<task>.ltl``.
+    task: str = ""
+    #: The propositions the labelling function can make true.
+    props: tuple[str, ...] = ()
+
+    def labels(self) -> frozenset[str]:
+        """The propositions true in the current state."""
+        raise NotImplementedError
+
+    def distance(self, prop: str) -> float:
+        """Distance from the current state to the nearest state where ``prop`` holds."""
+        raise NotImplementedError
+
+    def _check_prop(self, prop: str) -> None:
+        if prop not in self.props:
+            raise KeyError(f"{prop!r} is not a proposition of {type(self).__name__}; "
+                           f"expected one of {', '.join(self.props)}")
+
+    def _check_render_mode(self, render_mode: str | None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r} is not supported; "
+                             f"use one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+
+
+class TabularEnv(LabelledEnv):
+    """A deterministic discrete environment run from its :class:`TabularModel`.
+
+    Observation: ``Discrete(n_states)``, the state index; the feature vector of
+    a state is ``model.features[s]`` (also ``info["features"]``, and
+    :meth:`features`). Reward is always 0: the task, and so the reward, comes
+    from the spec through the product wrapper. The episode never terminates on
+    its own; the registration's ``max_episode_steps`` truncates it.
+    """
+
+    model: TabularModel
+
+    def _init_spaces(self, model: TabularModel) -> None:
+        self.model = model
+        self.observation_space = spaces.Discrete(model.n_states)
+        self.action_space = spaces.Discrete(model.n_actions)
+        self.state = model.initial
+
+    def features(self, s: int | None = None) -> np.ndarray:
+        """The feature vector of state ``s`` (default: the current state)."""
+        return self.model.features[self.state if s is None else int(s)]
+
+    def labels(self) -> frozenset[str]:
+        return self.model.labels(self.state)
+
+    def distance(self, prop: str) -> float:
+        """Fewest steps from the current state to a state where ``prop`` holds."""
+        self._check_prop(prop)
+        return float(self.model.distances[prop][self.state])
+
+    def _info(self) -> dict[str, Any]:
+        return {"labels": self.labels(), "features": self.features().copy()}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[int, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        if "state" in options:
+            s = int(options["state"])
+            if not 0 <= s < self.model.n_states:
+                raise ValueError(
+                    f"options['state']={s} is out of range 0..{self.model.n_states - 1}")
+            self.state = s
+        elif options.get("random_start"):
+            self.state = int(self.np_random.choice(self.model.valid_states))
+        else:
+            self.state = self.model.initial
+        return self.state, self._info()
+
+    def step(self, action: Any) -> tuple[int, float, bool, bool, dict[str, Any]]:
+        a = int(action)
+        if not 0 <= a < self.model.n_actions:
+            raise ValueError(f"action {action!r} is not in 0..{self.model.n_actions - 1}")
+        self.state = int(self.model.transitions[self.state, a])
+        return self.state, 0.0, False, False, self._info()

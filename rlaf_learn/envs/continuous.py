@@ -1,0 +1,157 @@
+"""The continuous versions of the grid tasks: a point moving in the plane.
+
+The layout of the small grid becomes a ``width x height`` rectangle of unit
+squares; the agent is a point at real coordinates ``(x, y)`` (``x`` along a
+row, ``y`` down the rows, so cell ``(row, col)`` is ``[col, col+1) x [row,
+row+1)``). The action is a velocity in ``[-1, 1]^2``, scaled by ``speed``
+(cells per step). The move is applied one axis at a time; an axis that would
+enter an obstacle or leave the rectangle stops at its edge, so the agent
+slides along walls. A proposition holds within ``radius`` of the centre of one
+of its cells (``radius < 0.5``, so at most one holds at a time), and
+``distance(prop)`` is the Euclidean distance to the nearest such disc.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from rlaf_learn.envs.base import LabelledEnv
+from rlaf_learn.envs.grid import grid_model
+from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, parse_layout
+
+__all__ = ["ContinuousGridWorld"]
+
+
+class ContinuousGridWorld(LabelledEnv):
+    """A point robot on a grid layout (``LAYOUTS[layout]``) with continuous moves.
+
+    Observation: ``Box(2)``, the position ``(x, y)`` in cells. Action:
+    ``Box(2)`` in ``[-1, 1]``. Reward 0 (the task comes from the spec).
+    ``reset(options={"position": (x, y)})`` starts at a given free point,
+    ``options={"random_start": True}`` at a uniformly random point of a free
+    reachable cell.
+    """
+
+    def __init__(
+        self,
+        layout: str = "iron_sword",
+        render_mode: str | None = None,
+        speed: float = 0.25,
+        radius: float = 0.4,
+    ) -> None:
+        if not 0 < radius < 0.5:
+            raise ValueError(f"radius={radius} must be in (0, 0.5) so that objects do not overlap")
+        if not 0 < speed < 1:
+            raise ValueError(f"speed={speed} must be in (0, 1) cells per step")
+        self.layout: Layout = parse_layout(layout)
+        self.task = self.layout.task
+        self.props = self.layout.props
+        self.speed, self.radius = float(speed), float(radius)
+        w, h = self.layout.width, self.layout.height
+        self.observation_space = spaces.Box(
+            np.zeros(2, np.float32), np.array([w, h], np.float32), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        # Object centres per proposition, as (x, y) arrays.
+        self.objects: dict[str, np.ndarray] = {
+            p: np.array([(c + 0.5, r + 0.5) for (r, c), q in self.layout.cell_props.items()
+                         if q == p], dtype=np.float64).reshape(-1, 2)
+            for p in self.props
+        }
+        self._free_cells = grid_model(self.layout).valid_states
+        r0, c0 = self.layout.start
+        self.start = np.array([c0 + 0.5, r0 + 0.5])
+        self.pos = self.start.copy()
+        self._check_render_mode(render_mode)
+        self._background: np.ndarray | None = None
+
+    # -- dynamics ---------------------------------------------------------
+
+    def _blocked(self, x: float, y: float) -> bool:
+        return self.layout.blocked(math.floor(y), math.floor(x))
+
+    def _move(self, pos: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """Move one axis at a time, stopping at the edge of a blocked cell."""
+        x, y = float(pos[0]), float(pos[1])
+        nx = x + float(delta[0])
+        if self._blocked(nx, y):
+            nx = math.floor(x) + 1 - 1e-6 if delta[0] > 0 else float(math.floor(x))
+        ny = y + float(delta[1])
+        if self._blocked(nx, ny):
+            ny = math.floor(y) + 1 - 1e-6 if delta[1] > 0 else float(math.floor(y))
+        return np.array([nx, ny])
+
+    def _object_distances(self, prop: str) -> np.ndarray:
+        centres = self.objects[prop]
+        return np.hypot(centres[:, 0] - self.pos[0], centres[:, 1] - self.pos[1])
+
+    def labels(self) -> frozenset[str]:
+        return frozenset(p for p in self.props
+                         if len(self.objects[p]) and self._object_distances(p).min() <= self.radius)
+
+    def distance(self, prop: str) -> float:
+        """Euclidean distance to the nearest disc where ``prop`` holds (0 inside)."""
+        self._check_prop(prop)
+        if not len(self.objects[prop]):
+            return math.inf
+        return max(0.0, float(self._object_distances(prop).min()) - self.radius)
+
+    def _obs(self) -> np.ndarray:
+        return self.pos.astype(np.float32)
+
+    def _info(self) -> dict[str, Any]:
+        return {"labels": self.labels()}
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        if "position" in options:
+            x, y = (float(v) for v in options["position"])
+            if self._blocked(x, y):
+                raise ValueError(f"options['position']=({x}, {y}) is not a free point")
+            self.pos = np.array([x, y])
+        elif options.get("random_start"):
+            r, c = divmod(int(self.np_random.choice(self._free_cells)), self.layout.width)
+            self.pos = np.array([c, r]) + self.np_random.uniform(0.0, 1.0, size=2) * 0.999
+        else:
+            self.pos = self.start.copy()
+        return self._obs(), self._info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        self.pos = self._move(self.pos, a * self.speed)
+        return self._obs(), 0.0, False, False, self._info()
+
+    # -- rendering --------------------------------------------------------
+
+    def render(self) -> Any:
+        if self.render_mode == "ansi":
+            return self.render_text()
+        if self.render_mode == "rgb_array":
+            return self.render_rgb()
+        return None
+
+    def render_text(self) -> str:
+        """The layout as text, ``A`` in the agent's cell, then its position."""
+        r0, c0 = math.floor(self.pos[1]), math.floor(self.pos[0])
+        lines = []
+        for r, row in enumerate(self.layout.rows):
+            chars = ["." if ch == "@" else ch for ch in row]
+            if r == r0:
+                chars[c0] = "A"
+            lines.append("".join(chars))
+        lines.append(f"position ({self.pos[0]:.2f}, {self.pos[1]:.2f})")
+        return "\n".join(lines) + "\n"
+
+    def render_rgb(self, cell: int = 24) -> np.ndarray:
+        """An RGB picture: obstacles, object discs, the agent as a black dot."""
+        if self._background is None or self._background.shape[0] != self.layout.height * cell:
+            self._background = draw_layout(self.layout, cell, prop_radius=self.radius)
+        img = self._background.copy()
+        draw_disc(img, self.pos[0] * cell, self.pos[1] * cell, cell * 0.15, (0, 0, 0))
+        return img
