@@ -1,0 +1,204 @@
+"""The rlaf environments: gymnasium contract, labels, distances, dynamics, seeding."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rlaf_learn  # noqa: F401  (registers the environments)
+from rlaf_learn.envs import (
+    ENVS,
+    ContinuousGridWorld,
+    GridWorld,
+    MountainCarCollection,
+    TabularEnv,
+    WarehouseRobotics,
+    env_ids,
+    graph_distances,
+)
+from rlaf_learn.envs.layouts import LAYOUTS, parse_layout
+
+ALL = env_ids()
+
+
+def test_fourteen_registered_with_step_limits() -> None:
+    assert len(ALL) == 14
+    for env_id in ALL:
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == ENVS[env_id].max_episode_steps > 0
+
+
+@pytest.mark.parametrize("env_id", ALL)
+@pytest.mark.parametrize("mode", ["ansi", "rgb_array"])
+def test_check_env(env_id: str, mode: str) -> None:
+    env = gym.make(env_id, render_mode=mode)
+    check_env(env.unwrapped)
+    env.reset(seed=0)
+    frame = env.render()
+    if mode == "ansi":
+        assert isinstance(frame, str) and frame.endswith("\n")
+    else:
+        assert isinstance(frame, np.ndarray) and frame.dtype == np.uint8 and frame.shape[2] == 3
+
+
+@pytest.mark.parametrize("env_id", ALL)
+def test_seeded_runs_reproduce(env_id: str) -> None:
+    def run(seed: int) -> list:
+        env = gym.make(env_id)
+        env.action_space.seed(seed)
+        obs, info = env.reset(seed=seed, options={"random_start": True})
+        out = [np.asarray(obs).tolist(), sorted(info["labels"])]
+        for _ in range(50):
+            obs, _, _, _, info = env.step(env.action_space.sample())
+            out.append((np.asarray(obs).tolist(), sorted(info["labels"])))
+        return out
+
+    assert run(3) == run(3)
+    assert run(3) != run(4) or ENVS[env_id].discrete  # random starts differ in the plane
+
+
+@pytest.mark.parametrize("env_id", ALL)
+def test_at_most_one_label_and_labels_declared(env_id: str) -> None:
+    env = gym.make(env_id).unwrapped
+    assert isinstance(env, rlaf_learn.envs.LabelledEnv)
+    if isinstance(env, TabularEnv):
+        sets = env.model.label_sets
+        assert all(len(s) <= 1 and s <= set(env.props) for s in sets)
+        return
+    env.action_space.seed(0)
+    env.reset(seed=0, options={"random_start": True})
+    for _ in range(300):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert len(info["labels"]) <= 1 and info["labels"] <= set(env.props)
+
+
+def test_layouts_parse_and_every_prop_reachable() -> None:
+    for name in LAYOUTS:
+        layout = parse_layout(name)
+        if layout.task == "warehouse_robotics":
+            continue
+        env = GridWorld(name)
+        for p in env.props:
+            assert np.isfinite(env.model.distances[p][env.model.initial]), (name, p)
+
+
+def test_iron_sword_hand_checked_cells() -> None:
+    env = GridWorld("iron_sword")  # start (2, 1); layout in rlaf_learn/envs/layouts.py
+    env.reset(seed=0)
+    assert env.cell() == (2, 1)
+    assert env.model.labels(0) == {"wood"}          # (0, 0)
+    assert env.model.labels(2 * 5 + 2) == {"table"}  # (2, 2)
+    assert env.model.labels(4 * 5 + 0) == {"iron"}   # (4, 0)
+    assert env.model.labels(1 * 5 + 1) == frozenset()
+    assert (env.distance("wood"), env.distance("table")) == (3.0, 1.0)
+    # iron: the row below is rock, so the way goes round through the table's column
+    assert env.distance("iron") == 5.0
+    assert env.distance("stone") == 5.0
+    s, *_ = env.step(1)  # down into rock: blocked
+    assert s == 2 * 5 + 1
+    s, *_, info = env.step(2)  # right onto the table
+    assert env.cell() == (2, 2) and info["labels"] == {"table"}
+    assert env.distance("table") == 0.0
+    np.testing.assert_allclose(info["features"], [0.5, 0.5])
+    with pytest.raises(KeyError, match="expected one of"):
+        env.distance("dragon")
+
+
+def test_grid_distance_is_bfs_around_obstacles() -> None:
+    t = np.array([[0, 0, 1, 0], [0, 1, 2, 1], [1, 2, 2, 2]])  # a 1 x 3 corridor
+    assert graph_distances(t, np.array([True, False, False])).tolist() == [0.0, 1.0, 2.0]
+    for name in ("iron_sword", "building_bridge", "dungeon_quest_student"):
+        env = GridWorld(name)
+        lay = env.layout
+        for p in env.props:  # an independent BFS on the layout itself
+            dist = {rc: 0 for rc, q in lay.cell_props.items() if q == p}
+            frontier = list(dist)
+            while frontier:
+                nxt = []
+                for r, c in frontier:
+                    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                        rc = (r + dr, c + dc)
+                        if not lay.blocked(*rc) and rc not in dist:
+                            dist[rc] = dist[(r, c)] + 1
+                            nxt.append(rc)
+                frontier = nxt
+            for (r, c), d in dist.items():
+                assert env.model.distances[p][r * lay.width + c] == d, (name, p, r, c)
+
+
+def test_reset_options() -> None:
+    env = GridWorld("dungeon_quest")
+    s, info = env.reset(options={"state": 0})
+    assert s == 0 and info["labels"] == {"key"}
+    starts = {env.reset(seed=k, options={"random_start": True})[0] for k in range(40)}
+    assert len(starts) > 5 and starts <= set(env.model.valid_states.tolist())
+    with pytest.raises(ValueError, match="out of range"):
+        env.reset(options={"state": 10**6})
+
+
+def test_continuous_collisions_labels_distance() -> None:
+    env = ContinuousGridWorld("iron_sword")  # start cell (2, 1): centre (1.5, 2.5)
+    obs, info = env.reset(seed=0)
+    np.testing.assert_allclose(obs, [1.5, 2.5])
+    # wood disc at (0.5, 0.5), radius 0.4
+    assert env.distance("wood") == pytest.approx(np.hypot(1, 2) - 0.4)
+    for _ in range(10):  # down: the cell (3, 1) is rock, so y stops at its edge
+        obs, *_ = env.step([0.0, 1.0])
+    assert obs[1] == pytest.approx(3.0, abs=1e-5) and obs[0] == pytest.approx(1.5)
+    env.reset(options={"position": (0.6, 0.6)})
+    assert env.labels() == {"wood"} and env.distance("wood") == 0.0
+    env.reset(options={"position": (0.95, 0.95)})  # 0.64 from the centre: outside the disc
+    assert env.labels() == frozenset()
+    for _ in range(20):  # left and up into the corner: clipped at the border
+        obs, *_ = env.step([-1.0, -1.0])
+    np.testing.assert_allclose(obs, [0.0, 0.0])
+    with pytest.raises(ValueError, match="not a free point"):
+        env.reset(options={"position": (2.5, 0.5)})  # rock
+
+
+def test_mountain_car_energy() -> None:
+    env = MountainCarCollection()
+    env.reset(seed=0)
+    assert (env.position, env.energy) == (11, 4)
+    env.step(0)  # left onto the rock at 10, climbing 2 -> 1 (+1) plus the rock (+2)
+    assert (env.position, env.energy) == (10, 1)
+    env.step(0)  # to 9: same height, free
+    assert (env.position, env.energy) == (9, 1)
+    env.step(0)  # to 8: downhill, free
+    env.step(1)  # back to 9: climbs 1
+    assert (env.position, env.energy) == (9, 0)
+    env.step(1)  # onto the rock at 10 needs 2: fails
+    assert (env.position, env.energy) == (9, 0)
+    env.step(2)
+    env.step(2)
+    assert env.energy == 2
+    s, *_, info = env.step(1)
+    assert env.position == 10 and info["features"].shape == (9,)
+    env.reset(options={"state": int(np.flatnonzero(env.model.label_ids ==
+                                                   env.model.label_sets.index(
+                                                       frozenset({"data_crystal"})))[0])})
+    assert env.labels() == {"data_crystal"} and env.position == 7
+    assert env.distance("data_crystal") == 0.0
+
+
+def test_warehouse_job_flags() -> None:
+    env = WarehouseRobotics()
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (12,) and obs[3] == 1.0
+    env.pos = np.array([0.5, 2.5])  # the station
+    obs, *_, info = env.step([0.0, 0.0])
+    assert info["labels"] == {"station"} and obs[2] == 1.0 and obs[4] == 1.0
+    env.pos = np.array([0.5, 5.5])  # the zone, holding the scanner
+    obs, *_ = env.step([0.0, 0.0])
+    assert obs[5] == 1.0
+    env.pos = np.array([0.5, 2.5])
+    obs, *_ = env.step([0.0, 0.0])
+    assert obs[2] == 0.0 and obs[6] == 1.0
+    env.pos = np.array([7.5, 5.5])
+    obs, *_, info = env.step([0.0, 0.0])
+    assert info["labels"] == {"item"} and obs[7] == 1.0 and obs[8] == 1.0
+    battery = info["battery"]
+    env.step([1.0, 1.0])
+    assert env.battery < battery
