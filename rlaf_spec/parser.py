@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import string
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -41,6 +42,7 @@ from lark.exceptions import (
     UnexpectedToken,
     VisitError,
 )
+from lark.tree import Meta
 
 from rlaf_spec.errors import SpecError, SpecNameError, SpecSyntaxError, SpecValueError
 from rlaf_spec.formula import (
@@ -242,8 +244,8 @@ class _Builder(Transformer_NonRecursive):
         return WeakUntil(c[0], c[1])
 
     @v_args(meta=True)
-    def item(self, meta: object, c: list[Formula]) -> _Item:
-        return _Item(c[0], getattr(meta, "start_pos", 0), getattr(meta, "end_pos", 0))
+    def item(self, meta: Meta, c: list[Formula]) -> _Item:
+        return _Item(c[0], meta.start_pos, meta.end_pos)
 
     def seq(self, c: list[_Item]) -> Formula:
         return Seq(self._items("seq", c))
@@ -263,7 +265,7 @@ class _Builder(Transformer_NonRecursive):
             )
         if len(digits) > len(str(MAX_REPEAT)) or int(digits) > MAX_REPEAT:
             raise self._src.error(
-                SpecValueError, f"`repeat` count {count} is too large", count.start_pos or 0,
+                SpecValueError, "`repeat` count is too large", count.start_pos or 0,
                 hint=f"the count is at most {MAX_REPEAT}",
             )
         (f,) = self._items("repeat", [item])
@@ -322,13 +324,13 @@ class _Source:
         except VisitError as exc:
             if isinstance(exc.orig_exc, SpecError):
                 raise exc.orig_exc from None
+            if isinstance(exc.orig_exc, RecursionError):
+                # The builder is iterative, but the AST helpers it calls recurse.
+                raise self.error(
+                    SpecValueError, "formula is nested too deeply", _start(tree),
+                    hint="split it into `let` definitions or simplify it",
+                ) from None
             raise
-        except RecursionError:
-            # The builder is iterative, but the AST helpers it calls recurse.
-            raise self.error(
-                SpecValueError, "formula is nested too deeply", _start(tree),
-                hint="split it into `let` definitions or simplify it",
-            ) from None
         assert isinstance(result, Formula)
         return result
 
@@ -662,6 +664,8 @@ def _bad_token(
             f"`{prev}` is a keyword", prev,
             f"write `{usage}`; a proposition cannot be called `{prev}`",
         )
+    if "TASK" in expected and not expected & {"LPAR", "AMPERSAND", "COMMA"}:
+        return _not_a_statement(src, tok, here)
     if t in _BINARY and not _ends_operand(p):
         return err(f"`{tok}` needs a left operand", here, f"write a formula before `{tok}`")
     if p == "(" and len(before) >= 2 and _text(before[-2]) == "repeat":
@@ -679,14 +683,8 @@ def _bad_token(
         return err(f"expected a formula{after}, found {found}", here, hint)
     if tok is None:
         return err(f"unexpected end of input, expected {_describe_expected(expected)}", end)
-    if t == "NAME" and "TASK" in expected:
-        close = difflib.get_close_matches(str(tok), STATEMENT_KEYWORDS, n=1, cutoff=0.6)
-        if close or not _ends_operand(p):
-            return err(
-                f"expected a statement, found `{tok}`", tok,
-                f"did you mean `{close[0]}`?" if close else
-                "statements start with `task`, `props`, `exclusive`, `let` or `formula`",
-            )
+    if t == "NAME" and "TASK" in expected and _close_keyword(str(tok)):
+        return _not_a_statement(src, tok, here)
     if _ends_operand(p) and _starts_operand(t) and expected & {"AMPERSAND", "COMMA"}:
         if "AMPERSAND" not in expected:  # a list of names, not a formula
             return err(f"missing `,` before `{tok}`", tok)
@@ -708,6 +706,25 @@ def _bad_token(
     )
 
 
+def _close_keyword(word: str) -> str | None:
+    close = difflib.get_close_matches(word, STATEMENT_KEYWORDS, n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def _not_a_statement(src: _Source, tok: Token | None, at: Token | int) -> SpecError:
+    found = f"`{tok}`" if tok is not None else "end of input"
+    close = _close_keyword(str(tok)) if tok is not None and tok.type == "NAME" else None
+    return src.error(
+        SpecSyntaxError, f"expected a statement, found {found}",
+        at if isinstance(at, int) else (at.start_pos or 0),
+        hint=f"did you mean `{close}`?" if close else
+        "statements start with `task`, `props`, `exclusive`, `let` or `formula`",
+    )
+
+
+_WORD_CHARS = string.ascii_letters + string.digits + "_"
+
+
 def _bad_character(src: _Source, pos: int) -> SpecError:
     text = src.text
     c = text[pos] if pos < len(text) else ""
@@ -715,24 +732,20 @@ def _bad_character(src: _Source, pos: int) -> SpecError:
     nxt = text[pos + 1 : pos + 2]
     hint: str | None = None
     if c.isascii() and c.isupper():
-        first, last = pos, pos
-        while first > 0 and (text[first - 1].isascii() and (text[first - 1].isalnum()
-                                                            or text[first - 1] == "_")):
-            first -= 1
-        while last < len(text) and text[last].isascii() and (text[last].isalnum()
-                                                             or text[last] == "_"):
-            last += 1
-        hint = f"atoms are lower case: write `{text[first:last].lower()}`"
+        head, tail = text[:pos], text[pos:]
+        start, stop = len(head.rstrip(_WORD_CHARS)), len(tail) - len(tail.lstrip(_WORD_CHARS))
+        word = head[start:] + tail[:stop]
+        hint = f"atoms are lower case: write `{word.lower()}`"
     elif c == "#":
         hint = "comments (`#`) are allowed in `.ltl` files, not in a bare formula"
     elif c == "-" or (c == "=" and nxt == ">"):
         hint = "implication is `->`"
-    elif c in "<=":
+    elif c in ("<", "="):
         hint = "equivalence is `<->`" + ("; `=` appears only in `let NAME = formula`"
                                           if c == "=" else "")
-    elif c in "\"'":
+    elif c in ("\"", "'"):
         hint = "atoms are written without quotes"
-    elif c in "[]{}":
+    elif c in ("[", "]", "{", "}"):
         hint = "group with `(` and `)`"
     elif c == ";":
         hint = "statements need no `;`: each starts with its keyword"
