@@ -150,7 +150,7 @@ class DFA:
         key = f"succ{q}"
         if key not in self._cache:
             self._cache[key] = {dst: _show_cover(self.props, cover)
-                                for dst, cover in self._covers(q).items()}
+                                for dst, cover in sorted(self._covers(q).items())}
         return dict(self._cache[key])
 
     def transitions(self) -> tuple[Transition, ...]:
