@@ -50,7 +50,8 @@ def _graph(dfa: DFA) -> nx.DiGraph:
     cache = dfa._cache
     if "graph" not in cache:
         cache["graph"] = to_graph(dfa)
-    return cache["graph"]  # type: ignore[no-any-return]
+    graph: nx.DiGraph = cache["graph"]
+    return graph
 
 
 def distances(dfa: DFA) -> dict[int, float]:

@@ -29,7 +29,7 @@ def _add_source(p: argparse.ArgumentParser) -> None:
                    help=f"stop with an error past N states (default {DEFAULT_MAX_STATES})")
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the spec commands to the `rlaf` dispatcher."""
     p = sub.add_parser("check", help="parse and compile a spec, print a summary")
     _add_source(p)

@@ -31,8 +31,27 @@ from rlaf_spec.bdd import BDD, FALSE, TRUE
 from rlaf_spec.dfa import DFA, DiagramBuilder
 from rlaf_spec.errors import SpecNameError, SpecValueError, StateLimitError
 from rlaf_spec.formula import (
-    AllOf, Always, And, Atom, Eventually, FalseF, Formula, Iff, Implies, Last, Next,
-    Not, Or, Release, Repeat, Seq, TrueF, Until, WeakNext, WeakUntil, atoms,
+    AllOf,
+    Always,
+    And,
+    Atom,
+    Eventually,
+    FalseF,
+    Formula,
+    Iff,
+    Implies,
+    Last,
+    Next,
+    Not,
+    Or,
+    Release,
+    Repeat,
+    Seq,
+    TrueF,
+    Until,
+    WeakNext,
+    WeakUntil,
+    atoms,
     is_propositional,
 )
 from rlaf_spec.minimise import minimise

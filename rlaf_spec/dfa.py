@@ -194,7 +194,7 @@ class DFA:
                     for v in vs[i + 1:]:
                         invalid = m.or_(invalid, m.and_(u, v))
             self._cache["bdd"] = (m, invalid)
-        return self._cache["bdd"]  # type: ignore[no-any-return]
+        return self._cache["bdd"]
 
     def _leaves(self, root: int) -> set[int]:
         out: set[int] = set()
@@ -224,8 +224,9 @@ class DFA:
         return hash(bool(self.accepting))
 
     def __repr__(self) -> str:
+        named = f", name={self.name!r}" if self.name else ""
         return (f"DFA(states={self.states}, props={list(self.props)}, "
-                f"accepting={sorted(self.accepting)}{', name=' + repr(self.name) if self.name else ''})")
+                f"accepting={sorted(self.accepting)}{named})")
 
     # -- JSON -----------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
@@ -269,8 +270,8 @@ class DFA:
         m = BDD()
         var = {p: i for i, p in enumerate(props)}
         allowed = TRUE
-        for g in exclusive:
-            vs = [m.var(var[p]) for p in sorted(g)]
+        for group in exclusive:
+            vs = [m.var(var[p]) for p in sorted(group)]
             for i, u in enumerate(vs):
                 for v in vs[i + 1:]:
                     allowed = m.and_(allowed, m.not_(m.and_(u, v)))
@@ -278,8 +279,8 @@ class DFA:
         for src, dst, text in edges:
             if not (0 <= src < n and 0 <= dst < n):
                 raise SpecError(f"transition {src} -> {dst} names a state outside 0..{n - 1}")
-            g = m.and_(_guard_bdd(m, parse(text), var), allowed)
-            guards[src][dst] = m.or_(guards[src].get(dst, FALSE), g)
+            u = m.and_(_guard_bdd(m, parse(text), var), allowed)
+            guards[src][dst] = m.or_(guards[src].get(dst, FALSE), u)
         builder = DiagramBuilder()
         roots = []
         for q in range(n):
@@ -358,8 +359,8 @@ def equivalent(d1: DFA, d2: DFA) -> bool:
 
     Letters outside either alphabet lead to a dead, rejecting state.
     """
-    dead = None
-    start = (d1.initial, d2.initial)
+    Pair = tuple[int | None, int | None]
+    start: Pair = (d1.initial, d2.initial)
     seen = {start}
     todo = [start]
 
@@ -373,10 +374,12 @@ def equivalent(d1: DFA, d2: DFA) -> bool:
         r1 = d1.roots[q1] if q1 is not None else INVALID
         r2 = d2.roots[q2] if q2 is not None else INVALID
         for a, b in _joint_leaves(d1, r1, d2, r2):
-            pair = (dead if a == INVALID else leaf_state(a), dead if b == INVALID else leaf_state(b))
+            # None stands for the dead state that letters off the alphabet reach.
+            pair: Pair = (None if a == INVALID else leaf_state(a),
+                          None if b == INVALID else leaf_state(b))
             if pair not in seen:
                 seen.add(pair)
-                todo.append(pair)  # type: ignore[arg-type]
+                todo.append(pair)
     return True
 
 

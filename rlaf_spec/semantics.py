@@ -22,8 +22,26 @@ from functools import cache
 
 from rlaf_spec.errors import RlafError
 from rlaf_spec.formula import (
-    AllOf, Always, And, Atom, Eventually, FalseF, Formula, Iff, Implies, Last, Next,
-    Not, Or, Release, Repeat, Seq, TrueF, Until, WeakNext, WeakUntil,
+    AllOf,
+    Always,
+    And,
+    Atom,
+    Eventually,
+    FalseF,
+    Formula,
+    Iff,
+    Implies,
+    Last,
+    Next,
+    Not,
+    Or,
+    Release,
+    Repeat,
+    Seq,
+    TrueF,
+    Until,
+    WeakNext,
+    WeakUntil,
 )
 
 __all__ = ["holds", "completions"]

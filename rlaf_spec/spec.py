@@ -55,7 +55,7 @@ class Spec:
             return compile(self.formula, props=self.props, max_states=self.max_states,
                            exclusive=self.exclusive, name=self.name)
         except SpecError as exc:
-            raise exc.with_file(self.file) if self.file else exc
+            raise (exc.with_file(self.file) if self.file else exc) from None
 
     def __repr__(self) -> str:
         return f"Spec(name={self.name!r}, props={list(self.props)}, formula='{self.formula}')"
