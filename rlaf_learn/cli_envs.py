@@ -1,0 +1,147 @@
+"""``rlaf envs``, ``rlaf show`` and ``rlaf solve``: list, draw and solve the environments.
+
+Registered into the ``rlaf`` dispatcher (:mod:`rlaf_learn.cli`) by
+:func:`register`. Handlers return the exit status; a user's mistake (an
+unknown id, ``solve`` on a continuous env) raises
+:class:`~rlaf_spec.errors.RlafError`, which the dispatcher prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from rlaf_learn.envs.registry import ENVS, entry, spec_path
+
+__all__ = ["register", "env_table", "save_layout_png"]
+
+
+def _rel(path: Path) -> str:
+    try:
+        return os.path.relpath(path)
+    except ValueError:  # another drive
+        return str(path)
+
+
+def env_table() -> list[dict[str, Any]]:
+    """One dict per registered env: id, spec, task, discrete, step limit, spaces, description."""
+    rows = []
+    for e in ENVS.values():
+        env = gym.make(e.id)
+        rows.append({
+            "id": e.id, "spec": _rel(spec_path(e.id)), "task": e.task, "discrete": e.discrete,
+            "max_episode_steps": e.max_episode_steps,
+            "observation_space": str(env.observation_space),
+            "action_space": str(env.action_space),
+            "props": list(env.unwrapped.props),  # type: ignore[attr-defined]
+            "description": e.description,
+        })
+        env.close()
+    return rows
+
+
+def _envs(args: argparse.Namespace) -> int:
+    rows = env_table()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    cols = ("id", "spec", "max_episode_steps", "observation_space", "action_space")
+    heads = ("id", "spec", "steps", "observation", "action")
+    widths = [max(len(h), *(len(str(r[c])) for r in rows))
+              for h, c in zip(heads, cols, strict=True)]
+    print("  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)))
+    for r in rows:
+        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths, strict=True)))
+    return 0
+
+
+def save_layout_png(env_id: str, out: str | os.PathLike[str]) -> None:
+    """Draw the start state of ``env_id`` with a colour legend into a PNG (or SVG) file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    from rlaf_learn.envs.layouts import PROP_COLOURS
+    from rlaf_learn.envs.mountain_car import MountainCarCollection
+
+    entry(env_id)
+    env = gym.make(env_id, render_mode="rgb_array")
+    env.reset(seed=0)
+    img = np.asarray(env.render())
+    unwrapped = env.unwrapped
+    colours = dict(PROP_COLOURS)
+    if isinstance(unwrapped, MountainCarCollection):
+        colours.update(power_cell=(240, 210, 30), sensor_array=(60, 170, 220),
+                       data_crystal=(200, 90, 200), base_station=(60, 180, 80))
+    props = unwrapped.props  # type: ignore[attr-defined]
+    h, w = img.shape[:2]
+    fig, ax = plt.subplots(figsize=(max(3.0, w / 60 + 1.8), max(2.0, h / 60 + 0.6)), dpi=100)
+    ax.imshow(img)
+    ax.set_axis_off()
+    ax.set_title(env_id, fontsize=9)
+    handles = [Patch(color="#{:02x}{:02x}{:02x}".format(*colours[p]), label=p) for p in props]
+    handles.append(Patch(color="black", label="agent"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+              frameon=False)
+    fig.savefig(out, bbox_inches="tight")
+    plt.close(fig)
+    env.close()
+
+
+def _show(args: argparse.Namespace) -> int:
+    entry(args.env_id)
+    if args.output:
+        save_layout_png(args.env_id, args.output)
+        print(f"wrote {args.output}")
+        return 0
+    env = gym.make(args.env_id, render_mode="ansi")
+    env.reset(seed=0)
+    print(env.render(), end="")
+    env.close()
+    return 0
+
+
+def _solve(args: argparse.Namespace) -> int:
+    from rlaf_learn.solve import solve
+
+    entry(args.env_id)
+    steps = solve(args.env_id, args.spec)
+    if args.json:
+        print(json.dumps({"env": args.env_id, "optimal_steps": steps}))
+    elif steps is None:
+        print(f"{args.env_id}: acceptance is unreachable from the start state")
+    else:
+        print(f"{args.env_id}: {steps} steps to acceptance (optimal)")
+    return 0 if steps is not None else 1
+
+
+def register(subparsers: Any) -> None:
+    """Add ``envs``, ``show`` and ``solve`` to the ``rlaf`` dispatcher."""
+    p = subparsers.add_parser("envs", help="list the registered environments",
+                              description="List every rlaf/ environment with its spec, "
+                              "spaces and step limit.")
+    p.add_argument("--json", action="store_true", help="print a JSON list of objects")
+    p.set_defaults(func=_envs)
+
+    p = subparsers.add_parser("show", help="draw an environment's layout",
+                              description="Print the layout as text, or draw it into a PNG.")
+    p.add_argument("env_id", metavar="ENV_ID", help="e.g. rlaf/IronSword-v0 (see `rlaf envs`)")
+    p.add_argument("-o", "--output", metavar="PNG", help="write a picture instead of text")
+    p.set_defaults(func=_show)
+
+    p = subparsers.add_parser("solve", help="optimal steps to acceptance (discrete envs)",
+                              description="Exact breadth-first search on the product of a "
+                              "discrete environment and its spec's DFA.")
+    p.add_argument("env_id", metavar="ENV_ID", help="a discrete env id (see `rlaf envs`)")
+    p.add_argument("--spec", metavar="SPEC.ltl", help="another spec (default: the env's own)")
+    p.add_argument("--json", action="store_true",
+                   help='print {"env": ..., "optimal_steps": N}')
+    p.set_defaults(func=_solve)

@@ -1,0 +1,84 @@
+"""Exact planning on the product MDP of a discrete environment: optimal steps to acceptance.
+
+The rlaf discrete environments are deterministic, so the fewest steps from a
+product state to an accepting one is a shortest path in the product graph
+(breadth-first search over :attr:`TabularProduct.flat_next`). ``rlaf solve``
+prints it for the start state; tests and agents use :func:`steps_to_acceptance`
+as the optimal value of every product state.
+
+>>> import rlaf_learn
+>>> solve("rlaf/IronSword-v0")
+23
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rlaf_learn.product import SpecLike, TabularProduct
+
+__all__ = ["optimal_plan", "optimal_steps", "solve", "steps_to_acceptance"]
+
+
+def optimal_steps(product: TabularProduct, start: tuple[int, int] | None = None) -> int | None:
+    """Fewest steps from ``start`` (default: the initial product state) to acceptance.
+
+    ``None`` when no accepting product state is reachable.
+    """
+    s0, q0 = product.initial if start is None else start
+    n_q = product.n_dfa_states
+    if product.accepting[q0]:
+        return 0
+    accepting = np.tile(product.accepting, product.n_env_states)
+    seen = np.zeros(product.n_env_states * n_q, dtype=bool)
+    frontier = np.array([s0 * n_q + q0])
+    seen[frontier] = True
+    depth = 0
+    while frontier.size:
+        depth += 1
+        nxt = np.unique(product.flat_next[frontier].ravel())
+        nxt = nxt[~seen[nxt]]
+        if accepting[nxt].any():
+            return depth
+        seen[nxt] = True
+        frontier = nxt[~product.flat_done[nxt]]  # sinks lead nowhere
+    return None
+
+
+def steps_to_acceptance(product: TabularProduct) -> np.ndarray:
+    """``d[s, q]``: fewest steps from every product state to acceptance (``inf`` if none).
+
+    Accepting product states are 0 (the episode ends there).
+    """
+    accepting = np.tile(product.accepting, product.n_env_states)
+    d = np.where(accepting, 0.0, np.inf)
+    nxt = product.flat_next
+    while True:
+        new = np.where(accepting, 0.0, np.minimum(d, 1.0 + d[nxt].min(axis=1)))
+        if np.array_equal(new, d):
+            return d.reshape(product.n_env_states, product.n_dfa_states)
+        d = new
+
+
+def optimal_plan(product: TabularProduct) -> list[int]:
+    """An optimal action sequence from the initial product state ([] if none exists)."""
+    d = steps_to_acceptance(product).ravel()
+    s, q = product.initial
+    p = s * product.n_dfa_states + q
+    if not np.isfinite(d[p]):
+        return []
+    plan: list[int] = []
+    while d[p] > 0:
+        a = int(np.argmin(d[product.flat_next[p]]))
+        plan.append(a)
+        p = int(product.flat_next[p, a])
+    return plan
+
+
+def solve(env_id: str, spec: SpecLike = None) -> int | None:
+    """Optimal steps to acceptance from the start of a discrete registered env.
+
+    ``spec`` defaults to the env's shipped spec; an unknown or continuous id
+    raises :class:`~rlaf_spec.errors.RlafError`.
+    """
+    return optimal_steps(TabularProduct.from_env(env_id, spec))
