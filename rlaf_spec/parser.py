@@ -327,7 +327,8 @@ class _Source:
             if isinstance(exc.orig_exc, RecursionError):
                 # The builder is iterative, but the AST helpers it calls recurse.
                 raise self.error(
-                    SpecValueError, "formula is nested too deeply", _start(tree),
+                    SpecValueError, "formula is nested too deeply",
+                    getattr(tree.meta, "start_pos", 0),
                     hint="split it into `let` definitions or simplify it",
                 ) from None
             raise
@@ -339,12 +340,6 @@ class _Source:
         if tok in KEYWORDS:
             raise _keyword_error(self, tok)
         return Atom(str(tok))
-
-
-def _start(tree: Tree | Token) -> int:
-    if isinstance(tree, Token):
-        return tree.start_pos or 0
-    return getattr(tree.meta, "start_pos", 0)
 
 
 def _keyword_error(src: _Source, tok: Token) -> SpecError:
