@@ -330,7 +330,7 @@ def _diagram(m: BDD, guards: dict[int, int], allowed: int, builder: DiagramBuild
         if a == FALSE:
             return INVALID
         live = [(d, u) for d, u in gs if u != FALSE]
-        if len(live) == 1 and m.and_(a, m.not_(live[0][1])) == FALSE:
+        if a == TRUE and len(live) == 1:  # the guards were checked to cover `allowed`
             return leaf(live[0][0])
         v = min([m.top(u) for _, u in live] + [m.top(a)])
 

@@ -173,3 +173,16 @@ def test_sixteen_propositions_do_not_enumerate_letters():
     dfa = compile("seq(" + ", ".join(f"p{i}" for i in range(1, 17)) + ")")
     assert dfa.states == 17
     assert len(dfa.nodes) <= dfa.states
+
+
+@FAST
+@given(formulas(props=("a", "b", "c"), max_depth=4),
+       st.lists(st.lists(st.sampled_from(["", "a", "b", "c"]), min_size=1, max_size=10),
+                min_size=1, max_size=6))
+def test_exclusive_alphabet_agrees_with_semantics_and_round_trips(f, words):
+    dfa = compile(f, props=("a", "b", "c"), exclusive=[("a", "b", "c")])
+    for w in words:
+        t = [frozenset([x]) if x else frozenset() for x in w]
+        assert dfa.accepts(t) == holds(f, t)
+    back = DFA.from_json(dfa.to_json())
+    assert back == dfa and back.to_json() == dfa.to_json()

@@ -1,0 +1,95 @@
+"""Rendering and the spec commands of the CLI, run as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rlaf_learn.cli import main
+from rlaf_spec import DFA, compile, load_spec
+from rlaf_spec.render import to_dot, to_svg
+
+ROOT = Path(__file__).parent.parent
+SPECS = sorted((ROOT / "specs").glob("*.ltl"))
+
+
+def test_dot_marks_accepting_sinks_and_guards():
+    dot = to_dot(compile("!b U a"))
+    assert "doublecircle" in dot and "fillcolor" in dot
+    assert 'label="a"' in dot and "!a & !b" in dot
+
+
+@pytest.mark.skipif(shutil.which("dot") is None and not __import__("os").environ.get("CI"),
+                    reason="graphviz `dot` is not installed (make test installs it)")
+def test_svg_renders():
+    svg = to_svg(compile("seq(a, b)"))
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=lambda p: p.stem)
+def test_check_every_shipped_spec(spec, capsys):
+    assert main(["check", str(spec)]) == 0
+    out = capsys.readouterr().out
+    assert f"{spec.stem}: ok" in out and "subgoal order" in out
+
+
+def test_compile_json_is_the_contract(tmp_path):
+    out = tmp_path / "dq.json"
+    assert main(["compile", str(ROOT / "specs" / "dungeon_quest.ltl"), "--format", "json",
+                 "-o", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["name"] == "dungeon_quest"
+    assert data["props"] == ["chest", "dragon", "key", "shield"]
+    assert data["initial"] == 0 and data["states"] == 7
+    assert set(data) >= {"name", "props", "states", "initial", "accepting", "transitions"}
+    assert all(set(t) == {"src", "dst", "guard"} for t in data["transitions"])
+    assert DFA.from_json(data) == load_spec(ROOT / "specs" / "dungeon_quest.ltl").dfa
+
+
+def test_compile_bare_formula(capsys):
+    assert main(["compile", "--formula", "seq(a, b) & G !c", "--format", "json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["states"] == 4 and data["props"] == ["a", "b", "c"]
+
+
+def test_compile_dot_and_render(tmp_path):
+    assert main(["compile", "--formula", "F a", "--format", "dot", "-o",
+                 str(tmp_path / "f.dot")]) == 0
+    assert (tmp_path / "f.dot").read_text().startswith("digraph")
+    if shutil.which("dot"):
+        assert main(["render", str(SPECS[0]), "-o", str(tmp_path / "d.svg")]) == 0
+        assert "<svg" in (tmp_path / "d.svg").read_text()
+
+
+@pytest.mark.parametrize("text,where,message", [
+    ("task t\nprops wood\nformula F wod\n", ":3:11:", "did you mean `wood`?"),
+    ("task t\nprops a\nformula (a & F a\n", ":3:", "missing `)`"),
+    ("task t\nprops a, b\nformula a U\n", ":3:", "`U` needs a right operand"),
+])
+def test_spec_errors_are_located_with_caret_and_exit_2(tmp_path, text, where, message):
+    path = tmp_path / "bad.ltl"
+    path.write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "rlaf_learn.cli", "check", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    first = proc.stderr.splitlines()[0]
+    assert first.startswith(str(path) + where) and ": error: " in first
+    assert "^" in proc.stderr and message in proc.stderr
+
+
+def test_missing_file_and_bad_usage_are_clear(capsys):
+    assert main(["check", "/nonexistent/x.ltl"]) == 2
+    assert "no such spec file" in capsys.readouterr().err
+    assert main(["check"]) == 2
+    assert "exactly one" in capsys.readouterr().err
+
+
+def test_state_limit_from_the_cli(capsys):
+    assert main(["check", "--formula", "F(a & X X X X X X X X b)", "--max-states", "40"]) == 2
+    assert "max_states=40" in capsys.readouterr().err
