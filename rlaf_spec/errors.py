@@ -49,7 +49,8 @@ class SpecError(RlafError):
         """The text of the offending line, if known."""
         if self.source is None or self.line is None:
             return None
-        lines = self.source.splitlines()
+        # Count lines as the parser does: only \n ends one (not \x0c or \u2028).
+        lines = self.source.split("\n")
         if 1 <= self.line <= len(lines):
             return lines[self.line - 1]
         return ""
