@@ -1,0 +1,183 @@
+"""Scores of trajectories read off the DFA: the automaton's feedback (DESIGN 5).
+
+Second stage of the RLAF reward pipeline: segments
+(:mod:`rlaf_learn.trajectories`) get a score here; the scores become
+preferences (:mod:`rlaf_learn.preferences`) that train the reward model.
+
+Subtask-based score, ``w_s * N_s - w_d * d``:
+
+- ``N_s`` is the progress achieved **within** the segment: the progress level
+  (:func:`rlaf_spec.analysis.progress_level`) of the DFA state at its end
+  minus that of the DFA state it started in. Segments drawn from the coverage
+  distribution start mid-task; scoring the absolute level would rank a
+  segment that starts near the goal and idles above one that achieves two
+  subgoals, and that difference comes from the start distribution, not from
+  the actions the reward model should learn to judge. (``relative=False`` in
+  :class:`ScoreWeights` gives the absolute level; for start-state rollouts
+  both are the same.) Ending in a rejecting sink counts as progress below any
+  progress a live segment can make.
+- ``d`` is the env's shortest-path distance (``TabularModel.distances``) from
+  the final env state to the nearest next subgoal of the final DFA state
+  (:func:`rlaf_spec.analysis.next_subgoals`): 0 in an accepting state or when
+  the next progress needs no particular proposition, and ``cap`` (the largest
+  finite distance in the env plus one) when no subgoal is reachable or the
+  segment ends in a sink.
+
+With ``w_s > w_d * cap`` (the automatic choice) one more subgoal always
+outranks any distance. Transition-value score: ``sum_t Q_dfa(q_t, sigma_{t+1})``
+from a teacher's table (DESIGN 5, transfer). The combined score adds the two,
+the second weighted by ``w_q``.
+
+>>> import numpy as np, rlaf_learn
+>>> from rlaf_learn.product import TabularProduct
+>>> from rlaf_learn.trajectories import rollout_segments
+>>> p = TabularProduct.from_env("rlaf/IronSword-v0")
+>>> seg = rollout_segments(p, 5, 30, np.random.default_rng(0))
+>>> subtask_scores(p, seg, ScoreWeights()).shape
+(5,)
+>>> resolved_weights(p, ScoreWeights())
+ScoreWeights(w_s=10.0, w_d=1.0, w_q=1.0, relative=True)
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rlaf_learn.product import TabularProduct
+from rlaf_learn.trajectories import Segments
+from rlaf_spec.analysis import next_subgoals, progress_level
+from rlaf_spec.errors import RlafError
+
+__all__ = [
+    "ScoreTables", "ScoreWeights", "combined_scores", "resolved_weights", "score_tables",
+    "subtask_scores", "transition_value_scores",
+]
+
+
+@dataclass(frozen=True)
+class ScoreWeights:
+    """Weights of the scores; the default makes one more subgoal outrank any distance."""
+
+    w_s: float | None = None
+    """Weight of the progress ``N_s``; ``None``: ``w_d * (cap + 1)`` with ``cap`` the largest
+    finite env distance plus one, strictly more than any distance term can take away."""
+    w_d: float = 1.0
+    """Weight of the distance ``d`` from the final state to the nearest next subgoal."""
+    w_q: float = 1.0
+    """Weight of the transition-value term in :func:`combined_scores`."""
+    relative: bool = True
+    """``N_s`` is the progress made within the segment (end level minus start level);
+    ``False``: the absolute progress level of the final DFA state."""
+
+
+@dataclass(frozen=True, eq=False)
+class ScoreTables:
+    """What scoring needs, precomputed once per product.
+
+    ``level[q]``: progress level (a rejecting sink gets ``lo - (hi - lo) - 1``
+    with ``lo``, ``hi`` the lowest and highest live levels, so entering one is
+    worse than any live outcome); ``subgoal_distance[q, s]``: distance from
+    env state ``s`` to the nearest next subgoal of ``q``, capped at ``cap``.
+    """
+
+    level: np.ndarray
+    subgoal_distance: np.ndarray
+    cap: float
+
+
+_TABLES: weakref.WeakKeyDictionary[TabularProduct, ScoreTables] = weakref.WeakKeyDictionary()
+
+
+def score_tables(product: TabularProduct) -> ScoreTables:
+    """The :class:`ScoreTables` of ``product`` (computed on first use, then cached)."""
+    tables = _TABLES.get(product)
+    if tables is None:
+        tables = _TABLES[product] = _build_tables(product)
+    return tables
+
+
+def _build_tables(product: TabularProduct) -> ScoreTables:
+    dfa, model = product.dfa, product.model
+    finite = [d[np.isfinite(d)] for d in model.distances.values()]
+    cap = float(max((f.max() for f in finite if f.size), default=0.0)) + 1.0
+    levels = np.array([progress_level(dfa, q) for q in range(dfa.states)], dtype=np.float64)
+    live = np.isfinite(levels)
+    if live.any():
+        lo, hi = levels[live].min(), levels[live].max()
+        levels[~live] = lo - (hi - lo) - 1.0
+    else:
+        levels[:] = 0.0
+    dist = np.full((dfa.states, model.n_states), cap)
+    for q in range(dfa.states):
+        if product.accepting[q]:
+            dist[q] = 0.0
+        elif product.sink[q]:
+            continue
+        else:
+            goals = next_subgoals(dfa, q)
+            if not goals:
+                # Progress that needs no proposition (e.g. a guard like `!lava`) is at hand.
+                dist[q] = 0.0
+                continue
+            near = np.full(model.n_states, math.inf)
+            for p in goals:
+                if p in model.distances:
+                    near = np.minimum(near, model.distances[p])
+            dist[q] = np.minimum(near, cap)
+    for arr in (levels, dist):
+        arr.setflags(write=False)
+    return ScoreTables(levels, dist, cap)
+
+
+def resolved_weights(product: TabularProduct, weights: ScoreWeights) -> ScoreWeights:
+    """``weights`` with an automatic ``w_s`` filled in for ``product``."""
+    if weights.w_s is not None:
+        return weights
+    return replace(weights, w_s=weights.w_d * (score_tables(product).cap + 1.0))
+
+
+def subtask_scores(product: TabularProduct, segments: Segments,
+                   weights: ScoreWeights | None = None) -> np.ndarray:
+    """``(N,)``: ``w_s * N_s - w_d * d`` of each segment (see the module doc)."""
+    tables = score_tables(product)
+    w = resolved_weights(product, weights or ScoreWeights())
+    assert w.w_s is not None
+    q_end, s_end = segments.dfa_states[:, -1], segments.states[:, -1]
+    progress = tables.level[q_end]
+    if w.relative:
+        progress = progress - tables.level[segments.dfa_states[:, 0]]
+    return w.w_s * progress - w.w_d * tables.subgoal_distance[q_end, s_end]
+
+
+def transition_value_scores(q_dfa: np.ndarray, segments: Segments,
+                            product: TabularProduct | None = None) -> np.ndarray:
+    """``(N,)``: ``sum_t q_dfa[q_t, l_{t+1}]``, the teacher's value of each transition taken.
+
+    ``q_dfa[q, l]`` is ``Q_dfa(q, sigma)`` for DFA state ``q`` and the label set
+    ``model.label_sets[l]`` of the product (a teacher trained on another env
+    must be re-indexed to this env's label sets first). Pass ``product`` to
+    check the shape.
+    """
+    q_dfa = np.asarray(q_dfa, dtype=np.float64)
+    if product is not None:
+        want = (product.n_dfa_states, len(product.model.label_sets))
+        if q_dfa.shape != want:
+            raise RlafError(f"q_dfa has shape {q_dfa.shape}; expected (DFA states, label sets) "
+                            f"= {want}, columns in the order of product.model.label_sets")
+    return q_dfa[segments.dfa_states[:, :-1], segments.label_ids[:, 1:]].sum(axis=1)
+
+
+def combined_scores(product: TabularProduct, segments: Segments, q_dfa: np.ndarray,
+                    weights: ScoreWeights | None = None) -> np.ndarray:
+    """``(N,)``: subtask score plus ``w_q`` times the transition-value score.
+
+    The transition values are unbounded, so here one more subgoal outranks
+    any distance only as far as ``w_s`` outweighs ``w_q`` times their spread.
+    """
+    w = weights or ScoreWeights()
+    return (subtask_scores(product, segments, w)
+            + w.w_q * transition_value_scores(q_dfa, segments, product))
