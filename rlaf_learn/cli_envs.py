@@ -55,9 +55,9 @@ def _envs(args: argparse.Namespace) -> int:
     heads = ("id", "spec", "steps", "observation", "action")
     widths = [max(len(h), *(len(str(r[c])) for r in rows))
               for h, c in zip(heads, cols, strict=True)]
-    print("  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)))
+    print("  ".join(h.ljust(w) for h, w in zip(heads, widths, strict=True)).rstrip())
     for r in rows:
-        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths, strict=True)))
+        print("  ".join(str(r[c]).ljust(w) for c, w in zip(cols, widths, strict=True)).rstrip())
     return 0
 
 
@@ -88,6 +88,13 @@ def save_layout_png(env_id: str, out: str | os.PathLike[str]) -> None:
     ax.set_axis_off()
     ax.set_title(env_id, fontsize=9)
     handles = [Patch(color="#{:02x}{:02x}{:02x}".format(*colours[p]), label=p) for p in props]
+    layout = getattr(unwrapped, "layout", None)
+    terrain = {"#": ("rock", "#464646"), "~": ("river", "#4682dc"), "^": ("tree", "#1e6e32")}
+    if isinstance(unwrapped, MountainCarCollection):
+        handles += [Patch(color="#464646", label="rock"), Patch(color="#dc3c3c", label="energy")]
+    elif layout is not None:
+        present = set("".join(layout.rows))
+        handles += [Patch(color=c, label=n) for ch, (n, c) in terrain.items() if ch in present]
     handles.append(Patch(color="black", label="agent"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
               frameon=False)

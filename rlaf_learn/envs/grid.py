@@ -48,14 +48,18 @@ def grid_model(layout: Layout) -> TabularModel:
 class GridWorld(TabularEnv):
     """A fixed-layout grid world; ``layout`` names one of ``LAYOUTS``.
 
+    With ``task`` (a key of ``LEGENDS``), ``layout`` is ASCII text instead, for
+    custom maps: ``GridWorld("w.@.t", task="iron_sword")``.
+
     >>> env = GridWorld("iron_sword")
     >>> s, info = env.reset(seed=0)
     >>> env.distance("wood"), sorted(info["labels"])
     (3.0, [])
     """
 
-    def __init__(self, layout: str = "iron_sword", render_mode: str | None = None) -> None:
-        self.layout = parse_layout(layout)
+    def __init__(self, layout: str = "iron_sword", render_mode: str | None = None,
+                 task: str | None = None) -> None:
+        self.layout = parse_layout(layout, task)
         self.task = self.layout.task
         self.props = self.layout.props
         self._init_spaces(grid_model(self.layout))

@@ -186,9 +186,23 @@ class Layout:
         return tuple(LEGENDS[self.task].values())
 
 
-def parse_layout(name: str) -> Layout:
-    """Parse ``LAYOUTS[name]``; rows must have equal width and one ``@``."""
-    task, text = LAYOUTS[name]
+def parse_layout(name: str, task: str | None = None) -> Layout:
+    """Parse ``LAYOUTS[name]``, or ``name`` itself as ASCII when ``task`` names a legend.
+
+    Rows must have equal width and there must be one ``@``.
+
+    >>> parse_layout("w.@.t", task="iron_sword").cell_props
+    {(0, 0): 'wood', (0, 4): 'table'}
+    """
+    if task is None:
+        if name not in LAYOUTS:
+            raise KeyError(f"unknown layout {name!r}; known: {', '.join(LAYOUTS)} "
+                           "(or pass ASCII text with task=...)")
+        task, text = LAYOUTS[name]
+    else:
+        if task not in LEGENDS:
+            raise KeyError(f"unknown task {task!r}; known: {', '.join(LEGENDS)}")
+        text, name = name, "custom"
     rows = tuple(line for line in text.strip("\n").splitlines())
     legend = LEGENDS[task]
     if len({len(r) for r in rows}) != 1:
