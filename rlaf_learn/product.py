@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Collection
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, overload
 
 import gymnasium as gym
 import numpy as np
@@ -286,8 +286,15 @@ class TabularProduct:
         return ProductStep(s2, self.delta[dfa_states, lab], self.reward[dfa_states, lab],
                            self.done[self.delta[dfa_states, lab]], self.progress[dfa_states, lab])
 
-    def flat_index(self, states: np.ndarray, dfa_states: np.ndarray) -> np.ndarray:
-        """The flat product index ``s * Q + q``."""
+    @overload
+    def flat_index(self, states: int, dfa_states: int) -> int: ...
+    @overload
+    def flat_index(self, states: np.ndarray, dfa_states: np.ndarray) -> np.ndarray: ...
+
+    def flat_index(self, states: Any, dfa_states: Any) -> Any:
+        """The flat product index ``s * Q + q`` (of ints or arrays)."""
+        if isinstance(states, int | np.integer) and isinstance(dfa_states, int | np.integer):
+            return int(states) * self.dfa.states + int(dfa_states)
         return np.asarray(states) * self.dfa.states + np.asarray(dfa_states)
 
     @cached_property
