@@ -61,6 +61,7 @@ class ContinuousGridWorld(LabelledEnv):
                          if q == p], dtype=np.float64).reshape(-1, 2)
             for p in self.props
         }
+        self._centres = [(x, y, p) for p, xy in self.objects.items() for x, y in xy.tolist()]
         self._free_cells = grid_model(self.layout).valid_states
         r0, c0 = self.layout.start
         self.start = np.array([c0 + 0.5, r0 + 0.5])
@@ -73,7 +74,7 @@ class ContinuousGridWorld(LabelledEnv):
     def _blocked(self, x: float, y: float) -> bool:
         return self.layout.blocked(math.floor(y), math.floor(x))
 
-    def _move(self, pos: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    def _move(self, pos: np.ndarray, delta: tuple[float, float]) -> np.ndarray:
         """Move one axis at a time, stopping at the edge of a blocked cell."""
         x, y = float(pos[0]), float(pos[1])
         nx = x + float(delta[0])
@@ -84,20 +85,18 @@ class ContinuousGridWorld(LabelledEnv):
             ny = math.floor(y) + 1 - 1e-6 if delta[1] > 0 else float(math.floor(y))
         return np.array([nx, ny])
 
-    def _object_distances(self, prop: str) -> np.ndarray:
-        centres = self.objects[prop]
-        return np.hypot(centres[:, 0] - self.pos[0], centres[:, 1] - self.pos[1])
-
     def labels(self) -> frozenset[str]:
-        return frozenset(p for p in self.props
-                         if len(self.objects[p]) and self._object_distances(p).min() <= self.radius)
+        x, y = float(self.pos[0]), float(self.pos[1])
+        return frozenset(p for cx, cy, p in self._centres
+                         if math.hypot(cx - x, cy - y) <= self.radius)
 
     def distance(self, prop: str) -> float:
         """Euclidean distance to the nearest disc where ``prop`` holds (0 inside)."""
         self._check_prop(prop)
-        if not len(self.objects[prop]):
-            return math.inf
-        return max(0.0, float(self._object_distances(prop).min()) - self.radius)
+        x, y = float(self.pos[0]), float(self.pos[1])
+        d = min((math.hypot(cx - x, cy - y) for cx, cy, p in self._centres if p == prop),
+                default=math.inf)
+        return max(0.0, d - self.radius)
 
     def _obs(self) -> np.ndarray:
         return self.pos.astype(np.float32)
@@ -123,8 +122,9 @@ class ContinuousGridWorld(LabelledEnv):
         return self._obs(), self._info()
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-        self.pos = self._move(self.pos, a * self.speed)
+        ax, ay = np.asarray(action, dtype=np.float64).reshape(2).tolist()
+        self.pos = self._move(self.pos, (min(max(ax, -1.0), 1.0) * self.speed,
+                                         min(max(ay, -1.0), 1.0) * self.speed))
         return self._obs(), 0.0, False, False, self._info()
 
     # -- rendering --------------------------------------------------------

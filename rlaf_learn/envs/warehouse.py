@@ -25,6 +25,7 @@ Observation ``Box(12)`` in ``[0, 1]``:
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -70,7 +71,9 @@ class WarehouseRobotics(ContinuousGridWorld):
                    for dx, dy in ((margin, 0), (-margin, 0), (0, margin), (0, -margin)))
 
     def _obs(self) -> np.ndarray:
-        near_object = min(self.distance(p) for p in self.props) <= 0.5
+        x, y = float(self.pos[0]), float(self.pos[1])
+        near_object = min(math.hypot(cx - x, cy - y) for cx, cy, _ in self._centres) \
+            <= self.radius + 0.5
         return np.array([
             self.pos[0] / self.layout.width, self.pos[1] / self.layout.height,
             float(self.held), self.battery, *self.flags.astype(float), self.flags.mean(),
@@ -87,10 +90,11 @@ class WarehouseRobotics(ContinuousGridWorld):
         return super().reset(seed=seed, options=options)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        ax, ay = (min(max(v, -1.0), 1.0)
+                  for v in np.asarray(action, dtype=np.float64).reshape(2).tolist())
         if self.battery > 0:
-            self.pos = self._move(self.pos, a * self.speed)
-            self.battery = max(0.0, self.battery - self.drain * (0.25 + float(np.hypot(*a))))
+            self.pos = self._move(self.pos, (ax * self.speed, ay * self.speed))
+            self.battery = max(0.0, self.battery - self.drain * (0.25 + math.hypot(ax, ay)))
         self.t += 1
         labels = self.labels()
         taken, scanned, returned, _ = self.flags
