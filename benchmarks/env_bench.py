@@ -109,7 +109,8 @@ def main() -> None:
     lines += ["", "Batched `TabularProduct.step(states, dfa_states, actions)` (product steps/s, "
               "and the ratio to the FrozenLake loop), and the flat gather "
               "`flat_next[p, a]`, `flat_reward[p, a]`:", "",
-              "| env | B=1024 | x FrozenLake | B=4096 | x FrozenLake | flat B=4096 | x FrozenLake |",
+              "| env | B=1024 | x FrozenLake | B=4096 | x FrozenLake | flat B=4096 "
+              "| x FrozenLake |",
               "|---|---:|---:|---:|---:|---:|---:|"]
     worst = np.inf
     for env_id in env_ids(discrete=True):

@@ -160,3 +160,22 @@ def test_custom_layout_product() -> None:
     assert not out.progressed[0]
     out = product.step(out.states, out.dfa_states, np.array([0]))  # left: wood
     assert out.progressed[0] and not out.terminated[0]
+
+
+@pytest.mark.parametrize("env_id", env_ids(discrete=False))
+def test_continuous_tasks_are_solvable_by_replaying_the_grid_plan(env_id: str) -> None:
+    from rlaf_learn.envs.continuous import velocity_plan
+    from rlaf_learn.envs.registry import ENVS
+
+    env = ProductWrapper(gym.make(env_id))
+    grid = TabularProduct(GridWorld(ENVS[env_id].kwargs.get("layout", "warehouse")).model, env.dfa)
+    env.reset(seed=0)
+    stations = 0
+    for a in velocity_plan(optimal_plan(grid)):
+        _, _, term, trunc, info = env.step(a)
+        stations += info["progressed"] and "station" in info["labels"]
+        if term or trunc:
+            break
+    assert term and info["accepted"]
+    if env_id == "rlaf/WarehouseRobotics-v0":
+        assert stations == 2  # the station is revisited

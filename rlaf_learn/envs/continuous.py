@@ -23,7 +23,21 @@ from rlaf_learn.envs.base import LabelledEnv
 from rlaf_learn.envs.grid import grid_model
 from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, parse_layout
 
-__all__ = ["ContinuousGridWorld"]
+__all__ = ["ContinuousGridWorld", "velocity_plan"]
+
+
+def velocity_plan(grid_actions: list[int], speed: float = 0.25) -> list[np.ndarray]:
+    """Velocity actions that replay a grid plan (moves 0..3) cell centre to cell centre.
+
+    Each grid move becomes ``1 / speed`` full-speed steps along its axis, so a
+    plan found by :func:`rlaf_learn.solve.optimal_plan` on the grid version
+    gives an upper bound on the steps the continuous version needs.
+    """
+    per_move = round(1 / speed)
+    if abs(per_move * speed - 1) > 1e-9:
+        raise ValueError(f"speed={speed}: 1 / speed must be a whole number of steps")
+    unit = {0: (-1.0, 0.0), 1: (0.0, 1.0), 2: (1.0, 0.0), 3: (0.0, -1.0)}
+    return [np.array(unit[a], dtype=np.float32) for a in grid_actions for _ in range(per_move)]
 
 
 class ContinuousGridWorld(LabelledEnv):
