@@ -18,6 +18,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -95,7 +96,9 @@ def main() -> None:
         "",
         f"Measured by `benchmarks/env_bench.py --seconds {sec}` on one core "
         f"({platform.processor() or platform.machine()}, Python {platform.python_version()}, "
-        f"numpy {np.__version__}, gymnasium {gym.__version__}). Steps per second.",
+        f"numpy {np.__version__}, gymnasium {gym.__version__}; load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start). Steps per second; "
+        "every ratio compares numbers taken in the same run.",
         "",
     ]
     frozen = rate(gym_loop(gym.make("FrozenLake-v1")), sec)
