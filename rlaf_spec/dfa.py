@@ -164,11 +164,19 @@ class DFA:
         return [{self.props[v]: val for v, val in cube} for cube in covers.get(dst, [])]
 
     def _covers(self, q: int) -> dict[int, list[tuple[tuple[int, bool], ...]]]:
+        """Per successor of ``q``, its guard as an irredundant cover (cached)."""
+        key = ("cover", q)
+        if key not in self._cache:
+            self._cache[key] = self._compute_covers(q)
+        covers: dict[int, list[tuple[tuple[int, bool], ...]]] = self._cache[key]
+        return covers
+
+    def _compute_covers(self, q: int) -> dict[int, list[tuple[tuple[int, bool], ...]]]:
         m, invalid = self._guard_bdds()
-        per_target: dict[int, int] = {}
         memo: dict[tuple[int, int], int] = {}
 
         def reach(u: int, target: int) -> int:
+            """The BDD of the letters that lead from diagram node ``u`` to ``target``."""
             if u < 0:
                 return TRUE if u == target else FALSE
             k = (u, target)
@@ -179,10 +187,10 @@ class DFA:
                 memo[k] = r
             return r
 
-        for target in sorted(self._leaves(self.roots[q])):
-            if target != INVALID:
-                per_target[leaf_state(target)] = reach(self.roots[q], target)
-        return {d: m.isop(u, m.or_(u, invalid)) for d, u in per_target.items()}
+        root = self.roots[q]
+        per_target = {leaf_state(t): reach(root, t) for t in self._leaves(root) if t != INVALID}
+        # Letters off the alphabet are don't-cares: they let guards shrink.
+        return {d: m.isop(u, m.or_(u, invalid)) for d, u in sorted(per_target.items())}
 
     def _guard_bdds(self) -> tuple[BDD, int]:
         if "bdd" not in self._cache:
