@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import doctest
+import importlib
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -21,6 +24,16 @@ from rlaf_learn.envs import (
 from rlaf_learn.envs.layouts import LAYOUTS, parse_layout
 
 ALL = env_ids()
+
+
+@pytest.mark.parametrize("module", [
+    "rlaf_learn.envs.base", "rlaf_learn.envs.grid", "rlaf_learn.envs.layouts",
+    "rlaf_learn.envs.registry", "rlaf_learn.envs.mountain_car", "rlaf_learn.product",
+    "rlaf_learn.solve", "rlaf_learn.ground_truth",
+])
+def test_docstring_examples(module: str) -> None:
+    result = doctest.testmod(importlib.import_module(module))
+    assert result.failed == 0 and result.attempted > 0
 
 
 def test_fourteen_registered_with_step_limits() -> None:
