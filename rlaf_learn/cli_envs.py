@@ -23,9 +23,11 @@ __all__ = ["register", "env_table", "save_layout_png"]
 
 
 def _rel(path: Path) -> str:
+    """``path`` relative to the working directory when it lies below it, else absolute."""
+    path = path.resolve()
     try:
-        return os.path.relpath(path)
-    except ValueError:  # another drive
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
         return str(path)
 
 
