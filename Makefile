@@ -23,14 +23,16 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $(STAMP)
 
-# The reference compiler (ltlf2dfa + MONA) lives in its own venv: it installs
-# the old `lark-parser`, whose module `lark` would shadow ours.
+# The reference compiler (ltlf2dfa 2.0.0 + MONA) lives in its own venv and is
+# driven as a subprocess (tests/reference/): it brings its own `lark` (older
+# releases pull in the old `lark-parser`, whose module `lark` shadows ours).
+# The mona check runs on every call, so a failed install is retried.
 reference: $(REFVENV)/.installed
-
-$(REFVENV)/.installed:
 	@command -v mona >/dev/null 2>&1 || { echo "installing mona"; \
 	  (apt-get update -qq && apt-get install -y -qq mona >/dev/null) || \
-	  echo "warning: could not install mona; reference cross-checks will be skipped"; }
+	  echo "warning: could not install mona; the reference tests skip (and fail under CI)"; }
+
+$(REFVENV)/.installed:
 	@test -d $(REFVENV) || $(PY) -m venv $(REFVENV)
 	$(REFVENV)/bin/pip install -q ltlf2dfa==2.0.0
 	@touch $(REFVENV)/.installed

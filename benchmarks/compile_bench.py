@@ -1,0 +1,305 @@
+"""Compile speed: our compiler against ltlf2dfa 2.0.0 + MONA, formula by formula.
+
+Measures, in one run:
+
+- every formula of the public set (``tests/data/ltlf_public.tsv``, a copy of
+  ``shared/benchmarks/ltlf_public.tsv``) and the six shipped specs: our
+  ``rlaf_spec.compile`` in-process (median of ``--runs`` after a warm-up) and
+  ltlf2dfa in its reference worker (``tests/reference``), timed inside the
+  worker so process start-up is excluded: the full ``to_dfa()`` (MONA, then
+  sympy simplifying every guard for the DOT output: what a user of ltlf2dfa
+  waits for) and ``to_dfa(mona_dfa_out=True)`` (MONA's listing only);
+- the scale targets (our side must stay under 2 s each): ``seq`` of 24
+  props, ``F(a & X^10 b)`` (1025 states), six response obligations (65
+  states, 12 props).
+
+ltlf2dfa gets the formula as written (``W`` and the sequence sugar expanded
+into plain LTLf, see ``tests/reference/ltlf.py``); it has no mutually
+exclusive letters, so specs are compared over the full alphabet
+(``compile(str(spec.formula))``), and the spec's own DFA (exclusive letters)
+is timed beside it. Each ltlf2dfa run has ``--timeout`` seconds.
+
+Usage::
+
+    .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
+        [--no-reference] [--markdown docs/benchmarks-compile.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import rlaf_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from reference.client import (  # noqa: E402
+    Reference,
+    ReferenceFailure,
+    ReferenceTiming,
+    ReferenceUnavailable,
+)
+
+PUBLIC = ROOT / "tests" / "data" / "ltlf_public.tsv"
+SCALE_LIMIT_S = 2.0
+
+
+@dataclass
+class Row:
+    """One benchmarked formula (a spec row also carries its exclusive-letter DFA)."""
+
+    family: str
+    ident: str
+    formula: str
+    props: int
+    states: int
+    expected: int | None
+    ours_s: float
+    spec_states: int | None = None
+    spec_s: float | None = None
+    ref: ReferenceTiming | None = None
+    ref_error: str | None = None
+    timed_out: float | None = None  # ltlf2dfa's budget, when it ran out
+
+    @property
+    def ratio(self) -> float | None:
+        """ltlf2dfa's full to_dfa over ours (a lower bound when ltlf2dfa timed out)."""
+        if self.ref is not None and self.ref.time_to_dfa_s is not None:
+            return self.ref.time_to_dfa_s / self.ours_s
+        if self.timed_out is not None:
+            return self.timed_out / self.ours_s
+        return None
+
+
+def median_time(fn: Callable[[], object], runs: int) -> float:
+    """Median wall time of ``fn()`` over ``runs`` calls, after one warm-up call."""
+    fn()
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def quick_member(row: dict[str, str]) -> bool:
+    """The small members of each family: ltlf2dfa finishes them in seconds."""
+    import reference.ltlf as ltlf
+
+    n_props = len(ltlf.atoms(ltlf.parse(row["formula"])))
+    return int(row["min_states"]) <= 65 and n_props <= 8
+
+
+def fmt_s(seconds: float | None) -> str:
+    if seconds is None:
+        return "-"
+    if seconds < 1e-3:
+        return f"{seconds * 1e6:.0f} us"
+    if seconds < 1:
+        return f"{seconds * 1e3:.1f} ms"
+    return f"{seconds:.2f} s"
+
+
+def ref_cells(row: Row, timeout: float) -> tuple[str, str, str]:
+    """(to_dfa, MONA listing only, ratio) cells of a row."""
+    if row.ref is None:
+        if row.timed_out is not None:
+            return f">{timeout:g}s", f">{timeout:g}s", f">{row.ratio:,.0f}x"
+        return row.ref_error or "-", "-", "-"
+    mona = fmt_s(row.ref.time_mona_s)
+    if row.ref.time_to_dfa_s is None:
+        full = f">{timeout:g}s" if row.timed_out is not None else (row.ref.to_dfa_error or "-")
+        return full, mona, f">{row.ratio:,.0f}x" if row.ratio else "-"
+    return fmt_s(row.ref.time_to_dfa_s), mona, f"{row.ratio:,.1f}x"
+
+
+def run_reference(ref: Reference | None, row: Row, timeout: float) -> None:
+    if ref is None:
+        return
+    try:
+        row.ref = ref.time(row.formula)
+        if row.ref.time_to_dfa_s is None and (row.ref.to_dfa_error or "").startswith("timeout"):
+            row.timed_out = timeout
+    except ReferenceFailure as exc:
+        if exc.kind == "timeout":
+            row.timed_out = timeout
+        else:
+            row.ref_error = f"{exc.kind}: {exc.message[:60]}"
+
+
+def table(rows: list[Row], timeout: float) -> list[str]:
+    specs = any(r.spec_s is not None for r in rows)
+    if specs:
+        out = ["| spec | props | states (full / exclusive) | ours, full alphabet | "
+               "ours, spec (exclusive) | ltlf2dfa `to_dfa` | MONA listing only | ratio |",
+               "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    else:
+        out = ["| id | props | states | ours | ltlf2dfa `to_dfa` | MONA listing only | ratio |",
+               "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        full, mona, ratio = ref_cells(r, timeout)
+        states = str(r.states)
+        if r.expected is not None and r.expected != r.states:
+            states += f" (expected {r.expected}!)"
+        if specs:
+            out.append(f"| {r.ident} | {r.props} | {states} / {r.spec_states} | "
+                       f"{fmt_s(r.ours_s)} | {fmt_s(r.spec_s)} | {full} | {mona} | {ratio} |")
+        else:
+            out.append(f"| {r.ident} | {r.props} | {states} | {fmt_s(r.ours_s)} | {full} | "
+                       f"{mona} | {ratio} |")
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small members of each family only")
+    ap.add_argument("--timeout", type=float, default=60.0, help="seconds per ltlf2dfa run")
+    ap.add_argument("--runs", type=int, default=5, help="timed runs of our compiler (median)")
+    ap.add_argument("--no-reference", action="store_true", help="time our compiler only")
+    ap.add_argument("--markdown", type=Path, help="also write the report to this file")
+    args = ap.parse_args()
+
+    ref: Reference | None = None
+    ref_note = ""
+    if not args.no_reference:
+        try:
+            ref = Reference(timeout=args.timeout)
+            ref.start()
+        except ReferenceUnavailable as exc:
+            ref, ref_note = None, f"ltlf2dfa not measured: {exc}"
+            print(ref_note, file=sys.stderr)
+
+    def log(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    with PUBLIC.open(newline="") as fh:
+        public = list(csv.DictReader(fh, delimiter="\t"))
+    if args.quick:
+        public = [r for r in public if quick_member(r)]
+
+    rows: list[Row] = []
+    for rec in public:
+        text = rec["formula"]
+        dfa = rlaf_spec.compile(text)
+        row = Row(rec["family"], rec["id"], text, len(dfa.props), dfa.states,
+                  int(rec["min_states"]),
+                  median_time(lambda text=text: rlaf_spec.compile(text), args.runs))
+        run_reference(ref, row, args.timeout)
+        log(f"{row.ident:10s} ours {fmt_s(row.ours_s):>10s}  "
+            f"ltlf2dfa {ref_cells(row, args.timeout)}")
+        rows.append(row)
+
+    spec_rows: list[Row] = []
+    for path in sorted((ROOT / "specs").glob("*.ltl")):
+        spec = rlaf_spec.load_spec(path)
+        text = str(spec.formula)
+        full = rlaf_spec.compile(text, props=spec.props)
+        row = Row("spec", spec.name, text, len(spec.props), full.states, None,
+                  median_time(lambda t=text, p=spec.props: rlaf_spec.compile(t, props=p),
+                              args.runs),
+                  spec_states=spec.dfa.states,
+                  spec_s=median_time(lambda p=path: rlaf_spec.load_spec(p).dfa, args.runs))
+        run_reference(ref, row, args.timeout)
+        log(f"{row.ident:24s} ours {fmt_s(row.ours_s):>10s} (spec {fmt_s(row.spec_s)})  "
+            f"ltlf2dfa {ref_cells(row, args.timeout)}")
+        spec_rows.append(row)
+
+    scale = [
+        ("seq of 24 props", "seq(" + ", ".join(f"p{i}" for i in range(1, 25)) + ")", 25),
+        ("F(a & X^10 b)", "F(a & " + "X " * 10 + "b)", 1025),
+        ("six response obligations",
+         " & ".join(f"G(a{i} -> F b{i})" for i in range(1, 7)), 65),
+    ]
+    scale_rows: list[Row] = []
+    for label, text, expected in scale:
+        dfa = rlaf_spec.compile(text)
+        row = Row("scale", label, text, len(dfa.props), dfa.states, expected,
+                  median_time(lambda t=text: rlaf_spec.compile(t), args.runs))
+        run_reference(ref, row, args.timeout)
+        log(f"{label:24s} ours {fmt_s(row.ours_s):>10s}  ltlf2dfa {ref_cells(row, args.timeout)}")
+        scale_rows.append(row)
+
+    report = render(rows, spec_rows, scale_rows, args, ref, ref_note)
+    print("\n".join(report))
+    if args.markdown:
+        args.markdown.write_text("\n".join(report) + "\n")
+    wrong = [r for r in rows + scale_rows if r.expected is not None and r.expected != r.states]
+    slow = [r for r in scale_rows if r.ours_s >= SCALE_LIMIT_S]
+    return 1 if wrong or slow else 0
+
+
+def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
+           args: argparse.Namespace, ref: Reference | None, ref_note: str) -> list[str]:
+    cmd = "benchmarks/compile_bench.py" + (" --quick" if args.quick else "") + \
+        f" --timeout {args.timeout:g} --runs {args.runs}" + \
+        (" --no-reference" if args.no_reference else "")
+    out = ["# Compile benchmark: rlaf_spec vs ltlf2dfa + MONA", "",
+           f"Command: `.venv/bin/python {cmd}` (the Makefile's `make bench` runs it with the "
+           "defaults).", "",
+           f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+           f"{platform.python_version()}, {time.strftime('%Y-%m-%d')}, load average "
+           f"{os.getloadavg()[0]:.1f} at the end (other jobs share the cores; small times "
+           "are noisy). "
+           + (f"Reference: ltlf2dfa {ref.info.get('ltlf2dfa')}, MONA at {ref.info.get('mona')}."
+              if ref else ref_note), "",
+           "Times: ours is the median of in-process `rlaf_spec.compile` calls after a warm-up "
+           "(parse, construction, minimisation, symbolic guards); ltlf2dfa is one run of its "
+           "full `to_dfa()` (MONA, then sympy simplifying every guard into its DOT output) "
+           "and, separately, `to_dfa(mona_dfa_out=True)` (\"MONA listing only\": the MONA "
+           "program written, MONA run and its listing read back, no guard simplification; "
+           "it includes starting MONA through a shell), both timed inside a warm worker "
+           "process, so the worker's start-up is excluded. Ratio = ltlf2dfa `to_dfa` / ours; "
+           f"`>` marks a timeout ({args.timeout:g} s per run) and so a lower bound.", ""]
+    families: dict[str, list[Row]] = {}
+    for r in rows:
+        families.setdefault(r.family, []).append(r)
+    fam_median: dict[str, float] = {}
+    for fam, members in families.items():
+        out += [f"## Family `{fam}`", ""] + table(members, args.timeout) + [""]
+        ratios = [r.ratio for r in members if r.ratio is not None]
+        if ratios:
+            fam_median[fam] = statistics.median(ratios)
+    ratios = [r.ratio for r in rows if r.ratio is not None]
+    out += ["## Summary", ""]
+    if ratios:
+        timeouts = sum(1 for r in rows if r.timed_out is not None)
+        out.append(f"- Median ratio over the {len(ratios)} public formulas: "
+                   f"**{statistics.median(ratios):,.1f}x** (ltlf2dfa's `to_dfa` time over ours; "
+                   f"{timeouts} ltlf2dfa timeouts counted at the {args.timeout:g} s bound).")
+        worst = min(fam_median, key=lambda f: fam_median[f])
+        out.append(f"- Worst family (smallest median ratio): `{worst}`, median "
+                   f"{fam_median[worst]:,.1f}x; per family: "
+                   + ", ".join(f"`{f}` {m:,.1f}x" for f, m in fam_median.items()) + ".")
+    slowest = max(rows, key=lambda r: r.ours_s)
+    out.append(f"- Our slowest public formula: `{slowest.ident}` ({slowest.states} states, "
+               f"{fmt_s(slowest.ours_s)}).")
+    wrong = [r for r in rows if r.expected is not None and r.expected != r.states]
+    out.append("- State counts: " + ("all equal to the tsv's `min_states`." if not wrong else
+               "MISMATCH on " + ", ".join(r.ident for r in wrong) + "."))
+    out += ["", "## Shipped specs", "",
+            "ltlf2dfa sees the spec's formula with the sugar expanded, over the full alphabet "
+            "(it has no mutually exclusive letters); `ours full alphabet` compiles the same "
+            "formula, `ours spec` is `load_spec(path).dfa` (parse the file, compile over the "
+            "exclusive letters). The ratio compares the full-alphabet runs.", ""]
+    out += table(spec_rows, args.timeout)
+    out += ["", f"## Scale targets (ours must stay under {SCALE_LIMIT_S:g} s)", ""]
+    out += table(scale_rows, args.timeout)
+    out.append("")
+    for r in scale_rows:
+        verdict = "ok" if r.ours_s < SCALE_LIMIT_S and r.states == r.expected else "FAIL"
+        out.append(f"- {r.ident}: {r.states} states (expected {r.expected}), "
+                   f"{fmt_s(r.ours_s)}: {verdict}")
+    return out
+
+
+if __name__ == "__main__":
+    sys.exit(main())
