@@ -96,7 +96,7 @@ class DFA:
     exclusive: tuple[frozenset[str], ...] = ()
     name: str | None = None
     initial: int = 0
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     # -- running -------------------------------------------------------------
     @property
