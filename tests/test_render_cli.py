@@ -93,3 +93,42 @@ def test_missing_file_and_bad_usage_are_clear(capsys):
 def test_state_limit_from_the_cli(capsys):
     assert main(["check", "--formula", "F(a & X X X X X X X X b)", "--max-states", "40"]) == 2
     assert "max_states=40" in capsys.readouterr().err
+
+
+# -- fuzzing the CLI: whatever the file holds, the answer is a summary or a located error --
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_SHIPPED = [p.read_text() for p in SPECS]
+
+
+@st.composite
+def mutated_specs(draw):
+    text = draw(st.sampled_from(_SHIPPED))
+    for _ in range(draw(st.integers(1, 4))):
+        i = draw(st.integers(0, len(text)))
+        kind = draw(st.sampled_from(["delete", "insert", "swap"]))
+        if kind == "delete":
+            text = text[:i] + text[i + 1:]
+        elif kind == "insert":
+            text = text[:i] + draw(st.sampled_from(list("()&|!,=#UXFGW \n") + ["seq(", "let"])
+                                   ) + text[i:]
+        elif i + 1 < len(text):
+            text = text[:i] + text[i + 1] + text[i] + text[i + 2:]
+    return text
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(mutated_specs())
+def test_cli_on_mutated_specs_never_crashes(tmp_path, capsys, text):
+    path = tmp_path / "fuzz.ltl"
+    path.write_text(text)
+    status = main(["check", str(path)])
+    out, err = capsys.readouterr()
+    assert status in (0, 2)
+    if status == 2:
+        first = err.splitlines()[0]
+        assert first.startswith(f"{path}:") and ": error: " in first, err
+    else:
+        assert ": ok" in out
