@@ -7,8 +7,8 @@ from pathlib import Path
 
 from hypothesis import given, settings
 
-from rlaf_spec import compile, load_spec
 from rlaf_spec import analysis as A
+from rlaf_spec import compile, load_spec
 from rlaf_spec.semantics import holds
 from tests.strategies import formulas
 

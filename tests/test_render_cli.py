@@ -119,7 +119,8 @@ def mutated_specs(draw):
     return text
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(mutated_specs())
 def test_cli_on_mutated_specs_never_crashes(tmp_path, capsys, text):
     path = tmp_path / "fuzz.ltl"
