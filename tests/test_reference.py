@@ -199,6 +199,26 @@ def test_random_formula(reference: Reference, formula: rlaf_spec.Formula) -> Non
     )
 
 
+@settings(max_examples=30, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(formulas(props=("a", "b", "c"), max_depth=4))
+def test_random_formula_exclusive(reference: Reference, formula: rlaf_spec.Formula) -> None:
+    """Mutually exclusive letters: the reference's language restricted to them."""
+    text, props = str(formula), ("a", "b", "c")
+    ours = rlaf_spec.compile(formula, props=props, exclusive=[props])
+    try:
+        ref = reference.compile(text, props=props)
+    except ReferenceFailure as exc:
+        if exc.kind != "mona-crash":
+            raise
+        reject()
+    cex = counterexample(ref, ours, alphabet=[a for a in letters(props) if len(a) <= 1])
+    assert cex is None, (
+        f"languages differ on {text!r} (exclusive a, b, c): trace {cex} gives "
+        f"{_verdicts(text, ours, ref, cex)}"
+    )
+
+
 SPECS = sorted((ROOT / "specs").glob("*.ltl"))
 
 
@@ -215,6 +235,14 @@ def _spec_letters(spec: rlaf_spec.Spec) -> list[frozenset[str]]:
     """The letters a labelling function can produce under the spec's exclusive groups."""
     groups = [set(g) for g in spec.exclusive]
     return [a for a in letters(spec.props) if all(len(a & g) <= 1 for g in groups)]
+
+
+def test_public_copy_in_sync() -> None:
+    """tests/data/ltlf_public.tsv is a copy of shared/benchmarks/ (a sibling of the repo)."""
+    shared = ROOT.parent / "shared" / "benchmarks" / "ltlf_public.tsv"
+    if not shared.exists():
+        pytest.skip(f"no shared dir beside the repo ({shared})")
+    assert PUBLIC.read_text() == shared.read_text(), f"re-copy {shared} to {PUBLIC}"
 
 
 def test_reference_conventions(reference: Reference) -> None:
