@@ -53,13 +53,15 @@ from rlaf_learn.trajectories import Segments, rollout_segments
 from rlaf_spec.errors import RlafError
 
 __all__ = [
-    "RewardConfig", "RewardFit", "TableReward", "bt_loss", "hinge_loss", "learn_reward",
+    "RewardConfig", "RewardFit", "TableReward", "bt_loss", "export_table", "hinge_loss",
+    "learn_reward",
     "preference_accuracy", "segment_returns", "train_reward",
 ]
 
 log = logging.getLogger(__name__)
 
 LOSSES = ("hinge", "bt")
+ABSORBING = ("bounds", "learned")
 
 
 @dataclass(frozen=True)
@@ -75,8 +77,9 @@ class RewardConfig:
     """Discount of the segment return ``sum_t gamma^t r_t``; use the agent's discount."""
     lr: float = 0.05
     """Adam learning rate on the table entries."""
-    epochs: int = 30
-    """Passes over the training pairs."""
+    epochs: int = 10
+    """Passes over the training pairs (with the default 10 pairs a segment; more pairs
+    rank better than more passes over fewer)."""
     batch_size: int = 512
     """Pairs per gradient step."""
     weight_decay: float = 0.0
@@ -86,6 +89,14 @@ class RewardConfig:
     """Fraction of the pairs held out to report the preference accuracy."""
     seed: int = 0
     """Seeds the hold-out split and the mini-batch order (no global seeding)."""
+    absorbing: str = "bounds"
+    """How the exported table treats the absorbing DFA states. ``"bounds"``: every
+    action in an accepting state gets the largest learned reward (of the visited
+    state-actions) and every action in a rejecting sink the smallest; ``"learned"``:
+    the table as trained. Segments only compare finite stretches, so a loop near a
+    subgoal can learn more reward per step than the accepting state it leads to, and
+    an agent looking further ahead then circles instead of finishing (DESIGN 5.1,
+    trap 2); once accepted nothing can be gained, so no step should beat being there."""
     threads: int | None = 1
     """Torch intra-op threads while training (restored after); ``None`` leaves torch's
     setting. The tensors are small, so one thread is the fastest."""
@@ -105,6 +116,9 @@ class RewardConfig:
         if self.epochs < 0 or self.batch_size < 1:
             raise RlafError(f"RewardConfig needs epochs >= 0 and batch_size >= 1; "
                             f"got {self.epochs} and {self.batch_size}")
+        if self.absorbing not in ABSORBING:
+            raise RlafError(f"RewardConfig.absorbing={self.absorbing!r}: expected one of "
+                            f"{ABSORBING}")
         if not 0.0 <= self.holdout < 1.0:
             raise RlafError(f"RewardConfig.holdout={self.holdout} must be in [0, 1)")
 
@@ -174,6 +188,21 @@ def bt_loss(r_first: torch.Tensor, r_second: torch.Tensor, label: torch.Tensor
     return F.binary_cross_entropy_with_logits(r_first - r_second, label.to(r_first.dtype))
 
 
+def export_table(model: TableReward, product: TabularProduct, absorbing: str = "bounds",
+                 visited: np.ndarray | None = None) -> np.ndarray:
+    """The reward table ``r[s, q, a]`` (float32) for the agent, absorbing states treated
+    as :attr:`RewardConfig.absorbing` says; ``visited`` (default: all) bounds the max/min."""
+    table = model.numpy_table()
+    if absorbing == "learned":
+        return table
+    if absorbing != "bounds":
+        raise RlafError(f"absorbing={absorbing!r}: expected one of {ABSORBING}")
+    seen = table[visited] if visited is not None and visited.any() else table.ravel()
+    table[:, product.accepting] = seen.max()
+    table[:, product.sink] = seen.min()
+    return table
+
+
 def segment_returns(table: np.ndarray, segments: Segments, product: TabularProduct,
                     gamma: float = 0.99) -> np.ndarray:
     """``(N,)``: discounted return ``sum_t gamma^t r[s_t, q_t, a_t]`` of each segment."""
@@ -206,6 +235,35 @@ def _threads(n: int | None) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+class _Adam:
+    """Adam (Kingma & Ba 2015) with coupled L2 on one parameter tensor.
+
+    Written out because ``torch.optim`` imports ``torch._dynamo`` on first use,
+    which costs seconds, more than the whole training of a table takes.
+    """
+
+    def __init__(self, param: torch.nn.Parameter, lr: float, weight_decay: float,
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
+        self.param, self.lr, self.weight_decay, self.eps = param, lr, weight_decay, eps
+        self.b1, self.b2 = betas
+        self.m = torch.zeros_like(param)
+        self.v = torch.zeros_like(param)
+        self.t = 0
+
+    def step(self, loss: torch.Tensor) -> None:
+        """Back-propagate ``loss`` and take one step."""
+        (grad,) = torch.autograd.grad(loss, self.param)
+        with torch.no_grad():
+            if self.weight_decay:
+                grad = grad + self.weight_decay * self.param
+            self.t += 1
+            self.m.mul_(self.b1).add_(grad, alpha=1 - self.b1)
+            self.v.mul_(self.b2).addcmul_(grad, grad, value=1 - self.b2)
+            m_hat = self.m / (1 - self.b1 ** self.t)
+            v_hat = self.v / (1 - self.b2 ** self.t)
+            self.param.sub_(self.lr * m_hat / (v_hat.sqrt() + self.eps))
 
 
 def _pair_loss(config: RewardConfig, r1: torch.Tensor, r2: torch.Tensor,
@@ -257,12 +315,11 @@ def train_reward(
 
     with _threads(config.threads):
         idx = torch.from_numpy(flat)
-        disc = config.gamma ** torch.arange(segments.length, dtype=torch.float32)
+        disc = config.gamma ** torch.arange(segments.length, dtype=model.table.dtype)
         first, second = torch.from_numpy(train.first), torch.from_numpy(train.second)
-        label = torch.from_numpy(train.label.astype(np.float32))
+        label = torch.from_numpy(train.label).to(model.table.dtype)
         gen = torch.Generator().manual_seed(config.seed)
-        opt = torch.optim.Adam(model.parameters(), lr=config.lr,
-                               weight_decay=config.weight_decay)
+        opt = _Adam(model.table, config.lr, config.weight_decay)
         n_train = len(train)
         for epoch in range(config.epochs if n_train else 0):
             order = torch.randperm(n_train, generator=gen)
@@ -272,9 +329,7 @@ def train_reward(
                 r1 = model(idx[first[pick]]) @ disc
                 r2 = model(idx[second[pick]]) @ disc
                 loss = _pair_loss(config, r1, r2, label[pick])
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
+                opt.step(loss)
                 total += loss.detach() * pick.numel()
             # One check an epoch: a NaN poisons the table, so it is still there at the end.
             if not torch.isfinite(total):
@@ -283,16 +338,22 @@ def train_reward(
                       float(total) / n_train)
 
         with torch.no_grad():
-            returns_t = model(idx) @ disc
+            returns_t = model(idx) @ disc  # every segment once, then index the pairs
             train_loss = (float(_pair_loss(config, returns_t[first], returns_t[second], label))
                           if n_train else 0.0)
     if not math.isfinite(train_loss):
         raise _non_finite(config, max(config.epochs - 1, 0))
-    returns = returns_t.numpy().astype(np.float64)
-    fit = RewardFit(table=model.numpy_table(), model=model, train_loss=train_loss,
+    visited = visited.reshape(model.shape)
+    table = export_table(model, product, config.absorbing, visited)
+    if not np.isfinite(table).all():
+        raise RlafError(f"the reward table has {int((~np.isfinite(table)).sum())} non-finite "
+                        "entries after training; lower lr, and start from a finite model")
+    # Accuracy of what the agent gets: the exported table, not the raw model.
+    returns = segment_returns(table, segments, product, config.gamma)
+    fit = RewardFit(table=table, model=model, train_loss=train_loss,
                     heldout_accuracy=preference_accuracy(returns, held),
                     seconds=time.perf_counter() - start,
-                    visited=visited.reshape(model.shape))
+                    visited=visited)
     log.info("reward model: %d train pairs, loss %.4f, held-out accuracy %.3f, %.2f s",
              n_train, fit.train_loss, fit.heldout_accuracy, fit.seconds)
     return fit
@@ -318,12 +379,12 @@ def learn_reward(
     ``n_segments`` segments of ``length`` steps (coverage starts and a random
     policy by default, DESIGN 5.1), scored by :func:`subtask_scores` (or
     :func:`combined_scores` when ``q_dfa`` is given), ``n_pairs`` random pairs
-    (default ``4 * n_segments``), then :func:`train_reward`.
+    (default ``10 * n_segments``), then :func:`train_reward`.
     """
     weights = weights or ScoreWeights()
     segments = rollout_segments(product, n_segments, length, rng, policy=policy,
                                 coverage=coverage, epsilon=epsilon)
     scores = (subtask_scores(product, segments, weights) if q_dfa is None
               else combined_scores(product, segments, q_dfa, weights))
-    prefs = preferences(scores, 4 * n_segments if n_pairs is None else n_pairs, rng)
+    prefs = preferences(scores, 10 * n_segments if n_pairs is None else n_pairs, rng)
     return train_reward(product, segments, prefs, config, model), segments, prefs
