@@ -12,10 +12,12 @@ one state.
 The Python used is ``$RLAF_REFERENCE_PYTHON``, else ``<repo>/.venv-ref/bin/python``
 (``make reference`` creates it).
 
->>> with Reference() as ref:                                   # doctest: +SKIP
-...     dfa = ref.compile("G(a -> F b)")
-...     dfa.min_states, dfa.accepts([{"a"}, {"b"}])
-(3, True)
+Example (needs the reference venv, so it is not a doctest; test_reference.py
+runs the same calls)::
+
+    with Reference() as ref:
+        dfa = ref.compile("G(a -> F b)")
+        dfa.min_states, dfa.accepts([{"a"}, {"b"}])   # (3, True)
 """
 
 from __future__ import annotations
