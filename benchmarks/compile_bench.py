@@ -69,6 +69,7 @@ class Row:
     ref: ReferenceTiming | None = None
     ref_error: str | None = None
     timed_out: float | None = None  # ltlf2dfa's budget, when it ran out
+    ours_json_s: float | None = None  # compile + every guard printed as DNF (to_json)
 
     @property
     def ratio(self) -> float | None:
@@ -89,6 +90,21 @@ def median_time(fn: Callable[[], object], runs: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def json_time(text: str, dfa: rlaf_spec.DFA, max_edges: int = 20_000) -> float | None:
+    """One run of compile + ``to_json()``: the DFA with every guard as a minimised DNF.
+
+    ``compile`` keeps guards as decision diagrams; ltlf2dfa's ``to_dfa`` prints
+    them, so this is the like-for-like figure.  Skipped (None) past
+    ``max_edges`` edges (resp_8 has 65,792, resp_10 about a million).
+    """
+    edges = sum(len(dfa._leaves(root)) for root in dfa.roots)
+    if edges > max_edges:
+        return None
+    t0 = time.perf_counter()
+    rlaf_spec.compile(text).to_json()
+    return time.perf_counter() - t0
 
 
 def quick_member(row: dict[str, str]) -> bool:
@@ -143,8 +159,9 @@ def table(rows: list[Row], timeout: float) -> list[str]:
                "ours, spec (exclusive) | ltlf2dfa `to_dfa` | MONA listing only | ratio |",
                "|---|---:|---:|---:|---:|---:|---:|---:|"]
     else:
-        out = ["| id | props | states | ours | ltlf2dfa `to_dfa` | MONA listing only | ratio |",
-               "|---|---:|---:|---:|---:|---:|---:|"]
+        out = ["| id | props | states | ours | ours + DNF guards | ltlf2dfa `to_dfa` | "
+               "MONA listing only | ratio |",
+               "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         full, mona, ratio = ref_cells(r, timeout)
         states = str(r.states)
@@ -154,8 +171,8 @@ def table(rows: list[Row], timeout: float) -> list[str]:
             out.append(f"| {r.ident} | {r.props} | {states} / {r.spec_states} | "
                        f"{fmt_s(r.ours_s)} | {fmt_s(r.spec_s)} | {full} | {mona} | {ratio} |")
         else:
-            out.append(f"| {r.ident} | {r.props} | {states} | {fmt_s(r.ours_s)} | {full} | "
-                       f"{mona} | {ratio} |")
+            out.append(f"| {r.ident} | {r.props} | {states} | {fmt_s(r.ours_s)} | "
+                       f"{fmt_s(r.ours_json_s)} | {full} | {mona} | {ratio} |")
     return out
 
 
@@ -193,6 +210,7 @@ def main() -> int:
         row = Row(rec["family"], rec["id"], text, len(dfa.props), dfa.states,
                   int(rec["min_states"]),
                   median_time(lambda text=text: rlaf_spec.compile(text), args.runs))
+        row.ours_json_s = json_time(text, dfa)
         run_reference(ref, row, args.timeout)
         log(f"{row.ident:10s} ours {fmt_s(row.ours_s):>10s}  "
             f"ltlf2dfa {ref_cells(row, args.timeout)}")
@@ -252,7 +270,10 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
            + (f"Reference: ltlf2dfa {ref.info.get('ltlf2dfa')}, MONA at {ref.info.get('mona')}."
               if ref else ref_note), "",
            "Times: ours is the median of in-process `rlaf_spec.compile` calls after a warm-up "
-           "(parse, construction, minimisation, symbolic guards); ltlf2dfa is one run of its "
+           "(parse, construction, minimisation; guards kept as decision diagrams); "
+           "`ours + DNF guards` is one run of `compile(...).to_json()`, which also prints "
+           "every guard as a minimised DNF, like ltlf2dfa's DOT output (`-` past 20,000 "
+           "edges); ltlf2dfa is one run of its "
            "full `to_dfa()` (MONA, then sympy simplifying every guard into its DOT output) "
            "and, separately, `to_dfa(mona_dfa_out=True)` (\"MONA listing only\": the MONA "
            "program written, MONA run and its listing read back, no guard simplification; "
