@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -53,8 +54,8 @@ from rlaf_spec.analysis import next_subgoals, progress_level
 from rlaf_spec.errors import RlafError
 
 __all__ = [
-    "ScoreTables", "ScoreWeights", "combined_scores", "resolved_weights", "score_tables",
-    "subtask_scores", "transition_value_scores",
+    "ScoreTables", "ScoreWeights", "combined_scores", "reindex_labels", "resolved_weights",
+    "score_tables", "subtask_scores", "transition_value_scores",
 ]
 
 
@@ -159,8 +160,8 @@ def transition_value_scores(q_dfa: np.ndarray, segments: Segments,
 
     ``q_dfa[q, l]`` is ``Q_dfa(q, sigma)`` for DFA state ``q`` and the label set
     ``model.label_sets[l]`` of the product (a teacher trained on another env
-    must be re-indexed to this env's label sets first). Pass ``product`` to
-    check the shape.
+    must be re-indexed to this env's label sets first: :func:`reindex_labels`).
+    Pass ``product`` to check the shape.
     """
     q_dfa = np.asarray(q_dfa, dtype=np.float64)
     if product is not None:
@@ -181,3 +182,26 @@ def combined_scores(product: TabularProduct, segments: Segments, q_dfa: np.ndarr
     w = weights or ScoreWeights()
     return (subtask_scores(product, segments, w)
             + w.w_q * transition_value_scores(q_dfa, segments, product))
+
+
+def reindex_labels(q_dfa: np.ndarray, from_labels: Sequence[frozenset[str]],
+                   to_labels: Sequence[frozenset[str]], fill: float = 0.0) -> np.ndarray:
+    """``q_dfa[q, l]`` with its columns moved from one env's label sets to another's.
+
+    Label ids are per environment (``model.label_sets`` is in the order the
+    labels first occur on the map), so a teacher's table must be re-indexed
+    before it scores a student's segments. A label set the teacher never
+    produced gets ``fill``.
+
+    >>> a, b, w = frozenset(), frozenset({"a"}), frozenset({"w"})
+    >>> reindex_labels(np.array([[1.0, 2.0]]), [a, b], [b, w, a]).tolist()
+    [[2.0, 0.0, 1.0]]
+    """
+    q_dfa = np.asarray(q_dfa, dtype=np.float64)
+    column = {frozenset(lab): i for i, lab in enumerate(from_labels)}
+    out = np.full((q_dfa.shape[0], len(to_labels)), fill)
+    for j, lab in enumerate(to_labels):
+        i = column.get(frozenset(lab))
+        if i is not None:
+            out[:, j] = q_dfa[:, i]
+    return out

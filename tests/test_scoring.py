@@ -15,6 +15,7 @@ from rlaf_learn.product import TabularProduct
 from rlaf_learn.scoring import (
     ScoreWeights,
     combined_scores,
+    reindex_labels,
     resolved_weights,
     score_tables,
     subtask_scores,
@@ -126,3 +127,16 @@ def test_transition_values_sum_q_dfa_over_the_steps() -> None:
     assert np.allclose(combined, subtask_scores(p, seg) + 0.5 * got)
     with pytest.raises(RlafError, match="label_sets"):
         transition_value_scores(q_dfa[:, :-1], seg, p)
+
+
+def test_reindex_labels_moves_columns_by_label_set() -> None:
+    student = TabularProduct.from_env("rlaf/IronSwordStudent-v0")
+    teacher_labels = IRON.model.label_sets
+    q_dfa = np.random.default_rng(3).normal(size=(IRON.n_dfa_states, len(teacher_labels)))
+    moved = reindex_labels(q_dfa, teacher_labels, student.model.label_sets)
+    for j, lab in enumerate(student.model.label_sets):
+        assert np.array_equal(moved[:, j], q_dfa[:, teacher_labels.index(lab)])
+    seg = rollout_segments(student, 20, 10, np.random.default_rng(4))
+    assert transition_value_scores(moved, seg, student).shape == (20,)
+    extra = reindex_labels(q_dfa, teacher_labels[:-1], teacher_labels, fill=-1.0)
+    assert (extra[:, -1] == -1.0).all()
