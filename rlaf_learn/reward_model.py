@@ -10,9 +10,17 @@ beats the other's, and exported as a numpy table for the tabular agent.
 - Model: :class:`TableReward`, one parameter per flat product state-action
   ``(s * Q + q) * A + a``, starting at 0. A state-action no segment visits
   keeps 0, which is also where the optional L2 penalty pulls rarely seen ones;
-  with coverage segments (DESIGN 5.1) every live product state-action of the
-  shipped grids is visited many times over, and :attr:`RewardFit.visited` says
-  which were.
+  :attr:`RewardFit.visited` says which were visited, for the agent to fill
+  the others as it sees fit. With 3000 coverage segments of 30 steps (DESIGN
+  5.1) every live product state-action of the small grids is visited (a
+  median of 100-170 times), and 96-99.9% of those of the Student grids and
+  the mountain car.
+- Training: mini-batched Adam with a seeded ``torch.Generator`` for the batch
+  order; nothing is seeded globally.
+- Export: :func:`export_table` gives the numpy table ``r[s, q, a]``; by
+  default every action in an accepting state gets the largest learned reward
+  and every action in a rejecting sink the smallest
+  (:attr:`RewardConfig.absorbing`).
 - Loss: the pairwise margin ranking (hinge) loss ``max(0, m - (R_pref -
   R_other))`` over strict pairs (ties are skipped), or Bradley-Terry
   (cross-entropy of ``sigmoid(R_first - R_second)`` against the label, 0.5 for
@@ -54,8 +62,7 @@ from rlaf_spec.errors import RlafError
 
 __all__ = [
     "RewardConfig", "RewardFit", "TableReward", "bt_loss", "export_table", "hinge_loss",
-    "learn_reward",
-    "preference_accuracy", "segment_returns", "train_reward",
+    "learn_reward", "preference_accuracy", "segment_returns", "train_reward",
 ]
 
 log = logging.getLogger(__name__)
@@ -157,7 +164,7 @@ class RewardFit:
     model: TableReward
     """The torch module; pass it back as ``train_reward(..., model=fit.model)`` to go on."""
     train_loss: float
-    """Loss over all training pairs after training."""
+    """Loss over the training pairs after training (for the hinge, over the strict ones)."""
     heldout_accuracy: float
     """Fraction of held-out strict pairs whose preferred segment has the higher return
     (a return tie counts as wrong); NaN when no strict pair is held out."""
