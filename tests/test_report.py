@@ -1,0 +1,183 @@
+"""Tests of the comparison report (rlaf_learn.report) and its plots (rlaf_learn.plots).
+
+The statistics are checked against brute force (the exact Mann-Whitney
+distribution by enumerating every split) and closed forms; the aggregation
+on synthetic run folders written in the layout of rlaf_learn.compare.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rlaf_learn.compare import Job, JobOutcome, install
+from rlaf_learn.report import (
+    _binned,
+    band,
+    holm,
+    load_runs,
+    mann_whitney_u,
+    optimum,
+    rank_methods,
+    run_metrics,
+    summarise,
+    t_interval,
+    t_quantile,
+    write_report,
+    write_summary_csv,
+)
+
+
+def brute_force_u_p(a: list[float], b: list[float]) -> float:
+    """Two-sided exact p of U by enumerating every way to split the pooled values."""
+    pooled = a + b
+    n1 = len(a)
+
+    def u(xs: list[float], ys: list[float]) -> float:
+        return sum((x > y) + 0.5 * (x == y) for x in xs for y in ys)
+
+    observed = u(a, b)
+    mu = n1 * len(b) / 2
+    us = []
+    for idx in itertools.combinations(range(len(pooled)), n1):
+        xs = [pooled[i] for i in idx]
+        ys = [pooled[i] for i in range(len(pooled)) if i not in idx]
+        us.append(u(xs, ys))
+    extreme = sum(abs(x - mu) >= abs(observed - mu) - 1e-9 for x in us)
+    return extreme / len(us)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 10_000), min_size=2, max_size=12, unique=True),
+       st.integers(1, 6))
+def test_mann_whitney_exact_matches_enumeration(values: list[int], n1: int) -> None:
+    n1 = min(n1, len(values) - 1)
+    a = [float(v) for v in values[:n1]]
+    b = [float(v) for v in values[n1:]]
+    u, p = mann_whitney_u(a, b)
+    assert u == sum(x > y for x in a for y in b)
+    assert p == pytest.approx(brute_force_u_p(a, b))
+
+
+def test_mann_whitney_ties_and_large_samples_use_the_normal_approximation() -> None:
+    a, b = [1.0, 1.0, 2.0, 3.0, 3.0], [2.0, 3.0, 4.0, 4.0, 5.0]
+    _, p = mann_whitney_u(a, b)
+    assert abs(p - brute_force_u_p(a, b)) < 0.05  # the approximation is close here
+    assert mann_whitney_u([2.0] * 4, [2.0] * 4)[1] == 1.0
+    rng = np.random.default_rng(0)
+    x, y = rng.normal(0, 1, 30), rng.normal(1.5, 1, 30)
+    assert mann_whitney_u(list(x), list(y))[1] < 1e-4
+    same = mann_whitney_u(list(x[:15]), list(x[15:]))[1]
+    assert 0.05 < same <= 1.0
+    assert mann_whitney_u([1, 2, 3, 4, 5], [6, 7, 8, 9, 10])[1] == pytest.approx(2 / 252)
+
+
+def test_holm_is_monotone_and_bounded() -> None:
+    assert holm([0.01, 0.04, 0.03]) == [0.03, 0.06, 0.06]
+    assert holm([0.5, 0.9]) == [1.0, 1.0]
+    assert holm([]) == []
+
+
+def test_t_interval_matches_the_closed_form() -> None:
+    assert t_quantile(1) == 12.706 and t_quantile(30) == 2.042
+    assert t_quantile(200) == pytest.approx(1.9719, abs=2e-3)
+    m, lo, hi = t_interval([1.0, 2.0, 3.0, 4.0])
+    half = 3.182 * np.std([1, 2, 3, 4], ddof=1) / 2
+    assert (m, lo, hi) == pytest.approx((2.5, 2.5 - half, 2.5 + half))
+    assert t_interval([5.0]) == (5.0, 5.0, 5.0)
+    assert all(math.isnan(v) for v in t_interval([math.nan]))
+    mean, lo_b, hi_b = band(np.array([[0.0, 1.0], [2.0, 1.0]]))
+    assert list(mean) == [1.0, 1.0] and hi_b[1] == lo_b[1] == 1.0
+
+
+def test_binned_means_fill_forward_and_back() -> None:
+    edges = np.array([0.0, 10, 20, 30, 40])
+    x = np.array([12.0, 14, 31])
+    y = np.array([1.0, 3, 10])
+    assert list(_binned(x, y, edges)) == [2.0, 2.0, 2.0, 10.0]
+
+
+def fake_run(out: Path, env: str, method: str, seed: int, level: float,
+             budget: int = 1000, solved_at: int | None = 400) -> None:
+    """Write a finished run folder: returns rise to ``level``, greedy success at ``solved_at``."""
+    job = Job(env, method, seed, budget)
+    steps = np.arange(50, budget + 1, 50)
+    ret = level * np.minimum(1.0, steps / 500) + 0.01 * seed
+    metrics = "env_steps,episode,length,success,true_return\n" + "".join(
+        f"{s},{i + 1},{30 - i % 3},{int(r > 0)},{r:.4f}\n"
+        for i, (s, r) in enumerate(zip(steps, ret, strict=True)))
+    ev = [(s, 1.0 if solved_at is not None and s >= solved_at else 0.0)
+          for s in range(100, budget + 1, 100)]
+    evals = "env_steps,wall_s,success_rate,mean_length,mean_true_return,round_end\n" + "".join(
+        f"{s},0.1,{v},25,1,0\n" for s, v in ev)
+    summary = {"success_rate": ev[-1][1], "mean_length": 25.0 + seed, "optimal_steps": 23,
+               "mean_true_return": level, "env_steps": budget, "wall_s": 1.0 + seed}
+    install(out, JobOutcome(job, True, {
+        "summary.json": json.dumps(summary).encode(), "metrics.csv": metrics.encode(),
+        "eval.csv": evals.encode(), "config.json": json.dumps({"steps": budget}).encode()}))
+
+
+def test_run_metrics_of_a_synthetic_run(tmp_path: Path) -> None:
+    fake_run(tmp_path, "rlaf/IronSword-v0", "known", 0, level=10.0)
+    fake_run(tmp_path, "rlaf/IronSword-v0", "rm", 0, level=10.0, solved_at=None)
+    runs = load_runs(tmp_path)
+    assert [r.job.method for r in runs] == ["known", "rm"]
+    m = run_metrics(runs[0])
+    assert m["steps_to_95"] == 400 and m["reached_95"] == 1.0
+    assert m["auc_success"] == pytest.approx(0.6, abs=0.02)  # solved from 40% of the budget
+    assert m["length_ratio"] == pytest.approx(25 / 23)
+    assert 6.0 < m["auc_reward"] < 8.0  # linear rise to 10 over half the budget
+    m2 = run_metrics(runs[1])
+    assert m2["steps_to_95"] == 1000 and m2["reached_95"] == 0.0 and m2["auc_success"] == 0.0
+
+
+def test_summary_ranking_and_report(tmp_path: Path) -> None:
+    env = "rlaf/IronSword-v0"
+    for seed in range(5):
+        fake_run(tmp_path, env, "static", seed, level=10.0)
+        fake_run(tmp_path, env, "dynamic", seed, level=10.0)  # tied with static
+        fake_run(tmp_path, env, "known", seed, level=5.0, solved_at=800)
+    rows = summarise(load_runs(tmp_path))  # no grid.json: folder order
+    assert [r.method for r in rows] == ["dynamic", "known", "static"]
+    assert rows[1].metrics["steps_to_95"].mean == 800 and rows[0].reached_95 == 5
+    cmp = rank_methods(rows)[env]
+    assert cmp.best == "dynamic"  # tied with static: the first listed
+    assert cmp.significant == ("known",)
+    path = write_summary_csv(rows, tmp_path / "summary.csv")
+    with open(path) as f:
+        table = list(csv.DictReader(f))
+    assert [t["method"] for t in table] == ["dynamic", "known", "static"]
+    assert float(table[1]["final_success"]) == 1.0 and table[0]["optimal_steps"] == "23"
+    report = write_report(tmp_path, plots=False).read_text()
+    assert "significantly ahead of `known`, but not of `static`" in report
+    assert "Mann-Whitney U" in report and "| `known` | 5 |" in report
+
+
+def test_plots_are_written_as_png_and_svg(tmp_path: Path) -> None:
+    for seed in range(2):
+        fake_run(tmp_path, "rlaf/IronSword-v0", "static", seed, level=10.0)
+        fake_run(tmp_path, "rlaf/IronSword-v0", "crm", seed, level=8.0)
+    report = write_report(tmp_path).read_text()
+    folder = tmp_path / "plots" / "rlaf_IronSword-v0"
+    for stem in ("reward_per_episode", "steps_per_episode", "reward_per_steps", "success",
+                 "overview"):
+        for ext in ("png", "svg"):
+            assert (folder / f"{stem}.{ext}").stat().st_size > 1000
+    assert "plots/rlaf_IronSword-v0/overview.png" in report
+
+
+def test_optimum_is_the_solver_s() -> None:
+    from rlaf_learn.solve import solve
+
+    steps, ret = optimum("rlaf/IronSword-v0") or (0, 0.0)
+    assert steps == solve("rlaf/IronSword-v0") == 23
+    assert ret == pytest.approx(3 * 5 + 9 - 0.1 * 23)  # five subgoals, the goal, 23 steps
+    assert optimum("rlaf/IronSwordContinuous-v0") is None
