@@ -68,6 +68,8 @@ def _draw(ax: Any, stem: str, methods: dict[str, list[Run]], budget: int,
         mean, lo, hi = band(values)
         colour = method_colour(method)
         ax.plot(x, mean, color=colour, lw=1.4, label=f"{method} (n={len(runs)})")
+        if stem == "success":  # a rate: the band stays in [0, 1]
+            lo, hi = np.clip(lo, 0, 1), np.clip(hi, 0, 1)
         if len(runs) > 1:
             ax.fill_between(x, lo, hi, color=colour, alpha=0.18, lw=0)
     if opt is not None and stem == "steps_per_episode":

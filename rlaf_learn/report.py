@@ -177,9 +177,16 @@ def t_interval(values: Sequence[float] | np.ndarray) -> tuple[float, float, floa
     return m, m - half, m + half
 
 
-def _interval(values: Sequence[float]) -> Interval:
+#: Metrics that are rates in [0, 1]: their intervals are clipped to that range.
+RATES = ("final_success", "auc_success")
+
+
+def _interval(values: Sequence[float], rate: bool = False) -> Interval:
     v = np.asarray(values, dtype=float)
-    return Interval(*t_interval(v), int(np.isfinite(v).sum()))
+    m, lo, hi = t_interval(v)
+    if rate and math.isfinite(m):
+        lo, hi = max(0.0, lo), min(1.0, hi)
+    return Interval(m, lo, hi, int(np.isfinite(v).sum()))
 
 
 @cache
@@ -432,7 +439,7 @@ def summarise(runs: Iterable[Run]) -> list[Row]:
             keys = [k for k, _, _ in METRICS]
             rows.append(Row(
                 env, method, tuple(r.job.seed for r in rs), budget, opt[0] if opt else None,
-                {k: _interval([p[k] for p in per]) for k in keys},
+                {k: _interval([p[k] for p in per], k in RATES) for k in keys},
                 int(sum(p["reached_95"] for p in per)),
                 {k: tuple(p[k] for p in per) for k in keys}))
     return rows

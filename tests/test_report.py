@@ -181,3 +181,29 @@ def test_optimum_is_the_solver_s() -> None:
     assert steps == solve("rlaf/IronSword-v0") == 23
     assert ret == pytest.approx(3 * 5 + 9 - 0.1 * 23)  # five subgoals, the goal, 23 steps
     assert optimum("rlaf/IronSwordContinuous-v0") is None
+
+
+def test_reproduce_judges_the_claim_and_keeps_other_sections(tmp_path: Path) -> None:
+    from rlaf_learn.reproduce import BEGIN, END, Claim, judge_outperform, write_results
+
+    env, other = "rlaf/IronSword-v0", "rlaf/DungeonQuest-v0"
+    for seed in range(5):
+        fake_run(tmp_path, env, "static", seed, level=10.0)
+        fake_run(tmp_path, env, "known", seed, level=5.0)
+        fake_run(tmp_path, env, "crm", seed, level=12.0)
+        fake_run(tmp_path, other, "static", seed, level=10.0)
+        fake_run(tmp_path, other, "known", seed, level=5.0)
+        fake_run(tmp_path, other, "crm", seed, level=5.0)
+    rows = summarise(load_runs(tmp_path))
+    claim = Claim("static beats the baselines", ("static",), ("known", "crm"))
+    v = judge_outperform(rows, claim)
+    assert v.per_env[env][0] == "partly" and "1/2 significantly worse" in v.per_env[env][1]
+    assert v.per_env[other][0] == "holds" and v.overall == "partly"
+    assert judge_outperform([r for r in rows if r.env == other], claim).overall == "holds"
+    doc = tmp_path / "results.md"
+    doc.write_text("# Results\n\nThe train helper's table.\n")
+    write_results(doc, f"{BEGIN}\nfirst\n{END}\n")
+    write_results(doc, f"{BEGIN}\nsecond\n{END}\n")
+    text = doc.read_text()
+    assert "The train helper's table." in text and "second" in text and "first" not in text
+    assert text.count(BEGIN) == 1

@@ -1,0 +1,331 @@
+"""The reproduction report: each study checks one claim of the paper with real runs.
+
+A :class:`Study` names its grid (envs, methods, seeds, budget), the claim it
+checks, and how to judge it from the comparison's rows (:func:`judge_outperform`
+by default). ``python -m rlaf_learn.reproduce`` (``make reproduce``) runs every
+study through :func:`rlaf_learn.compare.run_comparison` (finished jobs are
+skipped, so it resumes), then writes the studies' section of
+``docs/results.md`` and their figures under ``docs/figures/results/``. Text
+outside the section's markers is kept, so other sections of the file stay.
+
+A later study (continuous control, transfer) is one more entry of
+:data:`STUDIES`, with its own claim and, if it needs one, its own judge.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from rlaf_learn.compare import Job, env_slug, is_finished, job_dir, job_grid, run_comparison
+from rlaf_learn.report import (
+    Row,
+    by_env,
+    env_sentence,
+    env_table,
+    holm,
+    load_runs,
+    mann_whitney_u,
+    rank_methods,
+    summarise,
+    write_summary_csv,
+)
+
+__all__ = ["Claim", "Study", "Verdict", "STUDIES", "judge_outperform", "results_section",
+           "write_results", "main"]
+
+BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.reproduce) -->"
+END = "<!-- rlaf reproduce: end -->"
+
+HOLDS, PARTLY, FAILS = "holds", "partly", "does not hold here"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper: ``ours`` beat ``baselines`` on ``metric``."""
+
+    text: str
+    """The claim, as the paper makes it."""
+    ours: tuple[str, ...]
+    """The methods the claim is about."""
+    baselines: tuple[str, ...]
+    """The methods they are claimed to beat."""
+    metric: str = "auc_reward"
+    """The per-seed metric of :data:`rlaf_learn.report.METRICS` that decides."""
+    alpha: float = 0.05
+    """Significance level of each comparison (after Holm's correction)."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """How a claim fared: overall, and per env with the reason."""
+
+    overall: str
+    per_env: dict[str, tuple[str, str]]
+    """``env -> (verdict, one-line reason)``."""
+
+
+def judge_outperform(rows: Sequence[Row], claim: Claim) -> Verdict:
+    """Judge "each of ``ours`` beats each baseline on ``metric``", per env and overall.
+
+    Per env, every (ours, baseline) pair is a two-sided Mann-Whitney U test on
+    the per-seed values, Holm-corrected over all pairs of that env. The claim
+    *holds* on an env when every pair is a significant win, *does not hold*
+    when none is, and holds *partly* otherwise. Overall: holds when it holds
+    on every env, does not hold when it fails on every env, partly otherwise.
+    """
+    per_env: dict[str, tuple[str, str]] = {}
+    envs = dict.fromkeys(r.env for r in rows)
+    for env in envs:
+        got = {r.method: r for r in rows if r.env == env}
+        pairs = [(o, b) for o in claim.ours for b in claim.baselines if o in got and b in got]
+        if not pairs:
+            per_env[env] = (FAILS, "no runs of the methods the claim compares")
+            continue
+        raw = [mann_whitney_u(got[o].per_seed[claim.metric], got[b].per_seed[claim.metric])[1]
+               for o, b in pairs]
+        adj = holm(raw)
+        wins, losses = [], []
+        for (o, b), p in zip(pairs, adj, strict=True):
+            diff = got[o].metrics[claim.metric].mean - got[b].metrics[claim.metric].mean
+            if p < claim.alpha and diff > 0:
+                wins.append((o, b))
+            elif p < claim.alpha and diff < 0:
+                losses.append((o, b))
+        verdict = HOLDS if len(wins) == len(pairs) else FAILS if not wins else PARTLY
+        reason = f"{len(wins)}/{len(pairs)} pairs significantly better"
+        if losses:
+            reason += f", {len(losses)}/{len(pairs)} significantly worse"
+        per_env[env] = (verdict, reason)
+    verdicts = [v for v, _ in per_env.values()]
+    overall = (HOLDS if verdicts and all(v == HOLDS for v in verdicts)
+               else FAILS if all(v == FAILS for v in verdicts) else PARTLY)
+    return Verdict(overall, per_env)
+
+
+DISCRETE_ENVS = (
+    "rlaf/IronSword-v0", "rlaf/DungeonQuest-v0", "rlaf/BlindCraftsman-v0",
+    "rlaf/BuildingBridge-v0", "rlaf/IronSwordStudent-v0", "rlaf/DungeonQuestStudent-v0",
+    "rlaf/BlindCraftsmanStudent-v0", "rlaf/BuildingBridgeStudent-v0",
+    "rlaf/MountainCarCollection-v0",
+)
+DISCRETE_METHODS = ("known", "shaping", "rm", "crm", "lpopl", "static", "dynamic")
+
+
+@dataclass(frozen=True)
+class Study:
+    """One experiment of the reproduction: a grid of runs and the claim it checks."""
+
+    name: str
+    """Short id (the runs go to ``OUT/<name>/``)."""
+    title: str
+    envs: tuple[str, ...]
+    methods: tuple[str, ...]
+    claim: Claim
+    seeds: int = 10
+    steps: int | None = None
+    """Env-step budget of every run (``None``: each env's ``rlaf train`` default)."""
+    n_envs: int | None = None
+    """Parallel copies per run (``None``: the train default, the same for all methods)."""
+    extra: tuple[str, ...] = ()
+    judge: Callable[[Sequence[Row], Claim], Verdict] = field(default=judge_outperform)
+
+    def jobs(self) -> list[Job]:
+        """The study's grid."""
+        return job_grid(self.envs, self.methods, self.seeds, self.steps, self.n_envs,
+                        extra=self.extra)
+
+    def command(self, out: str) -> str:
+        """The ``rlaf compare`` command that runs the same grid."""
+        parts = ["rlaf compare", "--env", ",".join(self.envs), "--methods",
+                 ",".join(self.methods), "--seeds", str(self.seeds)]
+        if self.steps is not None:
+            parts += ["--steps", str(self.steps)]
+        if self.n_envs is not None:
+            parts += ["--envs", str(self.n_envs)]
+        if self.extra:
+            parts += ["--train-args", "'" + " ".join(self.extra) + "'"]
+        return " ".join(parts + ["--out", f"{out}/{self.name}"])
+
+
+#: Every study of the reproduction, in the order of the report.
+STUDIES: tuple[Study, ...] = (
+    Study(
+        name="discrete",
+        title="Learned rewards against automaton baselines on the discrete tasks",
+        envs=DISCRETE_ENVS, methods=DISCRETE_METHODS,
+        claim=Claim(
+            text="RLAF's static and dynamic variants outperform the hand-crafted known reward, "
+                 "DFA reward shaping, reward machines (with and without counterfactual "
+                 "experience) and LPOPL-style potential shaping in reward per cumulative "
+                 "env steps.",
+            ours=("static", "dynamic"), baselines=("known", "shaping", "rm", "crm", "lpopl")),
+    ),
+)
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Path,
+                    command: str, wall_s: float | None = None) -> str:
+    """The Markdown of the studies' section, from the finished runs in ``out``.
+
+    Copies each env's overview figure (PNG) and headline plot (SVG) into
+    ``figures`` and links them relative to ``docs``.
+    """
+    from rlaf_learn.plots import plot_env
+
+    lines = [BEGIN, "", "## Reproduction of the paper's claims", "",
+             f"Produced by `{command}` (`make reproduce`) at commit `{_git_commit()}` on "
+             f"{os.cpu_count()} cores ({platform.machine()}, Python "
+             f"{platform.python_version()})"
+             + (f", {wall_s / 60:.0f} min of wall time for the runs it had to do." if wall_s
+                else "."), "",
+             "Every number is a real run: mean over seeds with a 95% t-interval in brackets. "
+             "A claim is judged per env with two-sided Mann-Whitney U tests on the per-seed "
+             "values, Holm-corrected over the pairs of that env at level 0.05: it *holds* when "
+             "every pair is a significant win, *does not hold here* when none is, *partly* "
+             "otherwise. *reward AUC* is the area under reward per cumulative steps (true "
+             "return of the training episodes against env steps spent, reward data "
+             "included), divided by the budget.", ""]
+    for study in studies:
+        jobs = study.jobs()
+        folder = out / study.name
+        done = [j for j in jobs if is_finished(job_dir(folder, j))]
+        runs = load_runs(folder, done)
+        rows = summarise(runs)
+        if folder.is_dir() and rows:
+            write_summary_csv(rows, folder / "summary.csv")
+        verdict = study.judge(rows, study.claim) if rows else None
+        lines += [f"### {study.title}", "",
+                  f"**Claim.** {study.claim.text}", "",
+                  f"**Grid.** {len(study.envs)} envs x {len(study.methods)} methods x "
+                  f"{study.seeds} seeds, budget "
+                  + (f"{study.steps:,} env steps" if study.steps else "each env's train default")
+                  + f"; `{study.command('runs/reproduce')}`.", ""]
+        if verdict is None:
+            lines += ["No finished runs yet.", ""]
+            continue
+        lines += [f"**Verdict: {verdict.overall}.**", ""]
+        if len(done) < len(jobs):
+            missing = sorted({j.env for j in jobs if j not in set(done)})
+            lines += [f"Not complete: {len(done)} of {len(jobs)} runs finished; missing runs "
+                      f"on {', '.join(f'`{e}`' for e in missing)}. Rerun the command to "
+                      "finish them (finished runs are kept).", ""]
+        ranks = rank_methods(rows, study.claim.metric)
+        lines += ["| env | verdict | why | best method | "
+                  + " | ".join(f"{m} AUC" for m in study.claim.ours) + " | best baseline |",
+                  "|---|---|---|---|" + "---|" * len(study.claim.ours) + "---|"]
+        for env, (v, why) in verdict.per_env.items():
+            got = {r.method: r for r in rows if r.env == env}
+            base = [got[b] for b in study.claim.baselines if b in got]
+            best_base = max(base, key=lambda r: r.metrics[study.claim.metric].mean,
+                            default=None)
+            ours = " | ".join(got[o].metrics[study.claim.metric].fmt() if o in got else "-"
+                              for o in study.claim.ours)
+            bb = (f"`{best_base.method}` {best_base.metrics[study.claim.metric].fmt()}"
+                  if best_base else "-")
+            best = f"`{ranks[env].best}`" if env in ranks else "-"
+            lines.append(f"| `{env}` | {v} | {why} | {best} | {ours} | {bb} |")
+        lines.append("")
+        figures.mkdir(parents=True, exist_ok=True)
+        for env, methods in by_env(runs).items():
+            env_rows = [r for r in rows if r.env == env]
+            plots = plot_env(env, methods, folder / "plots" / env_slug(env))
+            png = figures / f"{study.name}-{env_slug(env)}.png"
+            shutil.copyfile(plots["overview"], png)
+            shutil.copyfile(plots["reward_per_steps"].with_suffix(".svg"),
+                            png.with_name(png.stem + "-reward_per_steps.svg"))
+            rel = os.path.relpath(png, docs)
+            sentence = [env_sentence(ranks[env], env_rows), ""] if env in ranks else []
+            lines += [f"#### `{env}`", "", *sentence, *env_table(env_rows), "",
+                      f"![{env}]({rel})", ""]
+    lines.append(END)
+    return "\n".join(lines) + "\n"
+
+
+def write_results(path: Path, section: str) -> Path:
+    """Put ``section`` into ``path`` between the markers, keeping the rest of the file."""
+    if path.is_file():
+        text = path.read_text(encoding="utf-8")
+        if BEGIN in text and END in text:
+            head, rest = text.split(BEGIN, 1)
+            tail = rest.split(END, 1)[1].lstrip("\n")
+            text = head + section + ("\n" + tail if tail else "")
+        else:
+            text = text.rstrip("\n") + "\n\n" + section
+    else:
+        text = "# Results\n\nWhat the shipped methods achieve, from real runs.\n\n" + section
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m rlaf_learn.reproduce``: run the studies (resuming), write docs/results.md."""
+    p = argparse.ArgumentParser(prog="python -m rlaf_learn.reproduce",
+                                description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--out", default="runs/reproduce", help="where the runs go")
+    p.add_argument("--docs", default="docs", help="docs folder (results.md, figures/results/)")
+    p.add_argument("--studies", default="all", help="comma-separated study names, or all")
+    p.add_argument("--seeds", type=int, help="override every study's number of seeds")
+    p.add_argument("--envs", help="comma-separated subset of each study's envs")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--workers", type=int, help="jobs at once (default: all cores)")
+    p.add_argument("--address", help="Ray cluster address (with --backend ray)")
+    p.add_argument("--report-only", action="store_true",
+                   help="write the report from the finished runs; run nothing")
+    args = p.parse_args(argv)
+    from rlaf_learn.cli_compare import _reporter, parse_list
+
+    chosen = [s for s in STUDIES if args.studies == "all" or s.name in parse_list(args.studies)]
+    if not chosen:
+        p.error(f"no study named {args.studies!r}; known: {', '.join(s.name for s in STUDIES)}")
+    if args.seeds:
+        chosen = [replace(s, seeds=args.seeds) for s in chosen]
+    if args.envs:
+        keep = parse_list(args.envs)
+        chosen = [replace(s, envs=tuple(e for e in s.envs if e in keep)) for s in chosen]
+    out = Path(args.out)
+    wall = 0.0
+    failed = 0
+    if not args.report_only:
+        for study in chosen:
+            jobs = study.jobs()
+            show, close = _reporter(len(jobs))
+            t0 = time.perf_counter()
+            try:
+                results = run_comparison(jobs, out / study.name, args.backend, args.workers,
+                                         args.address, on_result=show)
+            finally:
+                close()
+            wall += time.perf_counter() - t0
+            failed += sum(r.status == "failed" for r in results)
+    command = "python -m rlaf_learn.reproduce" + (
+        " " + " ".join(argv if argv is not None else sys.argv[1:]) if (
+            argv if argv is not None else sys.argv[1:]) else "")
+    docs = Path(args.docs)
+    section = results_section(chosen, out, docs / "figures" / "results", docs, command,
+                              wall if wall > 0 and not math.isnan(wall) else None)
+    path = write_results(docs / "results.md", section)
+    print(f"wrote {path} ({failed} failed jobs)", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
