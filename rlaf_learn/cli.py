@@ -21,6 +21,7 @@ from rlaf_spec.errors import RlafError, SpecError
 COMMAND_MODULES = (
     "rlaf_spec.cli",
     "rlaf_learn.cli_envs",
+    "rlaf_learn.cli_train",
     "rlaf_learn.cli_compare",
 )
 

@@ -1,0 +1,175 @@
+"""``rlaf train``: train an agent on a discrete env from its spec, into a run folder.
+
+Registered into the ``rlaf`` dispatcher (:mod:`rlaf_learn.cli`) by
+:func:`register`. The library (:func:`rlaf_learn.train.train`) does the work;
+this module owns the terminal: a tqdm bar when stderr is a terminal, a plain
+log line every few seconds otherwise, and the signals: SIGINT (Ctrl-C) or
+SIGTERM make the run write a checkpoint and exit with status 130, printing
+the command that resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
+
+__all__ = ["register"]
+
+EXIT_INTERRUPTED = 130
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``train`` to the dispatcher's sub-commands."""
+    from rlaf_learn.methods import METHODS
+
+    p = sub.add_parser(
+        "train", help="train an agent from a spec on a discrete env",
+        description="Train a tabular Q-learning agent on the product of a discrete rlaf env "
+                    "and its spec, with the reward of METHOD. Writes DIR/config.json, "
+                    "metrics.csv, eval.csv, summary.json, learning_curve.png and a checkpoint. "
+                    "Unset options take the env's defaults (see docs/training.md).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--env", help="discrete env id, e.g. rlaf/DungeonQuest-v0")
+    p.add_argument("--spec", help=".ltl spec (default: the env's shipped spec)")
+    p.add_argument("--method", default="dynamic",
+                   help="one of " + ", ".join(METHODS))
+    p.add_argument("--seed", type=int, default=0, help="seeds everything")
+    p.add_argument("--steps", type=int, help="budget of env steps (reward data included)")
+    p.add_argument("--out", help="run folder to write")
+    p.add_argument("--envs", type=int, dest="n_envs",
+                   help="parallel copies stepped at once (1 allowed); keep equal across "
+                        "methods you compare")
+    p.add_argument("--counterfactual", action="store_true",
+                   help="replay each transition for every DFA state with the method's reward")
+    p.add_argument("--coverage-starts", action="store_true",
+                   help="reset training episodes to random product states")
+    p.add_argument("--lr", type=float, default=0.5, help="Q-learning rate")
+    p.add_argument("--gamma", type=float, default=0.99, help="discount")
+    p.add_argument("--epsilon-decay-steps", type=int, help="agent steps of epsilon decay")
+    p.add_argument("--eval-every", type=int, help="agent steps between greedy evaluations")
+    p.add_argument("--segments", type=int, dest="n_segments",
+                   help="static: coverage segments for the reward")
+    p.add_argument("--round-steps", type=int, help="dynamic: agent steps between rounds")
+    p.add_argument("--round-segments", type=int, default=300,
+                   help="dynamic: segments rolled out per round")
+    p.add_argument("--reward-lr", type=float, default=0.05,
+                   help="learning rate of the reward model")
+    p.add_argument("--resume", metavar="DIR",
+                   help="continue the interrupted run in DIR (other options are ignored)")
+    p.set_defaults(func=_train)
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the runner checkpoints at the next chunk boundary."""
+
+    def __init__(self) -> None:
+        self.signal: str | None = None
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+
+@contextmanager
+def _signals(flag: _StopFlag) -> Iterator[None]:
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if flag.signal is not None:  # a second Ctrl-C: stop now
+            raise KeyboardInterrupt
+        flag.signal = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _reporter(desc: str) -> tuple[Callable[[Any], None], Callable[[], None]]:
+    """A progress callback and its closer: tqdm on a terminal, log lines otherwise."""
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=None, desc=desc, unit="step", unit_scale=True, file=sys.stderr,
+                   dynamic_ncols=True)
+
+        def show(p: Any) -> None:
+            if bar.total != p.budget:
+                bar.total = p.budget
+            bar.update(p.env_steps - bar.n)
+            bar.set_postfix(eval_success=f"{p.eval_success:.2f}",
+                            eval_len=f"{p.eval_length:.0f}", refresh=False)
+
+        return show, bar.close
+    last = [0.0]
+
+    def line(p: Any) -> None:
+        now = time.monotonic()
+        if now - last[0] >= 5.0 or p.env_steps >= p.budget:
+            last[0] = now
+            print(f"{desc}: {p.env_steps}/{p.budget} env steps, {p.episodes} episodes, "
+                  f"greedy success {p.eval_success:.2f}, length {p.eval_length:.1f}",
+                  file=sys.stderr, flush=True)
+
+    return line, lambda: None
+
+
+class _StderrHandler(logging.Handler):
+    """Log records as ``rlaf: warning: ...`` on whatever ``sys.stderr`` is now."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"rlaf: {record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
+
+
+def _configure_logging() -> None:
+    # The library logs and never prints (house style); the CLI shows its warnings.
+    root = logging.getLogger("rlaf_learn")
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        root.addHandler(_StderrHandler(logging.WARNING))
+        if root.level == logging.NOTSET:
+            root.setLevel(logging.WARNING)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from rlaf_learn.train import TrainConfig, TrainingInterrupted, resume, train
+    from rlaf_spec.errors import RlafError
+
+    _configure_logging()
+    flag = _StopFlag()
+    if args.resume:
+        desc, out = f"resume {args.resume}", args.resume
+    else:
+        if not args.env or not args.out:
+            raise RlafError("`rlaf train` needs --env ENV_ID and --out DIR "
+                            "(or --resume DIR to continue a run)")
+        config = TrainConfig(
+            env=args.env, method=args.method, spec=args.spec, seed=args.seed, steps=args.steps,
+            n_envs=args.n_envs, counterfactual=args.counterfactual,
+            coverage_starts=args.coverage_starts, gamma=args.gamma, lr=args.lr,
+            epsilon_decay_steps=args.epsilon_decay_steps, eval_every=args.eval_every,
+            n_segments=args.n_segments, round_steps=args.round_steps,
+            round_segments=args.round_segments, reward_lr=args.reward_lr)
+        desc, out = f"{args.method} {args.env.removeprefix('rlaf/')}", args.out
+    show, close = _reporter(desc)
+    try:
+        with _signals(flag):
+            summary = resume(out, show, flag) if args.resume else train(config, out, show, flag)
+    except TrainingInterrupted as exc:
+        close()
+        print(f"rlaf: {flag.signal or 'stop'}: checkpoint written at {exc.env_steps} env steps; "
+              f"continue with: rlaf train --resume {exc.out_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    close()
+    keys = ("success_rate", "mean_length", "optimal_steps", "mean_true_return", "env_steps",
+            "wall_s", "reward_model_s", "heldout_accuracy")
+    print(json.dumps({k: summary.get(k) for k in keys if k in summary}))
+    print(f"run folder: {out} (summary.json, metrics.csv, learning_curve.png)",
+          file=sys.stderr)
+    return 0

@@ -1,0 +1,370 @@
+"""Vectorised tabular Q-learning on the product MDP of a discrete env and a DFA.
+
+The agent of every discrete method (DESIGN 5): ``B`` copies of the product
+MDP step at once through :attr:`TabularProduct.flat_next`, epsilon-greedy
+with a linear decay, and finished copies reset automatically. What differs
+between methods is only the :class:`RewardTable` they hand in, and whether
+each real transition is replayed for every DFA state (``counterfactual``,
+as CRM does).
+
+Two of the traps of DESIGN 5.1 are handled here:
+
+- *termination*: entering a done product state (accepting or a rejecting
+  sink) ends the episode, and the TD target there is ``r + gamma *
+  terminal_value[p']``. Known-reward methods use ``terminal_value = 0``; a
+  learned reward uses :func:`absorbing_values`, the value of staying in that
+  DFA state for ever under the learned reward, exactly the semantics of the
+  training segments, so a positive learned reward cannot make "never
+  finishing" optimal;
+- *batching*: TD errors of repeated ``(state, action)`` pairs within one
+  batch are averaged, not summed (summing diverged at ``lr = 0.5``).
+
+>>> import rlaf_learn
+>>> from rlaf_learn.product import TabularProduct
+>>> p = TabularProduct.from_env("rlaf/IronSword-v0")
+>>> cfg = QConfig(n_envs=64, epsilon_decay_steps=100_000, max_episode_steps=100)
+>>> agent = QLearner(p, cfg, known_reward_table(p))
+>>> rng = np.random.default_rng(0)
+>>> _ = agent.run(150_000, rng)
+>>> evaluate(p, agent.q, 10, 100, rng).mean_length
+23.0
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rlaf_learn.product import TabularProduct
+
+__all__ = [
+    "EpisodeBatch", "EvalResult", "QConfig", "QLearner", "RewardTable", "absorbing_values",
+    "evaluate", "greedy_actions", "known_reward_table", "optimal_q",
+]
+
+
+@dataclass(frozen=True)
+class QConfig:
+    """Hyper-parameters of the vectorised Q-learner."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+    lr: float = 0.5
+    """Learning rate (the environments are deterministic, so a large one is safe)."""
+    epsilon_start: float = 1.0
+    """Exploration rate at the first step."""
+    epsilon_end: float = 0.05
+    """Exploration rate after ``epsilon_decay_steps`` env steps (and from then on)."""
+    epsilon_decay_steps: int = 200_000
+    """Env steps (all copies together) over which epsilon decays linearly."""
+    n_envs: int = 64
+    """Parallel copies ``B`` stepped at once (1 allowed). More copies cost more env steps
+    to learn but far less wall time (DESIGN 5.1, trap 4)."""
+    max_episode_steps: int = 100
+    """Step limit of an episode (truncation, bootstrapped, not terminal)."""
+    counterfactual: bool = False
+    """Replay each real transition for every live DFA state (CRM-style experience)."""
+    coverage_starts: bool = False
+    """Reset finished copies to a random valid env state and live DFA state instead of
+    the start state."""
+
+
+@dataclass(frozen=True)
+class RewardTable:
+    """What a method hands the Q-learner: a reward per product transition.
+
+    ``reward[p, a]`` is the reward of action ``a`` in flat product state
+    ``p = s * Q + q`` (shape ``(S*Q, A)``); ``terminal_value[p]`` the value of
+    arriving in a done product state ``p`` (shape ``(S*Q,)``, read only where
+    the product state is done).
+    """
+
+    reward: np.ndarray
+    terminal_value: np.ndarray
+
+    @classmethod
+    def ending(cls, reward: np.ndarray) -> RewardTable:
+        """Episodes end at done states with value 0 (the known-reward baselines)."""
+        return cls(np.asarray(reward, dtype=np.float64), np.zeros(reward.shape[0]))
+
+
+def known_reward_table(product: TabularProduct) -> RewardTable:
+    """The ``known`` reward (:attr:`TabularProduct.flat_reward`), ending at done states."""
+    return RewardTable.ending(product.flat_reward)
+
+
+def absorbing_values(product: TabularProduct, reward: np.ndarray, gamma: float,
+                     tol: float = 1e-8, max_iter: int = 100_000) -> np.ndarray:
+    """``V[p]`` of every done product state when its DFA state is absorbing.
+
+    The DFA state ``q`` of a done product state ``(s, q)`` is frozen and the
+    agent goes on moving in the env, earning ``reward[s*Q + q, a]``: value
+    iteration on that sub-MDP, one per done DFA state. Elsewhere 0.
+    """
+    n_q, n_s = product.n_dfa_states, product.n_env_states
+    out = np.zeros(n_s * n_q)
+    r = np.asarray(reward, dtype=np.float64).reshape(n_s, n_q, -1)
+    for q in np.flatnonzero(product.done):
+        rq = r[:, q, :]  # (S, A)
+        v = np.zeros(n_s)
+        for _ in range(max_iter):
+            new = (rq + gamma * v[product.env_next]).max(axis=1)
+            if np.max(np.abs(new - v)) < tol:
+                v = new
+                break
+            v = new
+        out[np.arange(n_s) * n_q + q] = v
+    return out
+
+
+def optimal_q(product: TabularProduct, table: RewardTable, gamma: float,
+              tol: float = 1e-10, max_iter: int = 100_000) -> np.ndarray:
+    """``Q*[p, a]`` of the product MDP under ``table`` by value iteration (reference solution).
+
+    Done product states keep ``Q = 0``; arriving in one is worth
+    ``table.terminal_value``, as in :class:`QLearner`.
+    """
+    nxt, done = product.flat_next, product.flat_done
+    q = np.zeros_like(table.reward)
+    for _ in range(max_iter):
+        v_next = np.where(done[nxt], table.terminal_value[nxt], q.max(axis=1)[nxt])
+        new = np.where(done[:, None], 0.0, table.reward + gamma * v_next)
+        if np.max(np.abs(new - q)) < tol:
+            return new
+        q = new
+    return q
+
+
+def greedy_actions(q_rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Argmax of each row of ``q_rows`` ``(B, A)``, ties broken uniformly at random.
+
+    Random tie-breaking matters: an untrained row is all zeros, and always
+    taking action 0 there would make a half-trained policy look stuck.
+    """
+    # Noise far below any meaningful Q difference decides exact ties only.
+    return np.asarray(np.argmax(q_rows + rng.random(q_rows.shape) * 1e-9, axis=1))
+
+
+@dataclass(frozen=True)
+class EpisodeBatch:
+    """Episodes that finished during :meth:`QLearner.run`, one entry each."""
+
+    env_steps: np.ndarray
+    """Cumulative env steps of the learner when the episode finished."""
+    length: np.ndarray
+    success: np.ndarray
+    true_return: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.length.size)
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """A greedy evaluation from the start state: per-episode arrays and their means."""
+
+    success: np.ndarray
+    length: np.ndarray
+    true_return: np.ndarray
+
+    @property
+    def success_rate(self) -> float:
+        return float(self.success.mean())
+
+    @property
+    def mean_length(self) -> float:
+        return float(self.length.mean())
+
+    @property
+    def mean_true_return(self) -> float:
+        return float(self.true_return.mean())
+
+
+def evaluate(product: TabularProduct, q: np.ndarray, n_episodes: int, max_steps: int,
+             rng: np.random.Generator, true_reward: np.ndarray | None = None) -> EvalResult:
+    """Roll the greedy policy of ``q`` (``(S*Q, A)``) out ``n_episodes`` times at once.
+
+    Episodes start in the initial product state and end on acceptance, a
+    rejecting sink, or after ``max_steps``. Success means the DFA accepted;
+    the true return sums ``true_reward`` (default: the ``known`` reward).
+    """
+    true_reward = product.flat_reward if true_reward is None else true_reward
+    accepting = np.tile(product.accepting, product.n_env_states)
+    p = np.full(n_episodes, product.flat_index(*product.initial), dtype=np.int64)
+    running = np.ones(n_episodes, dtype=bool)
+    length = np.zeros(n_episodes, dtype=np.int64)
+    ret = np.zeros(n_episodes)
+    success = np.zeros(n_episodes, dtype=bool)
+    for _ in range(max_steps):
+        idx = np.flatnonzero(running)
+        if idx.size == 0:
+            break
+        a = greedy_actions(q[p[idx]], rng)
+        ret[idx] += true_reward[p[idx], a]
+        p2 = product.flat_next[p[idx], a]
+        p[idx] = p2
+        length[idx] += 1
+        success[idx] = accepting[p2]
+        running[idx] = ~product.flat_done[p2]
+    return EvalResult(success, length, ret)
+
+
+class QLearner:
+    """``B`` copies of the product MDP and one shared Q table, stepped together.
+
+    :attr:`q` is ``(S*Q, A)``, a view of an action-major ``(A, S*Q)`` array:
+    the hot loop takes the max over a handful of actions as ``A`` gathers,
+    which numpy does far faster than a reduction along a short last axis.
+    Rows of done product states hold their terminal value (they are never
+    updated). The mutable state (Q, the copies' positions, episode counters,
+    ``env_steps``) is plain arrays, so :mod:`rlaf_learn.checkpoint` saves and
+    restores it exactly: :meth:`arrays` and :meth:`load_arrays`.
+    """
+
+    def __init__(self, product: TabularProduct, config: QConfig, table: RewardTable) -> None:
+        if config.n_envs < 1:
+            raise ValueError(f"n_envs={config.n_envs}: need at least one copy")
+        self.product, self.config = product, config
+        b = config.n_envs
+        self._n_q, self._n_a = product.n_dfa_states, product.n_actions
+        self._n_p = product.n_env_states * self._n_q
+        self._accepting = np.tile(product.accepting, product.n_env_states)
+        self._live_q = np.flatnonzero(~product.done)
+        self._done = product.flat_done
+        # Action-major flat tables: index a * (S*Q) + p.
+        self._next = np.ascontiguousarray(product.flat_next.T).reshape(-1)
+        self._true = np.ascontiguousarray(product.flat_reward.T, dtype=np.float64).reshape(-1)
+        self._start = int(product.flat_index(*product.initial))
+        self._qt = np.zeros((self._n_a, self._n_p))
+        self.pos = np.full(b, self._start, dtype=np.int64)
+        self.ep_length = np.zeros(b, dtype=np.int64)
+        self.ep_return = np.zeros(b)
+        self.env_steps = 0
+        self.set_table(table)
+
+    @property
+    def q(self) -> np.ndarray:
+        """The Q table ``(S*Q, A)`` (a view; done rows hold terminal values)."""
+        return self._qt.T
+
+    def epsilon(self, env_steps: int | None = None) -> float:
+        """Exploration rate after ``env_steps`` (default: now), decaying linearly."""
+        c = self.config
+        t = self.env_steps if env_steps is None else env_steps
+        frac = min(1.0, t / max(1, c.epsilon_decay_steps))
+        return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
+
+    def set_table(self, table: RewardTable) -> None:
+        """Use a new reward (the dynamic method re-learns it); Q is kept as a warm start."""
+        if table.reward.shape != (self._n_p, self._n_a):
+            raise ValueError(f"reward table of shape {table.reward.shape}; expected "
+                             f"{(self._n_p, self._n_a)} (S*Q, A)")
+        self.table = table
+        self._reward = np.ascontiguousarray(table.reward.T, dtype=np.float64).reshape(-1)
+        # Done product states are never updated (copies reset on arrival and the
+        # counterfactual replay skips done DFA states), so their entries can hold
+        # the terminal value: the max over actions is then the bootstrap value
+        # everywhere, with no branch in the hot loop.
+        self._qt[:, self._done] = table.terminal_value[self._done]
+
+    def shift_values(self, delta: float) -> None:
+        """Add ``delta`` to every Q value (done entries are reset by :meth:`set_table`)."""
+        self._qt += delta
+
+    def _starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        if not self.config.coverage_starts:
+            return np.full(n, self._start, dtype=np.int64)
+        s, q = self.product.reset(n, rng, coverage=True)
+        return np.asarray(self.product.flat_index(s, q), dtype=np.int64)
+
+    def _max(self, p: np.ndarray) -> np.ndarray:
+        qt = self._qt
+        m = qt[0].take(p)
+        for k in range(1, self._n_a):
+            np.maximum(m, qt[k].take(p), out=m)
+        return m
+
+    def _greedy(self, p: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        # As greedy_actions, unrolled over the few actions for speed.
+        qt = self._qt
+        noise = rng.random((self._n_a, p.size)) * 1e-9
+        best = qt[0].take(p) + noise[0]
+        arg = np.zeros(p.size, dtype=np.int64)
+        for k in range(1, self._n_a):
+            v = qt[k].take(p) + noise[k]
+            arg[v > best] = k
+            np.maximum(best, v, out=best)
+        return arg
+
+    def _update(self, pair: np.ndarray) -> None:
+        """One TD update of every ``pair = a * (S*Q) + p``; repeats get their mean TD error."""
+        flat = self._qt.reshape(-1)
+        td = (self._reward[pair] + self.config.gamma * self._max(self._next[pair])
+              - flat[pair])
+        if pair.size == 1:
+            flat[pair] += self.config.lr * td
+            return
+        if flat.size <= 64 * pair.size + 65_536:
+            count = np.bincount(pair, minlength=flat.size)[pair]
+        else:  # a big table: binary search in the sorted batch, cost independent of size
+            srt = np.sort(pair)
+            count = np.searchsorted(srt, pair, "right") - np.searchsorted(srt, pair, "left")
+        np.add.at(flat, pair, (self.config.lr / count) * td)
+
+    def run(self, env_steps: int, rng: np.random.Generator) -> EpisodeBatch:
+        """Step all copies until at least ``env_steps`` more env steps are done.
+
+        Returns the episodes that finished meanwhile. Every batch step is
+        ``n_envs`` env steps, so the count is rounded up to whole batches.
+        """
+        b, n_a, n_q, n_p = self.config.n_envs, self._n_a, self._n_q, self._n_p
+        done, nxt, true_r = self._done, self._next, self._true
+        max_len = self.config.max_episode_steps
+        finished: list[tuple[np.ndarray, ...]] = []
+        live = self._live_q
+        for _ in range(-(-env_steps // b)):
+            p = self.pos
+            a = self._greedy(p, rng)
+            u = rng.random(2 * b)
+            a = np.where(u[:b] < self.epsilon(), (u[b:] * n_a).astype(np.int64), a)
+            pair = a * n_p + p
+            if self.config.counterfactual:
+                # The same env move from every live DFA state: (s, q') is flat
+                # index s * Q + q', and flat_next advances q' on the label reached.
+                self._update(((pair - p % n_q)[:, None] + live[None, :]).ravel())
+            else:
+                self._update(pair)
+            p2 = nxt[pair]
+            self.ep_return += true_r[pair]
+            self.ep_length += 1
+            self.env_steps += b
+            end = done[p2] | (self.ep_length >= max_len)
+            if end.any():
+                idx = np.flatnonzero(end)
+                finished.append((np.full(idx.size, self.env_steps, dtype=np.int64),
+                                 self.ep_length[idx].copy(), self._accepting[p2[idx]],
+                                 self.ep_return[idx].copy()))
+                p2[idx] = self._starts(idx.size, rng)
+                self.ep_length[idx] = 0
+                self.ep_return[idx] = 0.0
+            self.pos = p2
+        if not finished:
+            return EpisodeBatch(np.zeros(0, np.int64), np.zeros(0, np.int64),
+                                np.zeros(0, bool), np.zeros(0))
+        return EpisodeBatch(*(np.concatenate(c) for c in zip(*finished, strict=True)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The mutable state as named arrays (for checkpoints)."""
+        return {"q": self._qt, "pos": self.pos, "ep_length": self.ep_length,
+                "ep_return": self.ep_return, "env_steps": np.array(self.env_steps)}
+
+    def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Restore what :meth:`arrays` gave."""
+        if arrays["q"].shape != self._qt.shape or arrays["pos"].shape != self.pos.shape:
+            raise ValueError("checkpoint does not match this product / number of copies")
+        self._qt = np.array(arrays["q"], dtype=np.float64)
+        self.pos = np.array(arrays["pos"], dtype=np.int64)
+        self.ep_length = np.array(arrays["ep_length"], dtype=np.int64)
+        self.ep_return = np.array(arrays["ep_return"], dtype=np.float64)
+        self.env_steps = int(arrays["env_steps"])
