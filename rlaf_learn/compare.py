@@ -437,8 +437,9 @@ def run_ray(jobs: Sequence[Job], address: str | None = None, workers: int | None
     ray = _import_ray()
     owned = not ray.is_initialized()
     if owned:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": dict(JOB_ENV)})
+        # No runtime_env: Ray already gives a task of num_cpus=1 one OpenMP thread, and
+        # execute() sets torch's; a runtime env would cost every worker a slow setup.
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1, max_retries=0)(execute_fn)
     cap = workers or len(jobs)
     todo = list(reversed(jobs))
