@@ -330,8 +330,9 @@ def _child(execute_fn: ExecuteFn, job: Job,
     except BaseException as exc:  # an execute_fn that raises still reports
         outcome = JobOutcome(job, False, error=f"{type(exc).__name__}: {exc}\n"
                              + traceback.format_exc())
-    conn.send(outcome)
-    conn.close()
+    with contextlib.suppress(OSError):  # the driver is gone: nobody to tell
+        conn.send(outcome)
+        conn.close()
 
 
 def _stop(procs: Sequence[Any]) -> None:
@@ -363,6 +364,14 @@ def _context(preload: bool) -> Any:
     return ctx
 
 
+def _cores() -> int:
+    """The cores this process may run on (the affinity mask, where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return os.cpu_count() or 1
+
+
 def run_local(jobs: Sequence[Job], workers: int | None = None,
               execute_fn: ExecuteFn = execute) -> Iterator[JobOutcome]:
     """Run ``jobs``, each in a fresh process, at most ``workers`` at once; yield as they end.
@@ -371,7 +380,7 @@ def run_local(jobs: Sequence[Job], workers: int | None = None,
     (a crash, a kill) yields a failed outcome naming its exit code. Leaving
     the iterator early (an interrupt) terminates the running processes.
     """
-    workers = max(1, workers or os.cpu_count() or 1)
+    workers = max(1, workers or _cores())
     saved = {k: os.environ.get(k) for k in JOB_ENV}
     os.environ.update({k: os.environ.get(k) or v for k, v in JOB_ENV.items()})
     try:
