@@ -9,7 +9,7 @@ REFVENV ?= .venv-ref
 # requirement would pull a multi-GB CUDA build.
 TORCH   := torch==2.13.0
 
-.PHONY: setup demo test lint bench reference clean
+.PHONY: setup demo test lint bench reference reproduce clean
 
 setup: $(STAMP)
 
@@ -22,6 +22,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q $(TORCH)
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $(STAMP)
+
+# Ray is an optional extra (`rlaf compare --backend ray`); the tests run the
+# Ray backend, so `make test` installs it.
+RAYSTAMP := $(VENV)/.ray-installed
+$(RAYSTAMP): $(STAMP)
+	$(BIN)/pip install -q -e ".[dev,ray]"
+	@touch $(RAYSTAMP)
 
 # The reference compiler (ltlf2dfa 2.0.0 + MONA) lives in its own venv and is
 # driven as a subprocess (tests/reference/): it brings its own `lark` (older
@@ -40,7 +47,7 @@ $(REFVENV)/.installed:
 demo: setup
 	$(BIN)/python -m rlaf_learn.demo
 
-test: setup reference
+test: setup $(RAYSTAMP) reference
 	RLAF_REFERENCE_PYTHON=$(abspath $(REFVENV))/bin/python $(BIN)/python -m pytest -q -n 2
 
 lint: setup
@@ -49,6 +56,10 @@ lint: setup
 
 bench: setup reference
 	RLAF_REFERENCE_PYTHON=$(abspath $(REFVENV))/bin/python $(BIN)/python benchmarks/compile_bench.py
+
+# The reproduction report docs/results.md and its figures, from real runs.
+reproduce: setup
+	$(BIN)/python -m rlaf_learn.reproduce --out runs/reproduce --docs docs
 
 clean:
 	rm -rf $(VENV) $(REFVENV) build *.egg-info
