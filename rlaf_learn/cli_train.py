@@ -35,35 +35,39 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Train a tabular Q-learning agent on the product of a discrete rlaf env "
                     "and its spec, with the reward of METHOD. Writes DIR/config.json, "
                     "metrics.csv, eval.csv, summary.json, learning_curve.png and a checkpoint. "
-                    "Unset options take the env's defaults (see docs/training.md).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--env", help="discrete env id, e.g. rlaf/DungeonQuest-v0")
-    p.add_argument("--spec", help=".ltl spec (default: the env's shipped spec)")
-    p.add_argument("--method", default="dynamic",
-                   help="one of " + ", ".join(METHODS))
-    p.add_argument("--seed", type=int, default=0, help="seeds everything")
-    p.add_argument("--steps", type=int, help="budget of env steps (reward data included)")
-    p.add_argument("--out", help="run folder to write")
-    p.add_argument("--envs", type=int, dest="n_envs",
-                   help="parallel copies stepped at once (1 allowed); keep equal across "
-                        "methods you compare")
+                    "Options marked 'per env' default to the env's entry in "
+                    "rlaf_learn.train.ENV_DEFAULTS (see docs/training.md).")
+    p.add_argument("--env", metavar="ENV_ID", help="discrete env id, e.g. rlaf/DungeonQuest-v0")
+    p.add_argument("--spec", metavar="SPEC", help=".ltl spec (default: the env's shipped spec)")
+    p.add_argument("--method", default="dynamic", metavar="METHOD",
+                   help="one of " + ", ".join(METHODS) + " (default: dynamic)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seeds everything (0)")
+    p.add_argument("--steps", type=int, metavar="N",
+                   help="budget of env steps, reward data included (per env)")
+    p.add_argument("--out", metavar="DIR", help="run folder to write")
+    p.add_argument("--envs", type=int, dest="n_envs", metavar="B",
+                   help="parallel copies stepped at once, 1 allowed; keep it equal across "
+                        "methods you compare (per env)")
     p.add_argument("--counterfactual", action="store_true",
                    help="replay each transition for every DFA state with the method's reward")
     p.add_argument("--coverage-starts", action="store_true",
-                   help="reset training episodes to random product states")
-    p.add_argument("--lr", type=float, default=0.5, help="Q-learning rate")
-    p.add_argument("--gamma", type=float, default=0.99, help="discount")
-    p.add_argument("--epsilon-decay-steps", type=int, help="agent steps of epsilon decay")
-    p.add_argument("--eval-every", type=int, help="agent steps between greedy evaluations")
-    p.add_argument("--segments", type=int, dest="n_segments",
-                   help="static: coverage segments for the reward")
-    p.add_argument("--round-steps", type=int, help="dynamic: agent steps between rounds")
-    p.add_argument("--round-segments", type=int, default=300,
-                   help="dynamic: segments rolled out per round")
+                   help="reset training episodes to random product states, not the start")
+    p.add_argument("--lr", type=float, default=0.5, help="Q-learning rate (0.5)")
+    p.add_argument("--gamma", type=float, default=0.99, help="discount (0.99)")
+    p.add_argument("--epsilon-decay-steps", type=int, metavar="N",
+                   help="agent steps over which epsilon falls from 1 to 0.05 (per env)")
+    p.add_argument("--eval-every", type=int, metavar="N",
+                   help="agent steps between greedy evaluations (per env)")
+    p.add_argument("--segments", type=int, dest="n_segments", metavar="N",
+                   help="static: coverage segments the reward is learned from (per env)")
+    p.add_argument("--round-steps", type=int, metavar="N",
+                   help="dynamic: agent steps of Q-learning between rounds (per env)")
+    p.add_argument("--round-segments", type=int, default=300, metavar="N",
+                   help="dynamic: start-state segments rolled out per round (300)")
     p.add_argument("--reward-lr", type=float, default=0.05,
-                   help="learning rate of the reward model")
+                   help="learning rate of the reward model (0.05)")
     p.add_argument("--resume", metavar="DIR",
-                   help="continue the interrupted run in DIR (other options are ignored)")
+                   help="continue the interrupted run in DIR with its saved config")
     p.set_defaults(func=_train)
 
 

@@ -31,12 +31,12 @@ values (DESIGN 5):
 never per environment, and all automaton rewards are keyed by ``(q, label)``,
 never by ``(q, q')``.
 
-A learned reward goes to the agent through :func:`learned_table`: shifted so
-that its largest value is 0 (with acceptance absorbing, DESIGN 5.1, a
-constant shift changes no policy's ranking, and a zero-initialised Q table is
-then optimistic, so the agent explores instead of settling on the first loop
-it likes) and with the absorbing value of done product states as their
-terminal value.
+A learned reward goes to the agent through :func:`learned_table`, anchored so
+that its maximum is 0 and its median -1 (with acceptance absorbing, DESIGN
+5.1, an affine map with positive scale changes no policy's ranking; a
+zero-initialised Q table is then optimistic, so the agent explores instead of
+settling on the first loop it likes) and with the absorbing value of done
+product states as their terminal value.
 """
 
 from __future__ import annotations
@@ -291,29 +291,57 @@ def get_method(name: str) -> type[Method]:
                         + ", ".join(METHODS)) from None
 
 
-def _fixed(name: str, summary: str, make: Callable[[TabularProduct, TrainConfig], RewardTable],
-           counterfactual: bool = False) -> type[Method]:
-    """A method whose reward is a fixed table (the automaton baselines)."""
+@register_method
+class KnownMethod(Method):
+    """The hand-crafted ``known`` reward, the ground truth every method is judged by."""
 
-    def start(self: Method, rng: np.random.Generator) -> RewardTable:
-        return make(self.product, self.config)
+    name = "known"
+    summary = "hand-crafted: +3 subgoal, +9 goal, -1/-3 out of order, -0.1 a step"
 
-    cls = type(f"{name.capitalize()}Method", (Method,),
-               {"name": name, "summary": summary, "counterfactual": counterfactual,
-                "start": start, "__doc__": summary})
-    return register_method(cls)
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return RewardTable.ending(self.product.flat_reward)
 
 
-_fixed("known", "the hand-crafted known reward (+3 subgoal, +9 goal, -1/-3 out of order, "
-       "-0.1 a step)", lambda p, c: RewardTable.ending(p.flat_reward))
-_fixed("shaping", "DFA reward shaping: +1 a progress transition, -0.1 otherwise",
-       lambda p, c: shaping_table(p))
-_fixed("rm", "reward machine: +5 progress, +10 acceptance, -1 out of order, -0.1 a step",
-       lambda p, c: rm_table(p))
-_fixed("crm", "reward machine with counterfactual experience for every DFA state",
-       lambda p, c: rm_table(p), counterfactual=True)
-_fixed("lpopl", "potential-based shaping, Phi = -DFA distance, -0.1 base, +10 acceptance",
-       lambda p, c: lpopl_table(p, c.gamma))
+@register_method
+class ShapingMethod(Method):
+    """DFA reward shaping (:func:`shaping_table`)."""
+
+    name = "shaping"
+    summary = "DFA reward shaping: +1 a progress transition, -0.1 otherwise"
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return shaping_table(self.product)
+
+
+@register_method
+class RewardMachineMethod(Method):
+    """A reward machine over the DFA (:func:`rm_table`)."""
+
+    name = "rm"
+    summary = "reward machine: +5 progress, +10 acceptance, -1 out of order, -0.1 a step"
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return rm_table(self.product)
+
+
+@register_method
+class CounterfactualRewardMachineMethod(RewardMachineMethod):
+    """CRM: the reward machine's reward, each transition replayed for every DFA state."""
+
+    name = "crm"
+    summary = "reward machine with counterfactual experience for every DFA state"
+    counterfactual = True
+
+
+@register_method
+class LpoplMethod(Method):
+    """Potential-based shaping with minus the DFA distance (:func:`lpopl_table`)."""
+
+    name = "lpopl"
+    summary = "potential-based shaping, Phi = -DFA distance, -0.1 base, +10 acceptance"
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return lpopl_table(self.product, self.config.gamma)
 
 
 class _Learned(Method):
@@ -406,8 +434,8 @@ class DynamicMethod(_Learned):
     pairs, and continues Q-learning for ``round_steps`` agent steps on the new
     table. It stops once ``patience`` consecutive round evaluations succeed at
     least ``stop_success`` of the time with mean lengths within 2% of each other.
-    Unvisited state-actions get the largest learned reward: optimism sends the
-    agent where the model has not judged yet, and the next round's segments go there.
+    Rollouts explore around the greedy policy (``collect_epsilon``) so that
+    their pairs do not all tie.
     """
 
     name = "dynamic"

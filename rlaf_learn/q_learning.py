@@ -213,13 +213,12 @@ def evaluate(product: TabularProduct, q: np.ndarray, n_episodes: int, max_steps:
 class QLearner:
     """``B`` copies of the product MDP and one shared Q table, stepped together.
 
-    :attr:`q` is ``(S*Q, A)``, a view of an action-major ``(A, S*Q)`` array:
-    the hot loop takes the max over a handful of actions as ``A`` gathers,
-    which numpy does far faster than a reduction along a short last axis.
-    Rows of done product states hold their terminal value (they are never
-    updated). The mutable state (Q, the copies' positions, episode counters,
-    ``env_steps``) is plain arrays, so :mod:`rlaf_learn.checkpoint` saves and
-    restores it exactly: :meth:`arrays` and :meth:`load_arrays`.
+    :attr:`q` is ``(S*Q, A)``; the hot loop works on its flat view, indexed
+    by ``pair = p * A + a``. Rows of done product states hold their terminal
+    value (they are never updated). The mutable state (Q, the copies'
+    positions, episode counters, ``env_steps``) is plain arrays, so
+    :mod:`rlaf_learn.checkpoint` saves and restores it exactly:
+    :meth:`arrays` and :meth:`load_arrays`.
     """
 
     def __init__(self, product: TabularProduct, config: QConfig, table: RewardTable) -> None:
@@ -232,21 +231,16 @@ class QLearner:
         self._accepting = np.tile(product.accepting, product.n_env_states)
         self._live_q = np.flatnonzero(~product.done)
         self._done = product.flat_done
-        # Action-major flat tables: index a * (S*Q) + p.
-        self._next = np.ascontiguousarray(product.flat_next.T).reshape(-1)
-        self._true = np.ascontiguousarray(product.flat_reward.T, dtype=np.float64).reshape(-1)
+        self._next = np.ascontiguousarray(product.flat_next).reshape(-1)
+        self._true = np.ascontiguousarray(product.flat_reward, dtype=np.float64).reshape(-1)
         self._start = int(product.flat_index(*product.initial))
-        self._qt = np.zeros((self._n_a, self._n_p))
+        self._rows = np.arange(b)
+        self.q = np.zeros((self._n_p, self._n_a))
         self.pos = np.full(b, self._start, dtype=np.int64)
         self.ep_length = np.zeros(b, dtype=np.int64)
         self.ep_return = np.zeros(b)
         self.env_steps = 0
         self.set_table(table)
-
-    @property
-    def q(self) -> np.ndarray:
-        """The Q table ``(S*Q, A)`` (a view; done rows hold terminal values)."""
-        return self._qt.T
 
     def epsilon(self, env_steps: int | None = None) -> float:
         """Exploration rate after ``env_steps`` (default: now), decaying linearly."""
@@ -261,16 +255,12 @@ class QLearner:
             raise ValueError(f"reward table of shape {table.reward.shape}; expected "
                              f"{(self._n_p, self._n_a)} (S*Q, A)")
         self.table = table
-        self._reward = np.ascontiguousarray(table.reward.T, dtype=np.float64).reshape(-1)
+        self._reward = np.ascontiguousarray(table.reward, dtype=np.float64).reshape(-1)
         # Done product states are never updated (copies reset on arrival and the
-        # counterfactual replay skips done DFA states), so their entries can hold
-        # the terminal value: the max over actions is then the bootstrap value
+        # counterfactual replay skips done DFA states), so their rows can hold the
+        # terminal value: the max over actions is then the bootstrap value
         # everywhere, with no branch in the hot loop.
-        self._qt[:, self._done] = table.terminal_value[self._done]
-
-    def shift_values(self, delta: float) -> None:
-        """Add ``delta`` to every Q value (done entries are reset by :meth:`set_table`)."""
-        self._qt += delta
+        self.q[self._done] = table.terminal_value[self._done, None]
 
     def _starts(self, n: int, rng: np.random.Generator) -> np.ndarray:
         if not self.config.coverage_starts:
@@ -278,30 +268,13 @@ class QLearner:
         s, q = self.product.reset(n, rng, coverage=True)
         return np.asarray(self.product.flat_index(s, q), dtype=np.int64)
 
-    def _max(self, p: np.ndarray) -> np.ndarray:
-        qt = self._qt
-        m = qt[0].take(p)
-        for k in range(1, self._n_a):
-            np.maximum(m, qt[k].take(p), out=m)
-        return m
-
-    def _greedy(self, p: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        # As greedy_actions, unrolled over the few actions for speed.
-        qt = self._qt
-        noise = rng.random((self._n_a, p.size)) * 1e-9
-        best = qt[0].take(p) + noise[0]
-        arg = np.zeros(p.size, dtype=np.int64)
-        for k in range(1, self._n_a):
-            v = qt[k].take(p) + noise[k]
-            arg[v > best] = k
-            np.maximum(best, v, out=best)
-        return arg
-
     def _update(self, pair: np.ndarray) -> None:
-        """One TD update of every ``pair = a * (S*Q) + p``; repeats get their mean TD error."""
-        flat = self._qt.reshape(-1)
-        td = (self._reward[pair] + self.config.gamma * self._max(self._next[pair])
-              - flat[pair])
+        """One TD update of every ``pair = p * A + a``; repeats get their mean TD error."""
+        flat = self.q.reshape(-1)
+        rows = self.q.take(self._next[pair], axis=0)
+        # argmax then gather: numpy is much faster at that than at max over a short axis.
+        v2 = rows[np.arange(pair.size), rows.argmax(axis=1)]
+        td = self._reward[pair] + self.config.gamma * v2 - flat[pair]
         if pair.size == 1:
             flat[pair] += self.config.lr * td
             return
@@ -318,21 +291,25 @@ class QLearner:
         Returns the episodes that finished meanwhile. Every batch step is
         ``n_envs`` env steps, so the count is rounded up to whole batches.
         """
-        b, n_a, n_q, n_p = self.config.n_envs, self._n_a, self._n_q, self._n_p
+        b, n_a, n_q = self.config.n_envs, self._n_a, self._n_q
         done, nxt, true_r = self._done, self._next, self._true
         max_len = self.config.max_episode_steps
         finished: list[tuple[np.ndarray, ...]] = []
         live = self._live_q
         for _ in range(-(-env_steps // b)):
             p = self.pos
-            a = self._greedy(p, rng)
-            u = rng.random(2 * b)
-            a = np.where(u[:b] < self.epsilon(), (u[b:] * n_a).astype(np.int64), a)
-            pair = a * n_p + p
+            # One draw a step: tie-breaking noise for each action, explore?, random action.
+            u = rng.random((b, n_a + 2))
+            # Noise far below any meaningful Q difference decides exact ties only.
+            a = (self.q.take(p, axis=0) + u[:, :n_a] * 1e-9).argmax(axis=1)
+            explore = u[:, n_a] < self.epsilon()
+            a[explore] = (u[explore, n_a + 1] * n_a).astype(np.int64)
+            pair = p * n_a + a
             if self.config.counterfactual:
                 # The same env move from every live DFA state: (s, q') is flat
                 # index s * Q + q', and flat_next advances q' on the label reached.
-                self._update(((pair - p % n_q)[:, None] + live[None, :]).ravel())
+                base = (p - p % n_q) * n_a + a
+                self._update((base[:, None] + live[None, :] * n_a).ravel())
             else:
                 self._update(pair)
             p2 = nxt[pair]
@@ -356,14 +333,14 @@ class QLearner:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The mutable state as named arrays (for checkpoints)."""
-        return {"q": self._qt, "pos": self.pos, "ep_length": self.ep_length,
+        return {"q": self.q, "pos": self.pos, "ep_length": self.ep_length,
                 "ep_return": self.ep_return, "env_steps": np.array(self.env_steps)}
 
     def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         """Restore what :meth:`arrays` gave."""
-        if arrays["q"].shape != self._qt.shape or arrays["pos"].shape != self.pos.shape:
+        if arrays["q"].shape != self.q.shape or arrays["pos"].shape != self.pos.shape:
             raise ValueError("checkpoint does not match this product / number of copies")
-        self._qt = np.array(arrays["q"], dtype=np.float64)
+        self.q = np.array(arrays["q"], dtype=np.float64)
         self.pos = np.array(arrays["pos"], dtype=np.int64)
         self.ep_length = np.array(arrays["ep_length"], dtype=np.int64)
         self.ep_return = np.array(arrays["ep_return"], dtype=np.float64)

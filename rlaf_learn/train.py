@@ -147,7 +147,8 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
     "rlaf/DungeonQuest-v0": {},
     "rlaf/BlindCraftsman-v0": {},
     "rlaf/BuildingBridge-v0": {},
-    "rlaf/MountainCarCollection-v0": {"steps": 2_500_000},
+    # 800 env states x 5 DFA states x 3 actions: static needs more segments to cover them.
+    "rlaf/MountainCarCollection-v0": {"steps": 2_500_000, "n_segments": 10_000},
 }
 
 
@@ -421,7 +422,7 @@ def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
         "success_rate": ev.success_rate, "mean_length": ev.mean_length,
         "mean_true_return": ev.mean_true_return, "optimal_steps": run.optimal,
         "length_ratio": ev.mean_length / run.optimal if run.optimal else None,
-        "env_steps": run.env_steps, "agent_env_steps": learner.env_steps,
+        "env_steps": run.env_steps, "budget": c.steps, "agent_env_steps": learner.env_steps,
         "reward_env_steps": run.method.env_steps, "episodes": len(run.log),
         "wall_s": round(run.wall, 3), "q_learning_s": round(run.q_seconds, 3),
         "reward_model_s": round(run.method.reward_seconds, 3),
@@ -440,7 +441,12 @@ def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
     _write_evals(run.evals, out / "eval.csv")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     try:
-        plot_learning_curve(out, run.optimal)
+        a = run.log.arrays()
+        curve = {k: np.array([e[k] for e in run.evals], dtype=float)
+                 for k in ("env_steps", "success_rate", "mean_length")}
+        _plot(a["env_steps"], a["success"].astype(float), a["length"].astype(float),
+              curve["env_steps"], curve["success_rate"], curve["mean_length"], run.optimal,
+              f"{c.method} on {c.env} (seed {c.seed})", out / "learning_curve.png")
     except Exception as exc:  # a plot must never lose a finished run
         log.warning("could not draw the learning curve: %s", exc)
     return summary
@@ -463,34 +469,34 @@ def plot_learning_curve(run_dir: str | os.PathLike[str], optimal: int | None = N
     Training episodes (epsilon-greedy, a moving average) and the greedy
     evaluations; the optimal length as a dashed line.
     """
-    import csv
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     run_dir = Path(run_dir)
-    with open(run_dir / "metrics.csv") as f:
-        rows = list(csv.DictReader(f))
-    with open(run_dir / "eval.csv") as f:
-        evals = list(csv.DictReader(f))
+    metrics = np.loadtxt(run_dir / "metrics.csv", delimiter=",", skiprows=1, ndmin=2)
+    evals = np.loadtxt(run_dir / "eval.csv", delimiter=",", skiprows=1, ndmin=2)
     summary = json.loads((run_dir / "summary.json").read_text())
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6))
-    if rows:
-        x = np.array([int(r["env_steps"]) for r in rows])
-        k = max(1, min(200, len(rows) // 20))
+    return _plot(metrics[:, 0], metrics[:, 3], metrics[:, 2], evals[:, 0], evals[:, 2],
+                 evals[:, 3], optimal, f"{summary['method']} on {summary['env']} "
+                 f"(seed {summary['seed']})", Path(out) if out else run_dir /
+                 "learning_curve.png")
+
+
+def _plot(x: np.ndarray, success: np.ndarray, length: np.ndarray, ex: np.ndarray,
+          e_success: np.ndarray, e_length: np.ndarray, optimal: int | None, title: str,
+          path: Path) -> Path:
+    # Figure without pyplot: no GUI backend, and a third of the import time.
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 3.6))
+    ax1, ax2 = fig.subplots(1, 2)
+    if x.size:
+        k = max(1, min(200, x.size // 20))
         kernel = np.ones(k) / k
-        for ax, col in ((ax1, "success"), (ax2, "length")):
-            y = np.array([float(r[col]) for r in rows])
-            ax.plot(x[k - 1:], np.convolve(y, kernel, "valid"), color="0.6", lw=1,
-                    label=f"training episodes (mean of {k})")
-    if evals:
-        ex = [int(e["env_steps"]) for e in evals]
-        ax1.plot(ex, [float(e["success_rate"]) for e in evals], "o-", ms=3, color="C0",
-                 label="greedy evaluation")
-        ax2.plot(ex, [float(e["mean_length"]) for e in evals], "o-", ms=3, color="C0",
-                 label="greedy evaluation")
+        step = max(1, (x.size - k + 1) // 2000)  # a few thousand points draw the same line
+        for ax, y in ((ax1, success), (ax2, length)):
+            ax.plot(x[k - 1:][::step], np.convolve(y, kernel, "valid")[::step], color="0.6",
+                    lw=1, label=f"training episodes (mean of {k})")
+    if ex.size:
+        ax1.plot(ex, e_success, "o-", ms=3, color="C0", label="greedy evaluation")
+        ax2.plot(ex, e_length, "o-", ms=3, color="C0", label="greedy evaluation")
     if optimal:
         ax2.axhline(optimal, ls="--", color="C3", lw=1, label=f"optimal ({optimal})")
     ax1.set(xlabel="env steps", ylabel="success rate", ylim=(-0.05, 1.05))
@@ -498,10 +504,7 @@ def plot_learning_curve(run_dir: str | os.PathLike[str], optimal: int | None = N
     for ax in (ax1, ax2):
         ax.legend(fontsize=7, loc="best")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{summary['method']} on {summary['env']} (seed {summary['seed']})",
-                 fontsize=10)
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    path = Path(out) if out else run_dir / "learning_curve.png"
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

@@ -120,25 +120,21 @@ def test_episode_log_csv(tmp_path) -> None:  # type: ignore[no-untyped-def]
 
 def test_a_registered_method_runs_through_the_unchanged_runner(tmp_path) -> None:  # type: ignore[no-untyped-def]
     @register_method
-    class Sparse(Method):
-        """+1 on acceptance only."""
+    class StepCost(Method):
+        """-1 a step until acceptance: the shortest way to finish is the best."""
 
-        name = "sparse-test"
-        summary = "+1 on acceptance"
+        name = "step-cost-test"
+        summary = "-1 a step"
 
         def start(self, rng: np.random.Generator) -> RewardTable:
-            p = self.product
-            q = np.tile(np.arange(p.n_dfa_states), p.n_env_states)
-            nxt_q = p.flat_next % p.n_dfa_states
-            r = (p.accepting[nxt_q] & ~p.accepting[q][:, None]).astype(float)
-            return RewardTable.ending(r)
+            return RewardTable.ending(-np.ones_like(self.product.flat_reward))
 
     try:
-        summary = train(TrainConfig(env="rlaf/IronSword-v0", method="sparse-test",
+        summary = train(TrainConfig(env="rlaf/IronSword-v0", method="step-cost-test",
                                     steps=200_000, epsilon_decay_steps=100_000), tmp_path)
-        assert summary["method"] == "sparse-test" and summary["success_rate"] == 1.0
+        assert summary["method"] == "step-cost-test" and summary["success_rate"] == 1.0
     finally:
-        del METHODS["sparse-test"]
+        del METHODS["step-cost-test"]
 
 
 def test_every_method_resolves_with_defaults() -> None:

@@ -1,0 +1,164 @@
+"""Speed of `rlaf train` against a plain per-step gymnasium Q-learning loop, in one run.
+
+Measures, on one task (default ``rlaf/DungeonQuest-v0`` with its shipped spec):
+
+1. the plain loop: ``gym.make`` + :class:`~rlaf_learn.product.ProductWrapper`
+   with the ``known`` reward, one ``env.step`` and one Q update per Python
+   iteration, epsilon-greedy with the same decay, learning rate and discount;
+2. ``rlaf train`` end to end, as a user runs it (a subprocess: start-up,
+   imports, training, evaluation, files, plot), for a baseline and for
+   ``dynamic``, whose reward-model time is shown apart;
+3. the vectorised Q-learning itself (:meth:`QLearner.run`) for several numbers
+   of parallel copies, with and without counterfactual replay.
+
+    python benchmarks/train_bench.py                      # print the tables
+    python benchmarks/train_bench.py --write docs/benchmarks-train.md
+
+Numbers depend on the machine and on its load; the script prints both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import rlaf_learn  # noqa: F401  (registers the envs)
+from rlaf_learn.envs.registry import entry
+from rlaf_learn.product import ProductWrapper, TabularProduct
+from rlaf_learn.q_learning import QConfig, QLearner, evaluate, known_reward_table
+from rlaf_learn.solve import optimal_steps
+
+GAMMA, LR, EPS_START, EPS_END, DECAY = 0.99, 0.5, 1.0, 0.05, 300_000
+
+
+def plain_loop(env_id: str, steps: int, seed: int = 0) -> dict[str, float]:
+    """Textbook per-step tabular Q-learning on the gymnasium product wrapper."""
+    env = ProductWrapper(gym.make(env_id), observation="pair")
+    product = TabularProduct.from_env(env_id)
+    q = np.zeros((product.n_env_states, product.n_dfa_states, product.n_actions))
+    rng = np.random.default_rng(seed)
+    (s, d), _ = env.reset(seed=seed)
+    episodes = 0
+    t0 = time.perf_counter()
+    for t in range(steps):
+        eps = EPS_START + min(1.0, t / DECAY) * (EPS_END - EPS_START)
+        row = q[s, d]
+        a = int(rng.integers(len(row))) if rng.random() < eps else int(
+            rng.choice(np.flatnonzero(row == row.max())))
+        (s2, d2), r, terminated, truncated, _ = env.step(a)
+        target = r if terminated else r + GAMMA * q[s2, d2].max()
+        q[s, d, a] += LR * (target - q[s, d, a])
+        if terminated or truncated:
+            episodes += 1
+            (s, d), _ = env.reset()
+        else:
+            s, d = s2, d2
+    seconds = time.perf_counter() - t0
+    ev = evaluate(product, q.reshape(-1, product.n_actions), 10,
+                  entry(env_id).max_episode_steps, np.random.default_rng(0))
+    return {"steps": steps, "seconds": seconds, "steps_per_s": steps / seconds,
+            "episodes": episodes, "success": ev.success_rate, "length": ev.mean_length}
+
+
+def rlaf_train(env_id: str, method: str, steps: int | None, n_envs: int | None,
+               seed: int = 0) -> dict[str, float]:
+    """``rlaf train`` in a fresh process; wall time of the whole command."""
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [sys.executable, "-m", "rlaf_learn.cli", "train", "--env", env_id, "--method",
+                method, "--seed", str(seed), "--out", tmp]
+        if steps is not None:
+            argv += ["--steps", str(steps)]
+        if n_envs is not None:
+            argv += ["--envs", str(n_envs)]
+        t0 = time.perf_counter()
+        subprocess.run(argv, check=True, capture_output=True)
+        wall = time.perf_counter() - t0
+        s = json.loads((Path(tmp) / "summary.json").read_text())
+    return {"method": method, "n_envs": s["n_envs"], "env_steps": s["env_steps"],
+            "agent_steps": s["agent_env_steps"], "command_s": wall, "train_wall_s": s["wall_s"],
+            "q_s": s["q_learning_s"], "reward_s": s["reward_model_s"], "eval_s": s["eval_s"],
+            "end_to_end_steps_per_s": s["env_steps"] / wall,
+            "q_steps_per_s": s["agent_env_steps"] / max(s["q_learning_s"], 1e-9),
+            "success": s["success_rate"], "length": s["mean_length"],
+            "solved_env_steps": s["solved_env_steps"]}
+
+
+def kernel(env_id: str, n_envs: int, counterfactual: bool, steps: int) -> float:
+    """Product steps per second of :meth:`QLearner.run` alone."""
+    product = TabularProduct.from_env(env_id)
+    cfg = QConfig(n_envs=n_envs, counterfactual=counterfactual,
+                  max_episode_steps=entry(env_id).max_episode_steps)
+    agent = QLearner(product, cfg, known_reward_table(product))
+    rng = np.random.default_rng(0)
+    agent.run(min(steps, 20 * n_envs), rng)  # warm-up
+    t0 = time.perf_counter()
+    agent.run(steps, rng)
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="rlaf/DungeonQuest-v0")
+    p.add_argument("--plain-steps", type=int, default=150_000,
+                   help="steps of the plain loop (it is slow)")
+    p.add_argument("--baseline", default="crm")
+    p.add_argument("--write", help="also write the markdown to this file")
+    args = p.parse_args()
+    env = args.env
+    opt = optimal_steps(TabularProduct.from_env(env))
+    out: list[str] = []
+
+    def say(line: str = "") -> None:
+        print(line, flush=True)
+        out.append(line)
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    say(f"Task `{env}` (shipped spec, optimum {opt} steps); {platform.processor() or 'cpu'}, "
+        f"{os.cpu_count()} cores, load average {load:.1f} at the start; "
+        f"Python {platform.python_version()}, numpy {np.__version__}.")
+    say()
+    plain = plain_loop(env, args.plain_steps)
+    say("**Plain loop** (gymnasium `ProductWrapper`, one step and one update per Python "
+        f"iteration): {plain['steps']:,} steps in {plain['seconds']:.1f} s = "
+        f"**{plain['steps_per_s']:,.0f} steps/s**; greedy success {plain['success']:.2f}, "
+        f"length {plain['length']:.0f}.")
+    say()
+    say("**`rlaf train` end to end** (a fresh process: imports, training, evaluation, files, "
+        "plot). Speed-up = end-to-end steps/s over the plain loop's.")
+    say()
+    say("| method | --envs | --steps | env steps | command s | Q-learning s | reward model s "
+        "| end-to-end steps/s | speed-up | Q-learning steps/s | success | length |")
+    say("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    runs = [(args.baseline, None, None), (args.baseline, 256, 5_000_000), ("known", None, None),
+            ("dynamic", None, None), ("dynamic", 256, None)]
+    for method, n_envs, steps in runs:
+        r = rlaf_train(env, method, steps, n_envs)
+        say(f"| {method} | {r['n_envs']} | {steps or 'default'} | {r['env_steps']:,} | "
+            f"{r['command_s']:.2f} | {r['q_s']:.2f} | {r['reward_s']:.2f} | "
+            f"{r['end_to_end_steps_per_s']:,.0f} | "
+            f"{r['end_to_end_steps_per_s'] / plain['steps_per_s']:.0f}x | "
+            f"{r['q_steps_per_s']:,.0f} | {r['success']:.2f} | {r['length']:.0f} |")
+    say()
+    say("**Vectorised Q-learning alone** (`QLearner.run`, product steps per second):")
+    say()
+    say("| parallel copies | plain | counterfactual (every DFA state) |")
+    say("|---|---|---|")
+    for b in (1, 16, 64, 256, 1024, 4096):
+        n = 50_000 if b == 1 else 2_000_000
+        say(f"| {b} | {kernel(env, b, False, n):,.0f} | {kernel(env, b, True, n):,.0f} |")
+    if args.write:
+        Path(args.write).write_text("\n".join(out) + "\n")
+
+
+if __name__ == "__main__":
+    main()
