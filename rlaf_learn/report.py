@@ -319,6 +319,18 @@ def curves(run: Run, budget: int | None = None, points: int = GRID_POINTS) -> Cu
         succ, greedy = _step_values(run.eval_steps, run.eval_success, centres), True
     else:
         succ, greedy = _binned(run.env_steps, run.success, edges), False
+    # A run that stopped before the budget (``dynamic`` stops once its evaluations are
+    # stable) goes on with the policy it stopped with: bins after its last step take its
+    # final greedy evaluation, not the exploring returns of its last episodes.
+    end = run.summary.get("env_steps")
+    if end is not None:
+        after = edges[:-1] >= float(end)
+        final_ret, final_succ = (run.summary.get("mean_true_return"),
+                                 run.summary.get("success_rate"))
+        if final_ret is not None:
+            rps = np.where(after, float(final_ret), rps)
+        if final_succ is not None:
+            succ = np.where(after, float(final_succ), succ)
     return Curves(centres, rps, np.nan_to_num(succ), greedy)
 
 

@@ -212,12 +212,15 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
         if folder.is_dir() and rows:
             write_summary_csv(rows, folder / "summary.csv")
         verdict = study.judge(rows, study.claim) if rows else None
+        train_s = sum(w for r in rows for w in r.per_seed["wall_s"] if math.isfinite(w))
         lines += [f"### {study.title}", "",
                   f"**Claim.** {study.claim.text}", "",
                   f"**Grid.** {len(study.envs)} envs x {len(study.methods)} methods x "
                   f"{study.seeds} seeds, budget "
                   + (f"{study.steps:,} env steps" if study.steps else "each env's train default")
-                  + f"; `{study.command('runs/reproduce')}`.", ""]
+                  + f"; `{study.command('runs/reproduce')}`."
+                  + (f" The runs' own wall times add up to {train_s / 60:.0f} core-minutes."
+                     if train_s else ""), ""]
         if verdict is None:
             lines += ["No finished runs yet.", ""]
             continue
@@ -316,9 +319,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 close()
             wall += time.perf_counter() - t0
             failed += sum(r.status == "failed" for r in results)
-    command = "python -m rlaf_learn.reproduce" + (
-        " " + " ".join(argv if argv is not None else sys.argv[1:]) if (
-            argv if argv is not None else sys.argv[1:]) else "")
+    given = [a for a in (sys.argv[1:] if argv is None else argv) if a != "--report-only"]
+    command = " ".join(["python -m rlaf_learn.reproduce", *given])
     docs = Path(args.docs)
     section = results_section(chosen, out, docs / "figures" / "results", docs, command,
                               wall if wall > 0 and not math.isnan(wall) else None)

@@ -11,6 +11,7 @@ import csv
 import itertools
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from rlaf_learn.compare import Job, JobOutcome, install
 from rlaf_learn.report import (
     _binned,
     band,
+    curves,
     holm,
     load_runs,
     mann_whitney_u,
@@ -135,6 +137,11 @@ def test_run_metrics_of_a_synthetic_run(tmp_path: Path) -> None:
     assert m["auc_success"] == pytest.approx(0.6, abs=0.02)  # solved from 40% of the budget
     assert m["length_ratio"] == pytest.approx(25 / 23)
     assert 6.0 < m["auc_reward"] < 8.0  # linear rise to 10 over half the budget
+    early = replace(runs[0], summary={**runs[0].summary, "env_steps": 500,
+                                       "mean_true_return": 20.0})
+    c = curves(early, 1000)
+    assert (c.reward_per_steps[c.steps > 500] == 20.0).all()
+    assert (c.reward_per_steps[c.steps < 500] < 20.0).all()
     m2 = run_metrics(runs[1])
     assert m2["steps_to_95"] == 1000 and m2["reached_95"] == 0.0 and m2["auc_success"] == 0.0
 
