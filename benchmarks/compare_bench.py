@@ -51,6 +51,31 @@ def timed_plain(jobs: list[Job], out: Path) -> float:
     return time.perf_counter() - t0
 
 
+def _burn(n: int) -> float:
+    """Seconds of a pure-Python loop of ``n`` steps (one core, no memory traffic)."""
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t0
+
+
+def machine_scaling(workers: int, n: int = 20_000_000) -> float:
+    """How much faster ``workers`` CPU-bound processes finish than one after another.
+
+    The ceiling any process pool can reach on this machine (virtual cores may
+    share a physical one).
+    """
+    import multiprocessing
+
+    alone = _burn(n)
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        t0 = time.perf_counter()
+        pool.map(_burn, [n] * workers)
+        together = time.perf_counter() - t0
+    return workers * alone / together
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--seeds", type=int, default=10)
@@ -60,7 +85,14 @@ def main() -> None:
                    help="jobs run as plain `rlaf train` processes (0: skip)")
     p.add_argument("--skip-sequential", action="store_true")
     p.add_argument("--out", help="write the Markdown result here")
+    p.add_argument("--probe-only", action="store_true",
+                   help="only measure the machine's own scaling to --workers processes")
     args = p.parse_args()
+    ceiling = machine_scaling(args.workers)
+    print(f"machine: {args.workers} CPU-bound processes at once run {ceiling:.2f}x as fast "
+          "as one after another", flush=True)
+    if args.probe_only:
+        return
     methods = args.methods.split(",")
     jobs = job_grid(TEACHERS, methods, args.seeds)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -110,6 +142,8 @@ def main() -> None:
         lines.append(f"| plain `rlaf train` processes, one by one ({len(sample)} sampled, "
                      f"extrapolated) | {per * len(jobs) / 60:.1f} min | {per:.2f} s | "
                      + (f"{seq / (per * len(jobs)):.2f}x |" if seq else "- |"))
+    lines += ["", f"The machine's own ceiling: {args.workers} CPU-bound pure-Python processes "
+              f"at once finish {ceiling:.2f}x as fast as one after another."]
     if same is not None:
         lines += ["", "Parallel and sequential runs wrote identical `metrics.csv` files: "
                   f"{'yes' if same else 'NO'}."]
