@@ -28,6 +28,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -41,14 +42,22 @@ from rlaf_learn.solve import optimal_steps
 GAMMA, LR, EPS_START, EPS_END, DECAY = 0.99, 0.5, 1.0, 0.05, 300_000
 
 
-def plain_loop(env_id: str, steps: int, seed: int = 0) -> dict[str, float]:
-    """Textbook per-step tabular Q-learning on the gymnasium product wrapper."""
+def plain_loop(env_id: str, steps: int, seed: int = 0,
+               eval_every: int = 5000) -> dict[str, float | None]:
+    """Textbook per-step tabular Q-learning on the gymnasium product wrapper.
+
+    Every ``eval_every`` steps the greedy policy is checked (outside the timed
+    part) to record when it first reaches the optimum.
+    """
     env = ProductWrapper(gym.make(env_id), observation="pair")
     product = TabularProduct.from_env(env_id)
+    opt, limit = optimal_steps(product), entry(env_id).max_episode_steps
     q = np.zeros((product.n_env_states, product.n_dfa_states, product.n_actions))
     rng = np.random.default_rng(seed)
     (s, d), _ = env.reset(seed=seed)
-    episodes = 0
+    episodes, seconds = 0, 0.0
+    solved_at: int | None = None
+    solved_s: float | None = None
     t0 = time.perf_counter()
     for t in range(steps):
         eps = EPS_START + min(1.0, t / DECAY) * (EPS_END - EPS_START)
@@ -63,15 +72,22 @@ def plain_loop(env_id: str, steps: int, seed: int = 0) -> dict[str, float]:
             (s, d), _ = env.reset()
         else:
             s, d = s2, d2
-    seconds = time.perf_counter() - t0
-    ev = evaluate(product, q.reshape(-1, product.n_actions), 10,
-                  entry(env_id).max_episode_steps, np.random.default_rng(0))
+        if solved_at is None and (t + 1) % eval_every == 0:
+            seconds += time.perf_counter() - t0
+            ev = evaluate(product, q.reshape(-1, product.n_actions), 10, limit,
+                          np.random.default_rng(0))
+            if opt is not None and ev.success_rate >= 0.95 and ev.mean_length <= 1.1 * opt:
+                solved_at, solved_s = t + 1, seconds
+            t0 = time.perf_counter()
+    seconds += time.perf_counter() - t0
+    ev = evaluate(product, q.reshape(-1, product.n_actions), 10, limit, np.random.default_rng(0))
     return {"steps": steps, "seconds": seconds, "steps_per_s": steps / seconds,
-            "episodes": episodes, "success": ev.success_rate, "length": ev.mean_length}
+            "episodes": episodes, "success": ev.success_rate, "length": ev.mean_length,
+            "solved_at": solved_at, "solved_s": solved_s}
 
 
 def rlaf_train(env_id: str, method: str, steps: int | None, n_envs: int | None,
-               seed: int = 0) -> dict[str, float]:
+               seed: int = 0) -> dict[str, Any]:
     """``rlaf train`` in a fresh process; wall time of the whole command."""
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "rlaf_learn.cli", "train", "--env", env_id, "--method",
@@ -87,10 +103,9 @@ def rlaf_train(env_id: str, method: str, steps: int | None, n_envs: int | None,
     return {"method": method, "n_envs": s["n_envs"], "env_steps": s["env_steps"],
             "agent_steps": s["agent_env_steps"], "command_s": wall, "train_wall_s": s["wall_s"],
             "q_s": s["q_learning_s"], "reward_s": s["reward_model_s"], "eval_s": s["eval_s"],
-            "end_to_end_steps_per_s": s["env_steps"] / wall,
             "q_steps_per_s": s["agent_env_steps"] / max(s["q_learning_s"], 1e-9),
             "success": s["success_rate"], "length": s["mean_length"],
-            "solved_env_steps": s["solved_env_steps"]}
+            "solved_env_steps": s["solved_env_steps"], "solved_wall_s": s["solved_wall_s"]}
 
 
 def kernel(env_id: str, n_envs: int, counterfactual: bool, steps: int) -> float:
@@ -128,26 +143,35 @@ def main() -> None:
         f"Python {platform.python_version()}, numpy {np.__version__}.")
     say()
     plain = plain_loop(env, args.plain_steps)
-    say("**Plain loop** (gymnasium `ProductWrapper`, one step and one update per Python "
-        f"iteration): {plain['steps']:,} steps in {plain['seconds']:.1f} s = "
-        f"**{plain['steps_per_s']:,.0f} steps/s**; greedy success {plain['success']:.2f}, "
-        f"length {plain['length']:.0f}.")
+    pps = float(plain["steps_per_s"] or 1.0)
+    solved = (f"its greedy policy was optimal after {plain['solved_at']:,} steps "
+              f"({plain['solved_s']:.1f} s)" if plain["solved_at"] else "not optimal yet")
+    say("**Plain loop** (gymnasium `ProductWrapper`, `known` reward, one step and one update "
+        f"per Python iteration): {plain['steps']:,} steps in {plain['seconds']:.1f} s = "
+        f"**{pps:,.0f} steps/s**; {solved}.")
     say()
     say("**`rlaf train` end to end** (a fresh process: imports, training, evaluation, files, "
-        "plot). Speed-up = end-to-end steps/s over the plain loop's.")
+        "plot). Speed-up = end-to-end env steps per second over the plain loop's; "
+        "\"w/o reward model\" leaves the reward model's fitting time out.")
     say()
     say("| method | --envs | --steps | env steps | command s | Q-learning s | reward model s "
-        "| end-to-end steps/s | speed-up | Q-learning steps/s | success | length |")
-    say("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    runs = [(args.baseline, None, None), (args.baseline, 256, 5_000_000), ("known", None, None),
-            ("dynamic", None, None), ("dynamic", 256, None)]
+        "| end-to-end steps/s | speed-up | w/o reward model | Q-learning steps/s "
+        "| solved at (env steps, s) | success, length |")
+    say("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    runs = [(args.baseline, None, None), (args.baseline, 256, 5_000_000),
+            (args.baseline, 1024, 20_000_000), ("known", None, None),
+            ("known", 1024, 20_000_000), ("static", None, None), ("dynamic", None, None),
+            ("dynamic", 256, None)]
     for method, n_envs, steps in runs:
         r = rlaf_train(env, method, steps, n_envs)
+        e2e = r["env_steps"] / r["command_s"]
+        no_rm = r["env_steps"] / (r["command_s"] - r["reward_s"])
+        at = (f"{r['solved_env_steps']:,}, {r['solved_wall_s']:.2f}"
+              if r["solved_env_steps"] else "never")
         say(f"| {method} | {r['n_envs']} | {steps or 'default'} | {r['env_steps']:,} | "
-            f"{r['command_s']:.2f} | {r['q_s']:.2f} | {r['reward_s']:.2f} | "
-            f"{r['end_to_end_steps_per_s']:,.0f} | "
-            f"{r['end_to_end_steps_per_s'] / plain['steps_per_s']:.0f}x | "
-            f"{r['q_steps_per_s']:,.0f} | {r['success']:.2f} | {r['length']:.0f} |")
+            f"{r['command_s']:.2f} | {r['q_s']:.2f} | {r['reward_s']:.2f} | {e2e:,.0f} | "
+            f"{e2e / pps:.0f}x | {no_rm / pps:.0f}x | {r['q_steps_per_s']:,.0f} | {at} | "
+            f"{r['success']:.2f}, {r['length']:.0f} |")
     say()
     say("**Vectorised Q-learning alone** (`QLearner.run`, product steps per second):")
     say()

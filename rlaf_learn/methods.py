@@ -195,8 +195,17 @@ class EpisodeLog:
         """Success rate and mean length of the last ``n`` episodes (NaN if none)."""
         if not self._n:
             return math.nan, math.nan
-        a = self.arrays()
-        return float(a["success"][-n:].mean()), float(a["length"][-n:].mean())
+        # Only the last few parts: the runner asks after every chunk, and joining the
+        # whole log each time would make a long run quadratic.
+        parts, rows = [], 0
+        for b in reversed(self._parts):
+            parts.append(b)
+            rows += len(b)
+            if rows >= n:
+                break
+        success = np.concatenate([b.success for b in reversed(parts)])[-n:]
+        length = np.concatenate([b.length for b in reversed(parts)])[-n:]
+        return float(success.mean()), float(length.mean())
 
     def write_csv(self, path: Any) -> None:
         """Write ``metrics.csv``; the format is fixed so equal runs give equal files."""
@@ -351,8 +360,10 @@ class _Learned(Method):
 
     def __init__(self, product: TabularProduct, config: TrainConfig) -> None:
         super().__init__(product, config)
-        from rlaf_learn.reward_model import RewardConfig
+        t0 = time.perf_counter()
+        from rlaf_learn.reward_model import RewardConfig  # imports torch: part of the cost
 
+        self.reward_seconds += time.perf_counter() - t0
         self.reward_config = RewardConfig(gamma=config.gamma, lr=config.reward_lr,
                                           epochs=config.reward_epochs, seed=config.seed)
         self.model: Any = None
@@ -410,9 +421,9 @@ class StaticMethod(_Learned):
         return (self.config.n_segments or 0) * self.config.segment_length
 
     def start(self, rng: np.random.Generator) -> RewardTable:
+        t0 = time.perf_counter()
         from rlaf_learn.reward_model import learn_reward
 
-        t0 = time.perf_counter()
         c = self.config
         n = c.n_segments or 0
         fit, _, _ = self._fit(lambda: learn_reward(
@@ -454,12 +465,12 @@ class DynamicMethod(_Learned):
 
     def _round(self, rng: np.random.Generator, policy: np.ndarray | None,
                epsilon: float) -> RewardTable:
+        t0 = time.perf_counter()
         from rlaf_learn.preferences import Preferences, preferences
         from rlaf_learn.reward_model import train_reward
         from rlaf_learn.scoring import ScoreWeights, subtask_scores
         from rlaf_learn.trajectories import concat, rollout_segments
 
-        t0 = time.perf_counter()
         c = self.config
         new = rollout_segments(self.product, c.round_segments, c.round_length, rng,
                                policy=policy, coverage=False, epsilon=epsilon)

@@ -234,7 +234,7 @@ class QLearner:
         self._next = np.ascontiguousarray(product.flat_next).reshape(-1)
         self._true = np.ascontiguousarray(product.flat_reward, dtype=np.float64).reshape(-1)
         self._start = int(product.flat_index(*product.initial))
-        self._rows = np.arange(b)
+        self._index = np.arange(b * (self._live_q.size if config.counterfactual else 1))
         self.q = np.zeros((self._n_p, self._n_a))
         self.pos = np.full(b, self._start, dtype=np.int64)
         self.ep_length = np.zeros(b, dtype=np.int64)
@@ -272,8 +272,10 @@ class QLearner:
         """One TD update of every ``pair = p * A + a``; repeats get their mean TD error."""
         flat = self.q.reshape(-1)
         rows = self.q.take(self._next[pair], axis=0)
+        if self._index.size < pair.size:
+            self._index = np.arange(pair.size)
         # argmax then gather: numpy is much faster at that than at max over a short axis.
-        v2 = rows[np.arange(pair.size), rows.argmax(axis=1)]
+        v2 = rows[self._index[:pair.size], rows.argmax(axis=1)]
         td = self._reward[pair] + self.config.gamma * v2 - flat[pair]
         if pair.size == 1:
             flat[pair] += self.config.lr * td

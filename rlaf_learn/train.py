@@ -27,6 +27,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields, replace
@@ -39,7 +40,7 @@ from rlaf_learn.checkpoint import load_checkpoint, restore_rng, rng_state, save_
 from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.methods import EpisodeLog, Method, get_method
 from rlaf_learn.product import TabularProduct
-from rlaf_learn.q_learning import QConfig, QLearner, evaluate
+from rlaf_learn.q_learning import QConfig, QLearner, RewardTable, evaluate
 from rlaf_learn.solve import optimal_steps
 from rlaf_spec.errors import RlafError
 
@@ -298,8 +299,6 @@ class _Run:
         save_checkpoint(out_dir, state, arrays, m_tensors)
 
     def load(self, out_dir: Path) -> None:
-        from rlaf_learn.q_learning import RewardTable
-
         ck = load_checkpoint(out_dir)
         a, s = ck.arrays, ck.state
         self.method.load_state(s["method"], {k[7:]: v for k, v in a.items()
@@ -325,14 +324,17 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     :class:`TrainingInterrupted` (:func:`resume` continues it). A user's
     mistake raises :class:`~rlaf_spec.errors.RlafError` before any file is written.
     """
+    t0 = time.perf_counter()
     config = resolve(config)
     run = _Run(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
-    for stale in ("summary.json", "metrics.csv", "eval.csv"):
+    # A folder reused for a new run must not keep pieces of the old one.
+    for stale in ("summary.json", "metrics.csv", "eval.csv", "learning_curve.png"):
         (out / stale).unlink(missing_ok=True)
-    t0 = time.perf_counter()
+    for stale in ("checkpoint", "checkpoint.old", "checkpoint.tmp"):
+        shutil.rmtree(out / stale, ignore_errors=True)
     run.start()
     run.wall += time.perf_counter() - t0
     return _loop(run, out, progress, should_stop)
@@ -341,6 +343,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
 def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None] | None = None,
            should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Continue the run in ``out_dir`` from its checkpoint; equal to never stopping."""
+    t0 = time.perf_counter()
     out = Path(out_dir)
     cfg_path = out / "config.json"
     if not cfg_path.is_file():
@@ -349,6 +352,7 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
     config = TrainConfig.from_json(json.loads(cfg_path.read_text()))
     run = _Run(config)
     run.load(out)
+    run.wall += time.perf_counter() - t0
     if run.done and (out / "summary.json").is_file():
         log.info("%s is already finished", out)
         return dict(json.loads((out / "summary.json").read_text()))
