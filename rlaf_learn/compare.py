@@ -45,7 +45,7 @@ import tempfile
 import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, cast
 
@@ -53,7 +53,7 @@ from rlaf_spec.errors import RlafError
 
 __all__ = [
     "Job", "JobOutcome", "JobResult", "ExecuteFn", "BACKENDS", "JOB_ENV",
-    "env_slug", "job_grid", "job_dir", "is_finished", "execute", "install",
+    "env_slug", "job_grid", "job_dir", "is_finished", "execute", "install", "code_version",
     "pending_jobs", "run_local", "run_ray", "run_comparison", "finished_jobs",
 ]
 
@@ -131,8 +131,11 @@ class Job:
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> Job:
-        """Inverse of :meth:`to_json`."""
-        return cls(**{**d, "extra": tuple(d.get("extra", ()))})
+        """Inverse of :meth:`to_json` (other keys, such as ``code``, are ignored)."""
+        names = {f.name for f in fields(cls)}
+        kwargs = {k: v for k, v in d.items() if k in names}
+        kwargs["extra"] = tuple(kwargs.get("extra", ()))
+        return cls(**kwargs)
 
 
 def job_grid(envs: Sequence[str], methods: Sequence[str], seeds: int | Sequence[int],
@@ -248,11 +251,35 @@ def _atomic_write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def install(out: str | os.PathLike[str], outcome: JobOutcome) -> Path:
+def code_version() -> str:
+    """The code a run is made with: the git commit of the checkout (``-dirty`` when
+    rlaf's sources have uncommitted changes), else the installed package version."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
+                              capture_output=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "rlaf_learn",
+                                "rlaf_spec", "grammars", "specs"], cwd=root, text=True,
+                               capture_output=True, check=True).stdout.strip()
+        return head + ("-dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return f"rlaf {version('rlaf')}"
+        except PackageNotFoundError:
+            return "unknown"
+
+
+def install(out: str | os.PathLike[str], outcome: JobOutcome, code: str | None = None) -> Path:
     """Write a successful outcome's files into its job folder; ``summary.json`` last.
 
-    A folder left by an interrupted run (no ``summary.json``) is replaced. A
-    failed outcome goes to ``out/failed/<key>.txt`` (error, then log) instead.
+    ``job.json`` records the job and ``code`` (:func:`code_version` of the
+    driver). A folder left by an interrupted run (no ``summary.json``) is
+    replaced. A failed outcome goes to ``out/failed/<key>.txt`` (error, then
+    log) instead.
     """
     out = Path(out)
     if not outcome.ok:
@@ -266,7 +293,8 @@ def install(out: str | os.PathLike[str], outcome: JobOutcome) -> Path:
     target.mkdir(parents=True)
     files = dict(outcome.files)
     summary = files.pop(SUMMARY_FILE)
-    files[JOB_FILE] = json.dumps(outcome.job.to_json(), indent=2).encode()
+    files[JOB_FILE] = json.dumps({**outcome.job.to_json(), "code": code or "unknown"},
+                                 indent=2).encode()
     files[LOG_FILE] = outcome.log.encode()
     for name, data in files.items():
         p = target / name
@@ -521,9 +549,10 @@ def run_comparison(jobs: Sequence[Job], out: str | os.PathLike[str],
         if address is not None:
             raise RlafError("--address is for the Ray backend; add --backend ray")
         outcomes = run_local(todo, workers, execute_fn)
+    code = code_version()
     try:
         for outcome in outcomes:
-            install(out, outcome)
+            install(out, outcome, code)
             r = JobResult(outcome.job, "done" if outcome.ok else "failed",
                           outcome.error.strip().splitlines()[0] if outcome.error else "",
                           outcome.wall_s)

@@ -15,6 +15,7 @@ A later study (continuous control, transfer) is one more entry of
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
@@ -22,6 +23,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -181,6 +183,15 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _run_code(path: Path) -> str:
+    """The code version a run folder records in its ``job.json`` (``unknown`` if none)."""
+    try:
+        return str(json.loads((path / "job.json").read_text(encoding="utf-8"))
+                   .get("code", "unknown"))
+    except (OSError, ValueError):
+        return "unknown"
+
+
 def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Path,
                     command: str, wall_s: float | None = None) -> str:
     """The Markdown of the studies' section, from the finished runs in ``out``.
@@ -191,7 +202,8 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
     from rlaf_learn.plots import plot_env
 
     lines = [BEGIN, "", "## Reproduction of the paper's claims", "",
-             f"Produced by `{command}` (`make reproduce`) at commit `{_git_commit()}` on "
+             f"Produced by `{command}` (`make reproduce`; report written at commit "
+             f"`{_git_commit()}`) on "
              f"{os.cpu_count()} cores ({platform.machine()}, Python "
              f"{platform.python_version()})"
              + (f", {wall_s / 60:.0f} min of wall time for the runs it had to do." if wall_s
@@ -213,6 +225,7 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
             write_summary_csv(rows, folder / "summary.csv")
         verdict = study.judge(rows, study.claim) if rows else None
         train_s = sum(w for r in rows for w in r.per_seed["wall_s"] if math.isfinite(w))
+        codes = Counter(_run_code(job_dir(folder, j)) for j in done)
         lines += [f"### {study.title}", "",
                   f"**Claim.** {study.claim.text}", "",
                   f"**Grid.** {len(study.envs)} envs x {len(study.methods)} methods x "
@@ -220,7 +233,10 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
                   + (f"{study.steps:,} env steps" if study.steps else "each env's train default")
                   + f"; `{study.command('runs/reproduce')}`."
                   + (f" The runs' own wall times add up to {train_s / 60:.0f} core-minutes."
-                     if train_s else ""), ""]
+                     if train_s else "")
+                  + (" Runs made with the code at " + ", ".join(
+                      f"`{c}` ({n} runs)" for c, n in codes.most_common()) + "."
+                     if codes else ""), ""]
         if verdict is None:
             lines += ["No finished runs yet.", ""]
             continue

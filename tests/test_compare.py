@@ -84,7 +84,8 @@ def test_local_backend_skips_finished_and_reports_failures(tmp_path: Path) -> No
     assert len(list((tmp_path / "failed").glob("*.txt"))) == 12
     done = job_dir(tmp_path, jobs[0])
     assert is_finished(done) and (done / "sub" / "extra.txt").read_text() == "x"
-    assert json.loads((done / "job.json").read_text())["method"] == "known"
+    recorded = json.loads((done / "job.json").read_text())
+    assert recorded["method"] == "known" and recorded["code"]
     # one fresh process per job
     pids = {json.loads((job_dir(tmp_path, j) / "summary.json").read_text())["pid"]
             for j in jobs if j.method == "known"}
