@@ -183,6 +183,14 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _add_wall(folder: Path, seconds: float) -> None:
+    """Add ``seconds`` to the wall time the study's runs took (``timing.json``)."""
+    path = folder / "timing.json"
+    old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    path.write_text(json.dumps({"wall_s": round(old.get("wall_s", 0.0) + seconds, 1),
+                                "sessions": old.get("sessions", 0) + 1}), encoding="utf-8")
+
+
 def _run_code(path: Path) -> str:
     """The code version a run folder records in its ``job.json`` (``unknown`` if none)."""
     try:
@@ -193,7 +201,7 @@ def _run_code(path: Path) -> str:
 
 
 def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Path,
-                    command: str, wall_s: float | None = None) -> str:
+                    command: str) -> str:
     """The Markdown of the studies' section, from the finished runs in ``out``.
 
     Copies each env's overview figure (PNG) and headline plot (SVG) into
@@ -205,9 +213,7 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
              f"Produced by `{command}` (`make reproduce`; report written at commit "
              f"`{_git_commit()}`) on "
              f"{os.cpu_count()} cores ({platform.machine()}, Python "
-             f"{platform.python_version()})"
-             + (f", {wall_s / 60:.0f} min of wall time for the runs it had to do." if wall_s
-                else "."), "",
+             f"{platform.python_version()}).", "",
              "Every number is a real run: mean over seeds with a 95% t-interval in brackets. "
              "A claim is judged per env with two-sided Mann-Whitney U tests on the per-seed "
              "values, Holm-corrected over the pairs of that env at level 0.05: it *holds* when "
@@ -226,12 +232,18 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
         verdict = study.judge(rows, study.claim) if rows else None
         train_s = sum(w for r in rows for w in r.per_seed["wall_s"] if math.isfinite(w))
         codes = Counter(_run_code(job_dir(folder, j)) for j in done)
+        timing = folder / "timing.json"
+        spent = (json.loads(timing.read_text(encoding="utf-8")) if timing.is_file()
+                 else {})
         lines += [f"### {study.title}", "",
                   f"**Claim.** {study.claim.text}", "",
                   f"**Grid.** {len(study.envs)} envs x {len(study.methods)} methods x "
                   f"{study.seeds} seeds, budget "
                   + (f"{study.steps:,} env steps" if study.steps else "each env's train default")
                   + f"; `{study.command('runs/reproduce')}`."
+                  + (f" Running them took {spent['wall_s'] / 60:.0f} min of wall time with "
+                     f"{os.cpu_count()} cores (over {spent['sessions']} call(s))." if spent
+                     else "")
                   + (f" The runs' own wall times add up to {train_s / 60:.0f} core-minutes."
                      if train_s else "")
                   + (" Runs made with the code at " + ", ".join(
@@ -246,6 +258,17 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
             lines += [f"Not complete: {len(done)} of {len(jobs)} runs finished; missing runs "
                       f"on {', '.join(f'`{e}`' for e in missing)}. Rerun the command to "
                       "finish them (finished runs are kept).", ""]
+        n_env = len({r.env for r in rows})
+        final = []
+        for m in study.methods:
+            mine = [r for r in rows if r.method == m]
+            good = sum(r.metrics["final_success"].mean >= 0.95
+                       and r.metrics["length_ratio"].mean <= 1.05 for r in mine)
+            final.append(f"`{m}` {good}/{len(mine)}")
+        lines += ["**Final policies.** Envs where the greedy policy at the end of training "
+                  f"succeeds in >= 95% of episodes within 5% of the optimal length (of {n_env}): "
+                  + ", ".join(final) + ". The claim is about the way there: reward per "
+                  "cumulative env steps.", ""]
         ranks = rank_methods(rows, study.claim.metric)
         lines += ["| env | verdict | why | best method | "
                   + " | ".join(f"{m} AUC" for m in study.claim.ours) + " | best baseline |",
@@ -321,7 +344,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         keep = parse_list(args.envs)
         chosen = [replace(s, envs=tuple(e for e in s.envs if e in keep)) for s in chosen]
     out = Path(args.out)
-    wall = 0.0
     failed = 0
     if not args.report_only:
         for study in chosen:
@@ -333,13 +355,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                                          args.address, on_result=show)
             finally:
                 close()
-            wall += time.perf_counter() - t0
+            spent = time.perf_counter() - t0
             failed += sum(r.status == "failed" for r in results)
+            if any(r.status != "skipped" for r in results):
+                _add_wall(out / study.name, spent)
     given = [a for a in (sys.argv[1:] if argv is None else argv) if a != "--report-only"]
     command = " ".join(["python -m rlaf_learn.reproduce", *given])
     docs = Path(args.docs)
-    section = results_section(chosen, out, docs / "figures" / "results", docs, command,
-                              wall if wall > 0 and not math.isnan(wall) else None)
+    section = results_section(chosen, out, docs / "figures" / "results", docs, command)
     path = write_results(docs / "results.md", section)
     print(f"wrote {path} ({failed} failed jobs)", file=sys.stderr)
     return 1 if failed else 0
