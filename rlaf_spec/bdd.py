@@ -21,7 +21,7 @@ True
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 
 FALSE = 0
 TRUE = 1
@@ -237,3 +237,18 @@ class BDD:
         f = self.ite(self.var(x), self.or_(f1, fs), self.or_(f0, fs))
         self._isop[key] = (cubes, f)
         return cubes, f
+
+
+def exclusive_letters(m: BDD, groups: Iterable[Iterable[str]], var: Mapping[str, int]) -> int:
+    """The letters in which at most one proposition of each group holds.
+
+    ``var`` maps each proposition to its BDD variable.  This is the alphabet
+    of a spec with ``exclusive`` groups (DESIGN 2.3).
+    """
+    allowed = TRUE
+    for group in groups:
+        vs: Sequence[int] = [m.var(var[p]) for p in sorted(group)]
+        for i, u in enumerate(vs):
+            for v in vs[i + 1:]:
+                allowed = m.and_(allowed, m.not_(m.and_(u, v)))
+    return allowed

@@ -27,7 +27,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from rlaf_spec.bdd import BDD, FALSE, TRUE
+from rlaf_spec.bdd import BDD, FALSE, TRUE, exclusive_letters
 from rlaf_spec.dfa import DFA, DiagramBuilder
 from rlaf_spec.errors import SpecNameError, SpecValueError, StateLimitError
 from rlaf_spec.formula import (
@@ -114,19 +114,9 @@ class _Compiler:
         self.prog_cache: dict[Formula, int] = {}
         self.deriv_cache: dict[PatState, list[tuple[int, PatState]]] = {}
         self.event_cache: dict[Formula, int] = {}
-        self.alphabet = self._alphabet([sorted(g) for g in exclusive])
+        self.alphabet = exclusive_letters(self.m, exclusive, self.prop_var)
 
     # -- letters --------------------------------------------------------------
-    def _alphabet(self, groups: Sequence[Sequence[str]]) -> int:
-        """The BDD of the letters a labelling can produce (at most one per group)."""
-        m = self.m
-        allowed = TRUE
-        for group in groups:
-            vs = [m.var(self.prop_var[p]) for p in group]
-            for i, u in enumerate(vs):
-                for v in vs[i + 1:]:
-                    allowed = m.and_(allowed, m.not_(m.and_(u, v)))
-        return allowed
 
     # -- obligations ------------------------------------------------------------
     def obligation(self, strong: bool, f: Formula) -> int:

@@ -27,7 +27,7 @@ from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
-from rlaf_spec.bdd import BDD, FALSE, TRUE
+from rlaf_spec.bdd import BDD, FALSE, TRUE, exclusive_letters
 from rlaf_spec.errors import RlafError, SpecError
 
 __all__ = ["DFA", "Transition", "DiagramBuilder", "INVALID"]
@@ -195,12 +195,8 @@ class DFA:
     def _guard_bdds(self) -> tuple[BDD, int]:
         if "bdd" not in self._cache:
             m = BDD()
-            invalid = FALSE
-            for g in self.exclusive:
-                vs = [m.var(self.props.index(p)) for p in sorted(g)]
-                for i, u in enumerate(vs):
-                    for v in vs[i + 1:]:
-                        invalid = m.or_(invalid, m.and_(u, v))
+            var = {p: i for i, p in enumerate(self.props)}
+            invalid = m.not_(exclusive_letters(m, self.exclusive, var))
             self._cache["bdd"] = (m, invalid)
         return self._cache["bdd"]
 
@@ -277,12 +273,7 @@ class DFA:
             raise SpecError(f"not a DFA in rlaf's JSON form: {exc}") from None
         m = BDD()
         var = {p: i for i, p in enumerate(props)}
-        allowed = TRUE
-        for group in exclusive:
-            vs = [m.var(var[p]) for p in sorted(group)]
-            for i, u in enumerate(vs):
-                for v in vs[i + 1:]:
-                    allowed = m.and_(allowed, m.not_(m.and_(u, v)))
+        allowed = exclusive_letters(m, exclusive, var)
         guards: list[dict[int, int]] = [{} for _ in range(n)]
         for src, dst, text in edges:
             if not (0 <= src < n and 0 <= dst < n):
