@@ -150,6 +150,10 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
     "rlaf/BuildingBridge-v0": {},
     # 800 env states x 5 DFA states x 3 actions: static needs more segments to cover them.
     "rlaf/MountainCarCollection-v0": {"steps": 2_500_000, "n_segments": 10_000},
+    # The larger grids: with 3000 segments static left 2 seeds in 10 looping on two of
+    # them, and dynamic needed up to 1.9M env steps (28 rounds) on Blind Craftsman.
+    **{f"rlaf/{name}Student-v0": {"steps": 3_000_000, "n_segments": 10_000}
+       for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
 }
 
 
