@@ -172,6 +172,22 @@ class LabelledEnv(gym.Env[Any, Any]):
             raise KeyError(f"{prop!r} is not a proposition of {type(self).__name__}; "
                            f"expected one of {', '.join(self.props)}")
 
+    def render(self) -> Any:
+        """``render_mode="ansi"``: :meth:`render_text`; ``"rgb_array"``: :meth:`render_rgb`."""
+        if self.render_mode == "ansi":
+            return self.render_text()
+        if self.render_mode == "rgb_array":
+            return self.render_rgb()
+        return None
+
+    def render_text(self) -> str:
+        """The current state as text (each environment draws its own)."""
+        raise NotImplementedError
+
+    def render_rgb(self, cell: int = 24) -> np.ndarray:
+        """The current state as an RGB image (each environment draws its own)."""
+        raise NotImplementedError
+
     def _check_render_mode(self, render_mode: str | None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not supported; "

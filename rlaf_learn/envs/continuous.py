@@ -143,13 +143,6 @@ class ContinuousGridWorld(LabelledEnv):
 
     # -- rendering --------------------------------------------------------
 
-    def render(self) -> Any:
-        if self.render_mode == "ansi":
-            return self.render_text()
-        if self.render_mode == "rgb_array":
-            return self.render_rgb()
-        return None
-
     def render_text(self) -> str:
         """The layout as text, ``A`` in the agent's cell, then its position."""
         r0, c0 = math.floor(self.pos[1]), math.floor(self.pos[0])

@@ -11,8 +11,6 @@ ignored events (see ``docs/environments.md``).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from rlaf_learn.envs.base import TabularEnv, TabularModel
@@ -69,13 +67,6 @@ class GridWorld(TabularEnv):
     def cell(self, s: int | None = None) -> tuple[int, int]:
         """``(row, col)`` of state ``s`` (default: the current state)."""
         return divmod(self.state if s is None else int(s), self.layout.width)
-
-    def render(self) -> Any:
-        if self.render_mode == "ansi":
-            return self.render_text()
-        if self.render_mode == "rgb_array":
-            return self.render_rgb()
-        return None
 
     def render_text(self) -> str:
         """The layout as text with the agent as ``A``."""

@@ -19,8 +19,6 @@ vector of DESIGN 4 (position / 19, one-hot energy, three inventory bits) in
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from rlaf_learn.envs.base import TabularEnv, TabularModel
@@ -103,13 +101,6 @@ class MountainCarCollection(TabularEnv):
     def inventory(self) -> tuple[str, ...]:
         inv = self.state % N_INV
         return tuple(p for k, p in enumerate(INVENTORY) if inv >> k & 1)
-
-    def render(self) -> Any:
-        if self.render_mode == "ansi":
-            return self.render_text()
-        if self.render_mode == "rgb_array":
-            return self.render_rgb()
-        return None
 
     def render_text(self) -> str:
         """Terrain profile (``^`` per height unit), items, the rover ``A``, energy."""
