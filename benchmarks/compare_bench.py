@@ -3,7 +3,7 @@
 The grid is the four teacher grid worlds x every discrete method x K seeds
 (default 10: 280 jobs) at each env's default budget. Measured:
 
-- **parallel**: :func:`rlaf_learn.compare.run_comparison` with ``--workers W``
+- **parallel**: :func:`rlaf_learn.experiments.compare.run_comparison` with ``--workers W``
   (default 2), into a fresh folder;
 - **sequential**: the same jobs with ``workers=1`` (the same machinery, one
   after another), into another fresh folder;
@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rlaf_learn.compare import Job, job_dir, job_grid, run_comparison
+from rlaf_learn.experiments.compare import Job, job_dir, job_grid, run_comparison
 
 TEACHERS = ("rlaf/IronSword-v0", "rlaf/DungeonQuest-v0", "rlaf/BlindCraftsman-v0",
             "rlaf/BuildingBridge-v0")

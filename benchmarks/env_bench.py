@@ -5,8 +5,8 @@ Measures, in one run on one core:
 - a plain gymnasium ``FrozenLake-v1`` step loop (``gym.make``, random actions,
   reset when the episode ends): the reference;
 - every rlaf env through the gymnasium API (``gym.make``), bare and inside
-  the :class:`~rlaf_learn.product.ProductWrapper`;
-- the batched :class:`~rlaf_learn.product.TabularProduct` step of every
+  the :class:`~rlaf_learn.tasks.product.ProductWrapper`;
+- the batched :class:`~rlaf_learn.tasks.product.TabularProduct` step of every
   discrete env at B = 1024 and 4096 (product steps per second = B x calls per
   second), and the flat-index gather agents can use instead.
 
@@ -28,7 +28,7 @@ import numpy as np
 
 import rlaf_learn  # noqa: F401  (registers the environments)
 from rlaf_learn.envs import env_ids
-from rlaf_learn.product import ProductWrapper, TabularProduct
+from rlaf_learn.tasks.product import ProductWrapper, TabularProduct
 
 
 def rate(step: Callable[[], int], seconds: float) -> float:

@@ -3,7 +3,7 @@
 Measures, on one core, for every discrete env (or ``--env``) the static
 variant's reward stage at the prototype's size (DESIGN 5.1): ``--segments``
 coverage segments of ``--length`` steps from a random policy, 10 pairs a
-segment, then :func:`~rlaf_learn.reward_model.train_reward` with the hinge
+segment, then :func:`~rlaf_learn.feedback.reward_model.train_reward` with the hinge
 loss and with Bradley-Terry (best and median of ``--runs``, after a warm-up),
 with the held-out preference accuracy. ``--loop`` also times one epoch of the
 same training written as a Python loop over pairs (DESIGN 5.1, trap 3) and
@@ -28,11 +28,11 @@ import torch
 
 import rlaf_learn  # noqa: F401  (registers the environments)
 from rlaf_learn.envs.registry import ENVS
-from rlaf_learn.preferences import Preferences, preferences, split
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.reward_model import RewardConfig, TableReward, hinge_loss, train_reward
-from rlaf_learn.scoring import subtask_scores
-from rlaf_learn.trajectories import Segments, rollout_segments
+from rlaf_learn.feedback.preferences import Preferences, preferences, split
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.reward_model import RewardConfig, TableReward, hinge_loss, train_reward
+from rlaf_learn.feedback.scoring import subtask_scores
+from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 
 
 def loop_epoch_seconds(product: TabularProduct, seg: Segments, prefs: Preferences,

@@ -2,7 +2,7 @@
 
 Measures, on one task (default ``rlaf/DungeonQuest-v0`` with its shipped spec):
 
-1. the plain loop: ``gym.make`` + :class:`~rlaf_learn.product.ProductWrapper`
+1. the plain loop: ``gym.make`` + :class:`~rlaf_learn.tasks.product.ProductWrapper`
    with the ``known`` reward, one ``env.step`` and one Q update per Python
    iteration, epsilon-greedy with the same decay, learning rate and discount;
 2. ``rlaf train`` end to end, as a user runs it (a subprocess: start-up,
@@ -35,9 +35,9 @@ import numpy as np
 
 import rlaf_learn  # noqa: F401  (registers the envs)
 from rlaf_learn.envs.registry import entry
-from rlaf_learn.product import ProductWrapper, TabularProduct
-from rlaf_learn.q_learning import QConfig, QLearner, evaluate, known_reward_table
-from rlaf_learn.solve import optimal_steps
+from rlaf_learn.tasks.product import ProductWrapper, TabularProduct
+from rlaf_learn.agents.q_learning import QConfig, QLearner, RewardTable, evaluate
+from rlaf_learn.tasks.solve import optimal_steps
 
 GAMMA, LR, EPS_START, EPS_END, DECAY = 0.99, 0.5, 1.0, 0.05, 300_000
 
@@ -113,7 +113,7 @@ def kernel(env_id: str, n_envs: int, counterfactual: bool, steps: int) -> float:
     product = TabularProduct.from_env(env_id)
     cfg = QConfig(n_envs=n_envs, counterfactual=counterfactual,
                   max_episode_steps=entry(env_id).max_episode_steps)
-    agent = QLearner(product, cfg, known_reward_table(product))
+    agent = QLearner(product, cfg, RewardTable.ending(product.flat_reward))
     rng = np.random.default_rng(0)
     agent.run(min(steps, 20 * n_envs), rng)  # warm-up
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Tests of the experiment runner (rlaf_learn.compare) and `rlaf compare`.
+"""Tests of the experiment runner (rlaf_learn.experiments.compare) and `rlaf compare`.
 
 A fake job function checks the machinery (skipping, failures, crashes) in
 milliseconds; the end-to-end tests run the real `rlaf train` on a
@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from rlaf_learn import cli
-from rlaf_learn.compare import (
+from rlaf_learn.experiments.compare import (
     Job,
     JobOutcome,
     execute,

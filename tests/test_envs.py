@@ -28,8 +28,8 @@ ALL = env_ids()
 
 @pytest.mark.parametrize("module", [
     "rlaf_learn.envs.base", "rlaf_learn.envs.grid", "rlaf_learn.envs.layouts",
-    "rlaf_learn.envs.registry", "rlaf_learn.envs.mountain_car", "rlaf_learn.product",
-    "rlaf_learn.solve", "rlaf_learn.ground_truth",
+    "rlaf_learn.envs.registry", "rlaf_learn.envs.mountain_car", "rlaf_learn.tasks.product",
+    "rlaf_learn.tasks.solve", "rlaf_learn.tasks.ground_truth",
 ])
 def test_docstring_examples(module: str) -> None:
     result = doctest.testmod(importlib.import_module(module))

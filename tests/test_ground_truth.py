@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import rlaf_spec
 from rlaf_learn.envs.registry import specs_dir
-from rlaf_learn.ground_truth import (
+from rlaf_learn.tasks.ground_truth import (
     KnownReward,
     episode_outcome,
     event_props,

@@ -7,20 +7,13 @@ import numpy as np
 import pytest
 
 import rlaf_learn  # noqa: F401  (registers the envs)
-from rlaf_learn.methods import (
-    METHODS,
-    EpisodeLog,
-    Method,
-    get_method,
-    learned_table,
-    lpopl_table,
-    register_method,
-    rm_table,
-    shaping_table,
-)
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.q_learning import EpisodeBatch, RewardTable
-from rlaf_learn.train import TrainConfig, resolve, train
+from rlaf_learn.agents.q_learning import EpisodeBatch, QConfig, RewardTable
+from rlaf_learn.experiments.episode_log import EpisodeLog
+from rlaf_learn.experiments.train import TrainConfig, resolve, train
+from rlaf_learn.methods import METHODS, Method, get_method, register_method
+from rlaf_learn.methods.baselines import lpopl_table, rm_table, shaping_table
+from rlaf_learn.methods.rlaf import learned_table
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
 
@@ -131,7 +124,8 @@ def test_a_registered_method_runs_through_the_unchanged_runner(tmp_path) -> None
 
     try:
         summary = train(TrainConfig(env="rlaf/IronSword-v0", method="step-cost-test",
-                                    steps=200_000, epsilon_decay_steps=100_000), tmp_path)
+                                    steps=200_000,
+                                    agent=QConfig(epsilon_decay_steps=100_000)), tmp_path)
         assert summary["method"] == "step-cost-test" and summary["success_rate"] == 1.0
     finally:
         del METHODS["step-cost-test"]
@@ -140,4 +134,5 @@ def test_a_registered_method_runs_through_the_unchanged_runner(tmp_path) -> None
 def test_every_method_resolves_with_defaults() -> None:
     for name in METHODS:
         c = resolve(TrainConfig(env="rlaf/BuildingBridge-v0", method=name))
-        assert c.steps and c.n_envs and c.eval_every % c.n_envs == 0
+        assert c.steps and c.evaluation.eval_every % c.agent.n_envs == 0
+        assert c.agent.max_episode_steps == 100 and c.settings is not None

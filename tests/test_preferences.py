@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rlaf_learn.preferences
-from rlaf_learn.preferences import Preferences, label_by_score, preferences, sample_pairs, split
+import rlaf_learn.feedback.preferences
+from rlaf_learn.feedback.preferences import Preferences, label_by_score, preferences, sample_pairs, split
 from rlaf_spec.errors import RlafError
 
 # Few distinct values, so that ties are common.
@@ -19,7 +19,7 @@ SCORES = st.lists(st.sampled_from([-2.0, 0.0, 0.5, 1.0, 3.0, 1e9]), min_size=1, 
 
 
 def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.preferences)
+    result = doctest.testmod(rlaf_learn.feedback.preferences)
     assert result.failed == 0 and result.attempted > 0
 
 

@@ -12,9 +12,9 @@ from gymnasium.utils.env_checker import check_env
 import rlaf_learn  # noqa: F401  (registers the environments)
 import rlaf_spec
 from rlaf_learn.envs import GridWorld, env_ids
-from rlaf_learn.ground_truth import known_reward
-from rlaf_learn.product import ProductWrapper, TabularProduct, resolve_dfa
-from rlaf_learn.solve import optimal_plan
+from rlaf_learn.tasks.ground_truth import known_reward
+from rlaf_learn.tasks.product import ProductWrapper, TabularProduct, resolve_dfa
+from rlaf_learn.tasks.solve import optimal_plan
 from rlaf_spec.errors import RlafError
 
 DISCRETE = env_ids(discrete=True)

@@ -6,19 +6,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rlaf_learn.settings import SettingError
+
 import rlaf_learn  # noqa: F401  (registers the envs)
-from rlaf_learn.ground_truth import episode_outcome
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.q_learning import (
+from rlaf_learn.tasks.ground_truth import episode_outcome
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.agents.q_learning import (
     QConfig,
     QLearner,
     RewardTable,
     absorbing_values,
     evaluate,
-    known_reward_table,
     optimal_q,
 )
-from rlaf_learn.solve import optimal_plan, optimal_steps
+from rlaf_learn.tasks.solve import optimal_plan, optimal_steps
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +36,7 @@ def _live_valid_rows(p: TabularProduct) -> np.ndarray:
 def test_converges_to_value_iteration_optimum(iron: TabularProduct) -> None:
     # Off-policy (epsilon = 1) from coverage starts visits every product state-action,
     # so Q must reach Q* of the known-reward product MDP everywhere that matters.
-    table = known_reward_table(iron)
+    table = RewardTable.ending(iron.flat_reward)
     q_star = optimal_q(iron, table, gamma=0.9)
     cfg = QConfig(gamma=0.9, n_envs=256, epsilon_start=1.0, epsilon_end=1.0,
                   coverage_starts=True, max_episode_steps=50)
@@ -49,7 +50,7 @@ def test_converges_to_value_iteration_optimum(iron: TabularProduct) -> None:
 
 def test_on_policy_learner_finds_the_optimal_episode(iron: TabularProduct) -> None:
     cfg = QConfig(n_envs=64, epsilon_decay_steps=100_000, max_episode_steps=100)
-    agent = QLearner(iron, cfg, known_reward_table(iron))
+    agent = QLearner(iron, cfg, RewardTable.ending(iron.flat_reward))
     batch = agent.run(200_000, np.random.default_rng(0))
     assert len(batch) > 0 and batch.env_steps.max() <= agent.env_steps
     ev = evaluate(iron, agent.q, 10, 100, np.random.default_rng(0))
@@ -57,7 +58,7 @@ def test_on_policy_learner_finds_the_optimal_episode(iron: TabularProduct) -> No
 
 
 def test_single_copy(iron: TabularProduct) -> None:
-    agent = QLearner(iron, QConfig(n_envs=1, epsilon_decay_steps=20_000), known_reward_table(iron))
+    agent = QLearner(iron, QConfig(n_envs=1, epsilon_decay_steps=20_000), RewardTable.ending(iron.flat_reward))
     agent.run(30_000, np.random.default_rng(3))
     assert agent.env_steps == 30_000
     assert evaluate(iron, agent.q, 3, 100, np.random.default_rng(0)).success_rate == 1.0
@@ -110,7 +111,7 @@ def test_absorbing_acceptance_avoids_the_termination_trap(iron: TabularProduct) 
 
 
 def test_evaluate_reports_ground_truth(iron: TabularProduct) -> None:
-    q_star = optimal_q(iron, known_reward_table(iron), 0.99)
+    q_star = optimal_q(iron, RewardTable.ending(iron.flat_reward), 0.99)
     ev = evaluate(iron, q_star, 4, 100, np.random.default_rng(0))
     # Replay one optimal plan and score it with the ground-truth module.
     s = iron.initial[0]
@@ -126,10 +127,10 @@ def test_evaluate_reports_ground_truth(iron: TabularProduct) -> None:
 
 def test_arrays_round_trip_continues_identically(iron: TabularProduct) -> None:
     cfg = QConfig(n_envs=16, epsilon_decay_steps=10_000)
-    a = QLearner(iron, cfg, known_reward_table(iron))
+    a = QLearner(iron, cfg, RewardTable.ending(iron.flat_reward))
     rng = np.random.default_rng(5)
     a.run(5_000, rng)
-    b = QLearner(iron, cfg, known_reward_table(iron))
+    b = QLearner(iron, cfg, RewardTable.ending(iron.flat_reward))
     b.load_arrays({k: v.copy() for k, v in a.arrays().items()})
     state = rng.bit_generator.state
     out_a = a.run(5_000, rng)
@@ -141,7 +142,7 @@ def test_arrays_round_trip_continues_identically(iron: TabularProduct) -> None:
 
 
 def test_bad_shapes_are_refused(iron: TabularProduct) -> None:
-    with pytest.raises(ValueError, match="n_envs"):
-        QLearner(iron, QConfig(n_envs=0), known_reward_table(iron))
+    with pytest.raises(SettingError, match="n_envs"):
+        QConfig(n_envs=0)
     with pytest.raises(ValueError, match="shape"):
         QLearner(iron, QConfig(), RewardTable.ending(np.zeros((3, 4))))

@@ -1,8 +1,8 @@
-"""Tests of the comparison report (rlaf_learn.report) and its plots (rlaf_learn.plots).
+"""Tests of the comparison report (rlaf_learn.experiments.report) and its plots (rlaf_learn.experiments.plots).
 
 The statistics are checked against brute force (the exact Mann-Whitney
 distribution by enumerating every split) and closed forms; the aggregation
-on synthetic run folders written in the layout of rlaf_learn.compare.
+on synthetic run folders written in the layout of rlaf_learn.experiments.compare.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rlaf_learn.compare import Job, JobOutcome, install
-from rlaf_learn.report import (
+from rlaf_learn.experiments.compare import Job, JobOutcome, install
+from rlaf_learn.experiments.report import (
     _binned,
     band,
     curves,
@@ -182,7 +182,7 @@ def test_plots_are_written_as_png_and_svg(tmp_path: Path) -> None:
 
 
 def test_optimum_is_the_solver_s() -> None:
-    from rlaf_learn.solve import solve
+    from rlaf_learn.tasks.solve import solve
 
     steps, ret = optimum("rlaf/IronSword-v0") or (0, 0.0)
     assert steps == solve("rlaf/IronSword-v0") == 23
@@ -191,7 +191,7 @@ def test_optimum_is_the_solver_s() -> None:
 
 
 def test_reproduce_judges_the_claim_and_keeps_other_sections(tmp_path: Path) -> None:
-    from rlaf_learn.reproduce import BEGIN, END, Claim, judge_outperform, write_results
+    from rlaf_learn.experiments.reproduce import BEGIN, END, Claim, judge_outperform, write_results
 
     env, other = "rlaf/IronSword-v0", "rlaf/DungeonQuest-v0"
     for seed in range(5):

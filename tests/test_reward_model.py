@@ -11,10 +11,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rlaf_learn.reward_model
-from rlaf_learn.preferences import preferences
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.reward_model import (
+import rlaf_learn.feedback.reward_model
+from rlaf_learn.feedback.preferences import preferences
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.reward_model import (
     RewardConfig,
     RewardFit,
     TableReward,
@@ -26,9 +26,9 @@ from rlaf_learn.reward_model import (
     segment_returns,
     train_reward,
 )
-from rlaf_learn.scoring import subtask_scores
-from rlaf_learn.solve import optimal_plan
-from rlaf_learn.trajectories import Segments, rollout_segments
+from rlaf_learn.feedback.scoring import subtask_scores
+from rlaf_learn.tasks.solve import optimal_plan
+from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 from rlaf_spec.errors import RlafError
 
 IRON = TabularProduct.from_env("rlaf/IronSword-v0")
@@ -41,12 +41,12 @@ RETURNS = st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50), LABELS),
 @pytest.fixture(scope="module")
 def trained() -> tuple[RewardFit, Segments]:
     """The static variant's reward stage as the prototype ran it: 3000 coverage segments."""
-    fit, seg, _ = learn_reward(IRON, np.random.default_rng(0))
+    fit, seg, _ = learn_reward(IRON, np.random.default_rng(0), n_segments=3000, length=30)
     return fit, seg
 
 
 def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.reward_model)
+    result = doctest.testmod(rlaf_learn.feedback.reward_model)
     assert result.failed == 0 and result.attempted > 0
 
 
@@ -144,8 +144,8 @@ def test_bt_option_trains_and_seeds_repeat() -> None:
     prefs = preferences(subtask_scores(IRON, seg), 3000, rng)
     bt = train_reward(IRON, seg, prefs, RewardConfig(loss="bt", epochs=5))
     assert bt.heldout_accuracy >= 0.8
-    a = train_reward(IRON, seg, prefs, RewardConfig(epochs=2, seed=3))
-    b = train_reward(IRON, seg, prefs, RewardConfig(epochs=2, seed=3))
+    a = train_reward(IRON, seg, prefs, RewardConfig(epochs=2), seed=3)
+    b = train_reward(IRON, seg, prefs, RewardConfig(epochs=2), seed=3)
     assert np.array_equal(a.table, b.table)
 
 

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rlaf_learn.scoring
+import rlaf_learn.feedback.scoring
 import rlaf_spec
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.scoring import (
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.scoring import (
     ScoreWeights,
     combined_scores,
     reindex_labels,
@@ -21,7 +21,7 @@ from rlaf_learn.scoring import (
     subtask_scores,
     transition_value_scores,
 )
-from rlaf_learn.trajectories import Segments, rollout_segments
+from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 from rlaf_spec.analysis import next_subgoals, progress_level
 from rlaf_spec.errors import RlafError
 
@@ -31,7 +31,7 @@ IRON = PRODUCTS["rlaf/IronSword-v0"]
 
 
 def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.scoring)
+    result = doctest.testmod(rlaf_learn.feedback.scoring)
     assert result.failed == 0 and result.attempted > 0
 
 

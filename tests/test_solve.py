@@ -14,8 +14,8 @@ import rlaf_learn  # noqa: F401  (registers the environments)
 import rlaf_spec
 from rlaf_learn.cli import main
 from rlaf_learn.envs import GridWorld, env_ids
-from rlaf_learn.product import ProductWrapper, TabularProduct
-from rlaf_learn.solve import optimal_plan, optimal_steps, solve, steps_to_acceptance
+from rlaf_learn.tasks.product import ProductWrapper, TabularProduct
+from rlaf_learn.tasks.solve import optimal_plan, optimal_steps, solve, steps_to_acceptance
 from rlaf_spec.analysis import distances
 
 DISCRETE = env_ids(discrete=True)

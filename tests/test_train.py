@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-import rlaf_learn.cli_train as cli_train
+import rlaf_learn.cli.train as cli_train
 from rlaf_learn.cli import main
 
 IRON = "rlaf/IronSword-v0"
@@ -46,7 +46,7 @@ def test_run_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert list(rows[0]) == ["env_steps", "episode", "length", "success", "true_return"]
     assert [int(r["episode"]) for r in rows] == list(range(1, len(rows) + 1))
     config = json.loads((out / "config.json").read_text())
-    assert config["n_envs"] == 16 and config["max_episode_steps"] == 100
+    assert config["agent"]["n_envs"] == 16 and config["agent"]["max_episode_steps"] == 100
     err = capsys.readouterr().err
     assert "env steps" in err and "\r" not in err  # plain log lines, not a bar
     assert (out / "learning_curve.png").stat().st_size > 1000
@@ -121,10 +121,10 @@ def _spec(tmp_path: Path, props: str, formula: str) -> str:
     (["--env", "rlaf/IronSwordContinuous-v0"], "continuous"),
     (["--env", IRON, "--method", "static", "--steps", "5000"], "use --steps 90064 or more"),
     (["--env", IRON, "--method", "known", "--steps", "10"], "use --steps 64 or more"),
-    (["--env", IRON, "--envs", "0"], "at least 1 parallel copy"),
+    (["--env", IRON, "--envs", "0"], "n_envs=0 (--envs) must be at least 1"),
     (["--env", IRON, "--method", "static", "--segments", "200", "--reward-lr", "1e38"],
      "smaller --reward-lr"),
-    (["--env", IRON], "needs --env ENV_ID and --out DIR"),
+    (["--env", IRON], "needs --out DIR"),
 ])
 def test_bad_input_exits_2_with_a_message(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                           extra: list[str], message: str) -> None:

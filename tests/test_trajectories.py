@@ -7,10 +7,10 @@ import doctest
 import numpy as np
 import pytest
 
-import rlaf_learn.trajectories
+import rlaf_learn.feedback.trajectories
 import rlaf_spec
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.trajectories import Segments, concat, rollout_segments
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
 from rlaf_spec.errors import RlafError
 
 
@@ -20,7 +20,7 @@ def iron() -> TabularProduct:
 
 
 def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.trajectories)
+    result = doctest.testmod(rlaf_learn.feedback.trajectories)
     assert result.failed == 0 and result.attempted > 0
 
 

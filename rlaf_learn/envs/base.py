@@ -1,7 +1,7 @@
 """What every rlaf environment offers: labels, distances, and (if discrete) a tabular model.
 
 Environments know nothing of DFAs (the product wrapper in
-:mod:`rlaf_learn.product` couples them). Each one has
+:mod:`rlaf_learn.tasks.product` couples them). Each one has
 
 - ``task``: the name of its default spec (``specs/<task>.ltl``),
 - ``props``: the propositions its labelling function can make true,

@@ -30,7 +30,7 @@ def velocity_plan(grid_actions: list[int], speed: float = 0.25) -> list[np.ndarr
     """Velocity actions that replay a grid plan (moves 0..3) cell centre to cell centre.
 
     Each grid move becomes ``1 / speed`` full-speed steps along its axis, so a
-    plan found by :func:`rlaf_learn.solve.optimal_plan` on the grid version
+    plan found by :func:`rlaf_learn.tasks.solve.optimal_plan` on the grid version
     gives an upper bound on the steps the continuous version needs.
     """
     per_move = round(1 / speed)

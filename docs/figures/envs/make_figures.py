@@ -20,12 +20,12 @@ import numpy as np
 
 import rlaf_learn  # noqa: F401  (registers the environments)
 import rlaf_spec
-from rlaf_learn.cli_envs import save_layout_png
+from rlaf_learn.cli.envs import save_layout_png
 from rlaf_learn.envs import ENVS, GridWorld
 from rlaf_learn.envs.continuous import velocity_plan
 from rlaf_learn.envs.registry import spec_path
-from rlaf_learn.product import ProductWrapper, TabularProduct, resolve_dfa
-from rlaf_learn.solve import optimal_plan, optimal_steps
+from rlaf_learn.tasks.product import ProductWrapper, TabularProduct, resolve_dfa
+from rlaf_learn.tasks.solve import optimal_plan, optimal_steps
 from rlaf_spec.render import to_svg
 
 HERE = Path(__file__).resolve().parent

@@ -1,9 +1,9 @@
 """Trajectories of the tabular product MDP, as fixed-length segments in arrays.
 
 First stage of the RLAF reward pipeline (DESIGN 5): roll out segments here,
-score them (:mod:`rlaf_learn.scoring`), pair and label them
-(:mod:`rlaf_learn.preferences`), then fit a reward to the labels
-(:mod:`rlaf_learn.reward_model`).
+score them (:mod:`rlaf_learn.feedback.scoring`), pair and label them
+(:mod:`rlaf_learn.feedback.preferences`), then fit a reward to the labels
+(:mod:`rlaf_learn.feedback.reward_model`).
 
 A :class:`Segments` holds ``N`` segments of ``T`` steps: ``states`` and
 ``dfa_states`` of shape ``(N, T+1)`` (the product states visited, the first
@@ -24,7 +24,7 @@ because random-policy rollouts from the start state rarely get past the first
 subgoal.
 
 >>> import numpy as np, rlaf_learn
->>> from rlaf_learn.product import TabularProduct
+>>> from rlaf_learn.tasks.product import TabularProduct
 >>> p = TabularProduct.from_env("rlaf/IronSword-v0")
 >>> seg = rollout_segments(p, 8, 30, np.random.default_rng(0))
 >>> seg.n, seg.length, seg.flat_sa(p).shape
@@ -37,7 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rlaf_learn.product import TabularProduct
+from rlaf_learn.agents.q_learning import greedy_actions
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
 __all__ = ["Segments", "concat", "rollout_segments"]
@@ -124,9 +125,7 @@ def _actions(policy: np.ndarray | None, s: np.ndarray, q: np.ndarray, n_actions:
     if policy is None:
         return np.asarray(rng.integers(n_actions, size=n))
     values = policy[s, q]  # (n, A)
-    # Greedy with random tie-breaking: an untrained all-zero Q must not mean "always action 0".
-    best = values == values.max(axis=1, keepdims=True)
-    greedy = np.argmax(best * rng.random(values.shape), axis=1)
+    greedy = greedy_actions(values, rng.random(values.shape))
     if epsilon <= 0.0:
         return greedy
     explore = rng.random(n) < epsilon

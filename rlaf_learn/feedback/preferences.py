@@ -1,10 +1,10 @@
 """Preferences between segments, labelled by their scores (DESIGN 5).
 
 Third stage of the RLAF reward pipeline: pairs of segments
-(:mod:`rlaf_learn.trajectories`) are drawn at random and labelled by their
-scores (:mod:`rlaf_learn.scoring`): the higher score is preferred, and equal
+(:mod:`rlaf_learn.feedback.trajectories`) are drawn at random and labelled by their
+scores (:mod:`rlaf_learn.feedback.scoring`): the higher score is preferred, and equal
 scores are a **tie**, kept as a tie. The reward model
-(:mod:`rlaf_learn.reward_model`) then learns from the labels: the hinge loss
+(:mod:`rlaf_learn.feedback.reward_model`) then learns from the labels: the hinge loss
 skips ties, Bradley-Terry fits them as probability 0.5. The relation "i is at
 least as good as j iff ``score_i >= score_j``" is a total preorder, so the
 labels of any set of pairs are consistent.

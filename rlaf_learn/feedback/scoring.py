@@ -1,8 +1,8 @@
 """Scores of trajectories read off the DFA: the automaton's feedback (DESIGN 5).
 
 Second stage of the RLAF reward pipeline: segments
-(:mod:`rlaf_learn.trajectories`) get a score here; the scores become
-preferences (:mod:`rlaf_learn.preferences`) that train the reward model.
+(:mod:`rlaf_learn.feedback.trajectories`) get a score here; the scores become
+preferences (:mod:`rlaf_learn.feedback.preferences`) that train the reward model.
 
 Subtask-based score, ``w_s * N_s - w_d * d``:
 
@@ -29,8 +29,8 @@ from a teacher's table (DESIGN 5, transfer). The combined score adds the two,
 the second weighted by ``w_q``.
 
 >>> import numpy as np, rlaf_learn
->>> from rlaf_learn.product import TabularProduct
->>> from rlaf_learn.trajectories import rollout_segments
+>>> from rlaf_learn.tasks.product import TabularProduct
+>>> from rlaf_learn.feedback.trajectories import rollout_segments
 >>> p = TabularProduct.from_env("rlaf/IronSword-v0")
 >>> seg = rollout_segments(p, 5, 30, np.random.default_rng(0))
 >>> subtask_scores(p, seg, ScoreWeights()).shape
@@ -48,8 +48,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.trajectories import Segments
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.trajectories import Segments
 from rlaf_spec.analysis import next_subgoals, progress_level
 from rlaf_spec.errors import RlafError
 

@@ -1,8 +1,8 @@
 """``rlaf compare``: every (env, method, seed) as an ``rlaf train`` job, then the report.
 
 Registered into the ``rlaf`` dispatcher (:mod:`rlaf_learn.cli`) by
-:func:`register`. :mod:`rlaf_learn.compare` runs the grid (local process
-pool or Ray), :mod:`rlaf_learn.report` and :mod:`rlaf_learn.plots` write
+:func:`register`. :mod:`rlaf_learn.experiments.compare` runs the grid (local process
+pool or Ray), :mod:`rlaf_learn.experiments.report` and :mod:`rlaf_learn.experiments.plots` write
 ``summary.csv``, ``report.md`` and the figures. This module owns the
 terminal: one progress bar for the whole grid on a terminal, one log line
 per finished job otherwise. A rerun into the same ``--out`` skips the jobs
@@ -64,7 +64,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _grid(args: argparse.Namespace) -> list[Any]:
-    from rlaf_learn.compare import job_grid
+    from rlaf_learn.experiments.compare import job_grid
     from rlaf_learn.envs.registry import ENVS, entry
     from rlaf_learn.methods import METHODS, get_method
     from rlaf_spec.errors import RlafError
@@ -131,8 +131,8 @@ def _interrupt_on_sigterm() -> Callable[[], None]:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from rlaf_learn.compare import is_finished, job_dir, run_comparison
-    from rlaf_learn.report import write_report
+    from rlaf_learn.experiments.compare import is_finished, job_dir, run_comparison
+    from rlaf_learn.experiments.report import write_report
 
     jobs = _grid(args)
     show, close = _reporter(len(jobs))

@@ -30,7 +30,7 @@ from gymnasium import spaces
 
 from rlaf_learn.envs.base import TabularEnv, TabularModel
 from rlaf_learn.envs.registry import ENVS, entry, spec_path
-from rlaf_learn.ground_truth import KnownReward, known_reward_function, known_reward_table
+from rlaf_learn.tasks.ground_truth import KnownReward, known_reward_function, known_reward_table
 from rlaf_spec import DFA, Spec, load_spec
 from rlaf_spec.analysis import distances, rejecting_sinks
 from rlaf_spec.errors import RlafError
@@ -78,7 +78,7 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
     flattened (for a :class:`TabularEnv` its feature vector) followed by the
     one-hot DFA state (for networks); ``"dict"`` ``{"env": obs, "dfa": q}``;
     ``"auto"`` is ``"pair"`` for discrete envs and ``"flat"`` otherwise.
-    ``reward``: ``"known"`` (DESIGN 5, :mod:`rlaf_learn.ground_truth`),
+    ``reward``: ``"known"`` (DESIGN 5, :mod:`rlaf_learn.tasks.ground_truth`),
     ``"env"`` (the environment's own), or ``f(q, letter, q_next) -> float``.
     ``info`` gains ``dfa_state``, ``progressed`` (the DFA moved strictly closer
     to acceptance), ``accepted``, ``rejected`` (a rejecting sink),
@@ -220,8 +220,11 @@ class TabularProduct:
     ((4,), dtype('float64'))
     """
 
-    def __init__(self, model: TabularModel, dfa: DFA, weights: KnownReward | None = None) -> None:
+    def __init__(self, model: TabularModel, dfa: DFA, weights: KnownReward | None = None,
+                 max_episode_steps: int | None = None) -> None:
         self.model, self.dfa = model, dfa
+        #: The env's episode step limit (from its gymnasium registration), if it has one.
+        self.max_episode_steps = max_episode_steps
         self.env_next = model.transitions
         self.label_ids = model.label_ids
         self.delta = np.array(dfa.step_table(model.label_sets), dtype=np.int64).reshape(
@@ -252,8 +255,9 @@ class TabularProduct:
             made = env
         if not isinstance(made.unwrapped, TabularEnv):
             raise RlafError(f"{made} has no tabular model (not a TabularEnv)")
+        limit = made.spec.max_episode_steps if made.spec is not None else None
         return cls(made.unwrapped.model, resolve_dfa(spec, env if isinstance(env, str) else made),
-                   weights)
+                   weights, limit)
 
     @property
     def n_env_states(self) -> int:
@@ -304,11 +308,25 @@ class TabularProduct:
         q2 = self.delta[:, self.label_ids[s2]]  # (Q, S, A)
         return (s2[None] * self.dfa.states + q2).transpose(1, 0, 2).reshape(-1, self.n_actions)
 
+    def flat_table(self, by_label: np.ndarray) -> np.ndarray:
+        """A value keyed by ``(q, label id of s')``, ``(Q, L)``, as a flat ``(S*Q, A)`` table.
+
+        Automaton rewards are keyed by the DFA state and the letter read, never
+        by ``(q, q')`` (parallel edges would lose rewards).
+        """
+        r = np.asarray(by_label)[:, self.label_ids[self.env_next]]  # (Q, S, A)
+        return np.ascontiguousarray(r.transpose(1, 0, 2).reshape(-1, self.n_actions),
+                                    dtype=np.float64)
+
     @cached_property
     def flat_reward(self) -> np.ndarray:
         """``(S*Q, A)``: the ``known`` reward of each product transition."""
-        r = self.reward[:, self.label_ids[self.env_next]]  # (Q, S, A)
-        return r.transpose(1, 0, 2).reshape(-1, self.n_actions)
+        return self.flat_table(self.reward)
+
+    @cached_property
+    def flat_accepting(self) -> np.ndarray:
+        """``(S*Q,)``: the product state is accepting."""
+        return np.tile(self.accepting, self.n_env_states)
 
     @cached_property
     def flat_done(self) -> np.ndarray:

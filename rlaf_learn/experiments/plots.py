@@ -1,6 +1,6 @@
 """The four plots of a comparison, per env: mean over seeds, a 95% band, one line per method.
 
-Drawn from the runs :mod:`rlaf_learn.report` loads, on the same grids it
+Drawn from the runs :mod:`rlaf_learn.experiments.report` loads, on the same grids it
 computes its areas on, so a plot and the numbers in ``report.md`` agree:
 
 1. ``reward_per_episode``: true return (the ``known`` reward) of each training
@@ -12,7 +12,7 @@ computes its areas on, so a plot and the numbers in ``report.md`` agree:
    against env steps.
 
 Each is saved as PNG and SVG; ``overview`` puts the four side by side. The
-optimum of :func:`rlaf_learn.solve.solve` is a dashed reference line where
+optimum of :func:`rlaf_learn.tasks.solve.solve` is a dashed reference line where
 the env has one: the optimal steps, and the true return of a shortest plan.
 """
 
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from rlaf_learn.report import Run, band, curves, episode_curve, optimum
+from rlaf_learn.experiments.report import Run, band, curves, episode_curve, optimum
 
 __all__ = ["PLOTS", "method_colour", "plot_env"]
 

@@ -119,7 +119,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _solve(args: argparse.Namespace) -> int:
-    from rlaf_learn.solve import solve
+    from rlaf_learn.tasks.solve import solve
 
     entry(args.env_id)
     steps = solve(args.env_id, args.spec)

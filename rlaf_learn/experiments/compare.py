@@ -4,7 +4,7 @@
 :func:`run_comparison`, which skips the jobs that already finished in the
 output folder (so an interrupted comparison resumes), runs the rest on a
 backend, and installs each run's files under ``DIR/<env-slug>/<method>/seed<k>/``.
-:mod:`rlaf_learn.report` and :mod:`rlaf_learn.plots` read that layout back.
+:mod:`rlaf_learn.experiments.report` and :mod:`rlaf_learn.experiments.plots` read that layout back.
 
 A job runs :func:`execute`: ``rlaf train`` in-process (``rlaf_learn.cli.main``)
 into a scratch folder, whose files come back as bytes. The driver writes them
@@ -378,7 +378,7 @@ def _stop(procs: Sequence[Any]) -> None:
 
 
 #: What the forkserver imports once, so that each job process starts with it loaded.
-PRELOAD = ["rlaf_learn.compare", "rlaf_learn.cli", "rlaf_learn.train", "rlaf_learn.cli_train",
+PRELOAD = ["rlaf_learn.experiments.compare", "rlaf_learn.cli", "rlaf_learn.experiments.train", "rlaf_learn.cli.train",
            "torch", "matplotlib.pyplot"]
 
 
@@ -388,7 +388,7 @@ def _context(preload: bool) -> Any:
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
     # Takes effect when the server starts (once per driver process).
-    ctx.set_forkserver_preload(PRELOAD if preload else ["rlaf_learn.compare"])
+    ctx.set_forkserver_preload(PRELOAD if preload else ["rlaf_learn.experiments.compare"])
     return ctx
 
 

@@ -2,7 +2,7 @@
 
 :func:`train` builds the product MDP of an env and its spec, asks the method
 (:mod:`rlaf_learn.methods`) for its reward, runs vectorised Q-learning
-(:mod:`rlaf_learn.q_learning`) in chunks, evaluates the greedy policy now and
+(:mod:`rlaf_learn.agents.q_learning`) in chunks, evaluates the greedy policy now and
 then, lets the method re-fit its reward between rounds, and writes the run
 folder (DESIGN 6):
 
@@ -13,7 +13,7 @@ folder (DESIGN 6):
   mean_length, mean_true_return, round_end``),
 - ``summary.json``: the final greedy evaluation and the run's cost,
 - ``learning_curve.png``: success and episode length against env steps,
-- ``checkpoint/``: the whole state (:mod:`rlaf_learn.checkpoint`);
+- ``checkpoint/``: the whole state (:mod:`rlaf_learn.experiments.checkpoint`);
   :func:`resume` continues from it and gives what an uninterrupted run gives.
 
 This is the only place that seeds: one ``numpy`` generator from
@@ -23,31 +23,80 @@ often never changes what the agent learns.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 import shutil
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlaf_learn.checkpoint import load_checkpoint, restore_rng, rng_state, save_checkpoint
+from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig, QLearner, RewardTable, evaluate
 from rlaf_learn.envs.registry import ENVS, entry
-from rlaf_learn.methods import EpisodeLog, Method, get_method
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.q_learning import QConfig, QLearner, RewardTable, evaluate
-from rlaf_learn.solve import optimal_steps
+from rlaf_learn.experiments.checkpoint import (
+    load_checkpoint,
+    restore_rng,
+    rng_state,
+    save_checkpoint,
+)
+from rlaf_learn.experiments.episode_log import EpisodeLog
+from rlaf_learn.experiments.learning_curve import plot_learning_curve
+from rlaf_learn.experiments.run_files import read_json, write_csv, write_json
+from rlaf_learn.methods import Method, get_method
+from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.tasks.solve import optimal_steps
 from rlaf_spec.errors import RlafError
 
-__all__ = ["ENV_DEFAULTS", "Progress", "TrainConfig", "TrainingInterrupted", "resolve",
-           "resume", "train"]
+__all__ = ["BUDGETS", "EvalConfig", "Progress", "TrainConfig", "TrainingInterrupted",
+           "resolve", "resume", "train"]
 
 log = logging.getLogger(__name__)
+
+CONFIG_FILE = "config.json"
+SUMMARY_FILE = "summary.json"
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """When and how the greedy policy is evaluated during and after training."""
+
+    eval_every: int = 25_600
+    """Agent env steps between greedy evaluations (the learning curve's points; rounded up
+    to whole batches of the parallel copies)."""
+    eval_episodes: int = 10
+    """Greedy episodes per evaluation during training (ties broken at random)."""
+    final_eval_episodes: int = 100
+    """Greedy episodes of the final evaluation in summary.json."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "eval_every": (1 <= self.eval_every <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
+            "eval_episodes": (1 <= self.eval_episodes <= 1_000_000,
+                              "must be in [1, 1000000]"),
+            "final_eval_episodes": (1 <= self.final_eval_episodes <= 1_000_000,
+                                    "must be in [1, 1000000]"),
+        })
+
+
+#: The env-step budget of a run when ``steps`` is not given ...
+DEFAULT_BUDGET = 1_500_000
+#: ... and where an env needs more: chosen so that ``static`` and ``dynamic`` solve each
+#: env for any seed (docs/results.md has the evidence). The larger grids: dynamic needed
+#: up to 1.9M env steps (28 rounds) on Blind Craftsman's student.
+BUDGETS: dict[str, int] = {
+    "rlaf/MountainCarCollection-v0": 2_500_000,
+    **{f"rlaf/{name}Student-v0": 3_000_000
+       for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
+}
+
+#: Largest seed: numpy's seed sequences take any non-negative integer; this keeps seeds
+#: printable and JSON-safe.
+MAX_SEED = 2**63 - 1
 
 
 @dataclass(frozen=True)
@@ -55,110 +104,72 @@ class TrainConfig:
     """Everything that determines a training run; ``None`` means the env's default.
 
     Equal configs give equal ``metrics.csv`` files. :func:`resolve` fills in
-    the defaults (:data:`ENV_DEFAULTS`, then :data:`GENERIC_DEFAULTS`).
+    the defaults; ``config.json`` of a run folder holds the resolved config,
+    and :meth:`from_json` reads it back (``rlaf train --config``).
     """
 
     env: str
-    """A discrete rlaf environment id, e.g. ``rlaf/DungeonQuest-v0``."""
+    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0."""
     method: str = "dynamic"
-    """A name of :data:`rlaf_learn.methods.METHODS`."""
+    """A name of rlaf_learn.methods.METHODS."""
     spec: str | None = None
-    """A ``.ltl`` file; ``None``: the env's shipped spec."""
+    """A .ltl file; None: the env's shipped spec."""
     seed: int = 0
     """Seeds everything (training, evaluation, reward model)."""
     steps: int | None = None
-    """Budget of env steps, the method's own data collection included."""
-    n_envs: int | None = None
-    """Parallel copies of the product MDP stepped at once (1 allowed); keep it equal for
-    all methods of a comparison (DESIGN 5.1, trap 4)."""
-    counterfactual: bool = False
-    """Replay each real transition for every DFA state with the method's reward (as
-    ``crm`` does); ``crm`` always does."""
-    coverage_starts: bool = False
-    """Reset finished episodes to a random valid env state and live DFA state instead of
-    the start state (the evaluation always starts at the start state)."""
-    gamma: float = 0.99
-    """Discount of the Q-learner (and of the reward model's segment returns)."""
-    lr: float = 0.5
-    """Q-learning rate."""
-    epsilon_start: float = 1.0
-    """Initial exploration rate."""
-    epsilon_end: float = 0.05
-    """Final exploration rate."""
-    epsilon_decay_steps: int | None = None
-    """Agent env steps over which epsilon decays linearly."""
-    max_episode_steps: int | None = None
-    """Episode step limit; ``None``: the env's registered limit."""
-    eval_every: int | None = None
-    """Agent env steps between greedy evaluations (the learning curve's points)."""
-    eval_episodes: int = 10
-    """Greedy episodes per evaluation during training (ties broken at random)."""
-    final_eval_episodes: int = 100
-    """Greedy episodes of the final evaluation in ``summary.json``."""
-    n_segments: int | None = None
-    """``static``: coverage segments the reward is learned from."""
-    segment_length: int = 30
-    """``static``: steps per segment."""
-    round_segments: int = 300
-    """``dynamic``: start-state segments rolled out per round."""
-    round_length: int = 60
-    """``dynamic``: steps per segment."""
-    round_steps: int | None = None
-    """``dynamic``: agent env steps of Q-learning between rounds."""
-    pairs_per_segment: int = 4
-    """``dynamic``: new preference pairs per new segment and round."""
-    collect_epsilon: float | None = 0.3
-    """``dynamic``: exploration of the rollouts around the greedy policy; ``None``: the
-    agent's current epsilon. Rollouts too close to greedy are near-copies whose pairs
-    mostly tie, and teach the reward model little."""
-    patience: int = 3
-    """``dynamic``: stop after this many stable round evaluations."""
-    stop_success: float = 0.95
-    """``dynamic``: success rate a round evaluation needs to count as stable."""
-    reward_lr: float = 0.05
-    """Learning rate of the reward model (Adam on the table)."""
-    reward_epochs: int = 30
-    """Passes over the preference pairs per reward fit."""
+    """Budget of env steps, the method's own data collection included; None: the env's
+    default (1.5M, more on the larger envs)."""
+    agent: QConfig = field(default_factory=QConfig)
+    """The tabular Q-learner."""
+    evaluation: EvalConfig = field(default_factory=EvalConfig)
+    """The greedy evaluations."""
+    settings: Any = None
+    """The method's own settings (its Settings dataclass); None: its defaults."""
     checkpoint_seconds: float = 30.0
     """Wall time between checkpoints (one is also written at the end and on interrupt)."""
 
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "env": (isinstance(self.env, str) and bool(self.env), "must be an env id"),
+            "seed": (isinstance(self.seed, int) and 0 <= self.seed <= MAX_SEED,
+                     "must be an integer in [0, 2**63 - 1]"),
+            "steps": (self.steps is None or 1 <= self.steps <= MAX_STEPS,
+                      f"must be in [1, {MAX_STEPS}]"),
+            "checkpoint_seconds": (0 < self.checkpoint_seconds <= 1e9, "must be > 0"),
+        })
+        cls = get_method(self.method).Settings
+        if self.settings is not None and not isinstance(self.settings, cls):
+            raise SettingError(f"settings of type {type(self.settings).__name__} do not fit "
+                               f"method {self.method!r}, which takes {cls.__name__}")
+
+    @property
+    def method_settings(self) -> Any:
+        """The method's settings, its defaults where none were given."""
+        return self.settings if self.settings is not None else \
+            get_method(self.method).Settings()
+
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        """The config as a JSON object (``settings`` as the method's settings object)."""
+        data = to_json(replace(self, settings=None))
+        data["settings"] = to_json(self.method_settings)
+        return data
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise RlafError(f"config.json has unknown fields {unknown}; it was written by "
-                            "another version of rlaf")
-        return cls(**data)
-
-
-#: Defaults for any env not in :data:`ENV_DEFAULTS`.
-GENERIC_DEFAULTS: dict[str, Any] = {
-    "steps": 1_500_000, "n_envs": 64, "epsilon_decay_steps": 300_000, "eval_every": 25_600,
-    "n_segments": 3000, "round_steps": 51_200,
-}
-
-#: Per-env defaults, chosen so that ``static`` and ``dynamic`` solve each env for any
-#: seed within about a minute on two cores (docs/results.md has the evidence).
-ENV_DEFAULTS: dict[str, dict[str, Any]] = {
-    "rlaf/IronSword-v0": {},
-    "rlaf/DungeonQuest-v0": {},
-    "rlaf/BlindCraftsman-v0": {},
-    "rlaf/BuildingBridge-v0": {},
-    # 800 env states x 5 DFA states x 3 actions: static needs more segments to cover them.
-    "rlaf/MountainCarCollection-v0": {"steps": 2_500_000, "n_segments": 10_000},
-    # The larger grids: with 3000 segments static left 2 seeds in 10 looping on two of
-    # them, and dynamic needed up to 1.9M env steps (28 rounds) on Blind Craftsman.
-    **{f"rlaf/{name}Student-v0": {"steps": 3_000_000, "n_segments": 10_000}
-       for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
-}
+    def from_json(cls, data: Any, where: str = "config") -> TrainConfig:
+        """The config :meth:`to_json` gave; every key, type and value checked."""
+        if not isinstance(data, dict):
+            raise SettingError(f"{where}: expected a JSON object, got {data!r}")
+        data = dict(data)
+        settings = data.pop("settings", None)
+        config = from_json(cls, data, where)
+        if settings is not None:
+            kind = get_method(config.method).Settings
+            config = replace(config, settings=from_json(kind, settings, f"{where}.settings"))
+        return config
 
 
 def resolve(config: TrainConfig) -> TrainConfig:
-    """``config`` with every ``None`` replaced by its default, and checked.
+    """``config`` with every ``None`` replaced by its default for the env, and checked.
 
     Errors say which setting to change; they do not need the env built.
     """
@@ -167,31 +178,16 @@ def resolve(config: TrainConfig) -> TrainConfig:
         raise RlafError(f"{config.env} is continuous; `rlaf train` trains tabular agents on "
                         "the discrete envs: " + ", ".join(i for i, x in ENVS.items()
                                                           if x.discrete))
-    get_method(config.method)
-    defaults = {**GENERIC_DEFAULTS, **ENV_DEFAULTS.get(config.env, {}),
-                "max_episode_steps": e.max_episode_steps}
-    c = replace(config, **{k: v for k, v in defaults.items() if getattr(config, k) is None})
-    assert c.n_envs is not None and c.steps is not None and c.eval_every is not None
-    checks = [
-        (c.n_envs >= 1, f"--envs {c.n_envs}: need at least 1 parallel copy"),
-        (c.steps >= 1, f"--steps {c.steps}: the budget must be positive"),
-        (0.0 < c.gamma < 1.0, f"gamma={c.gamma} must be in (0, 1)"),
-        (0.0 < c.lr <= 1.0, f"--lr {c.lr} must be in (0, 1]"),
-        (0.0 <= c.epsilon_end <= c.epsilon_start <= 1.0,
-         f"need 0 <= epsilon_end <= epsilon_start <= 1; got {c.epsilon_end}, "
-         f"{c.epsilon_start}"),
-        (c.eval_episodes >= 1 and c.final_eval_episodes >= 1,
-         "eval_episodes and final_eval_episodes must be >= 1"),
-        (c.patience >= 1, f"patience={c.patience} must be >= 1"),
-    ]
-    for ok, message in checks:
-        if not ok:
-            raise RlafError(message)
+    agent = config.agent
+    if agent.max_episode_steps is None:
+        agent = replace(agent, max_episode_steps=e.max_episode_steps)
     # Chunks of whole batches keep every run's chunking, and so its result, the same.
-    b = c.n_envs
-    c = replace(c, eval_every=max(b, -(-c.eval_every // b) * b),
-                round_steps=max(b, -(-(c.round_steps or 0) // b) * b))
-    return c
+    b = agent.n_envs
+    evaluation = replace(config.evaluation,
+                         eval_every=max(b, -(-config.evaluation.eval_every // b) * b))
+    return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
+                   agent=agent, evaluation=evaluation,
+                   settings=config.method_settings.resolve(config.env))
 
 
 def _check_spec(product: TabularProduct, config: TrainConfig) -> None:
@@ -242,22 +238,25 @@ class _Run:
         self.product = TabularProduct.from_env(config.env, config.spec)
         _check_spec(self.product, config)
         self.optimal = optimal_steps(self.product)
-        self.method: Method = get_method(config.method)(self.product, config)
-        need = self.method.min_budget() + (config.n_envs or 1)
+        kind = get_method(config.method)
+        self.method: Method = kind(self.product, config.settings, gamma=config.agent.gamma,
+                                   seed=config.seed)
+        if self.method.round_steps is not None:  # whole batches, as for eval_every
+            b = config.agent.n_envs
+            self.method.round_steps = max(b, -(-self.method.round_steps // b) * b)
+        b = config.agent.n_envs
+        need = self.method.min_budget() + b
         if config.steps is not None and config.steps < need:
             data = self.method.min_budget()
             why = (f"it spends {data} env steps on reward data before the agent's first batch "
-                   f"of {config.n_envs}" if data else
-                   f"one batch of the {config.n_envs} parallel copies is {config.n_envs} steps")
+                   f"of {b}" if data else
+                   f"one batch of the {b} parallel copies is {b} steps")
             raise RlafError(f"--steps {config.steps} is too small to train and evaluate "
                             f"{config.method}: {why}; use --steps {need} or more")
-        assert config.epsilon_decay_steps is not None and config.max_episode_steps is not None
-        self.q_config = QConfig(
-            gamma=config.gamma, lr=config.lr, epsilon_start=config.epsilon_start,
-            epsilon_end=config.epsilon_end, epsilon_decay_steps=config.epsilon_decay_steps,
-            n_envs=config.n_envs or 1, max_episode_steps=config.max_episode_steps,
-            counterfactual=config.counterfactual or self.method.counterfactual,
-            coverage_starts=config.coverage_starts)
+        agent = config.agent
+        if kind.counterfactual and not agent.counterfactual:
+            agent = replace(agent, counterfactual=True)
+        self.q_config = agent
         self.rng = np.random.default_rng([config.seed, 0])
         self.eval_rng = np.random.default_rng([config.seed, 1])
         self.log = EpisodeLog()
@@ -277,10 +276,10 @@ class _Run:
         self.learner = QLearner(self.product, self.q_config, table)
 
     def evaluate(self, round_end: bool) -> dict[str, float]:
-        assert self.learner is not None and self.config.max_episode_steps is not None
+        assert self.learner is not None
         t0 = time.perf_counter()
-        ev = evaluate(self.product, self.learner.q, self.config.eval_episodes,
-                      self.config.max_episode_steps, self.eval_rng)
+        ev = evaluate(self.product, self.learner.q, self.config.evaluation.eval_episodes,
+                      self.learner.max_episode_steps, self.eval_rng)
         self.eval_seconds += time.perf_counter() - t0
         row = {"env_steps": self.env_steps, "wall_s": round(self.wall, 3),
                "success_rate": ev.success_rate, "mean_length": ev.mean_length,
@@ -320,7 +319,8 @@ class _Run:
 
 def train(config: TrainConfig, out_dir: str | os.PathLike[str],
           progress: Callable[[Progress], None] | None = None,
-          should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
+          should_stop: Callable[[], bool] | None = None, *,
+          overwrite: bool = False) -> dict[str, Any]:
     """Train ``config`` into the run folder ``out_dir``; returns the summary.
 
     ``progress`` is called after every chunk of agent steps; when
@@ -333,9 +333,9 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     run = _Run(config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config.to_json(), indent=2) + "\n")
+    write_json(out / CONFIG_FILE, config.to_json())
     # A folder reused for a new run must not keep pieces of the old one.
-    for stale in ("summary.json", "metrics.csv", "eval.csv", "learning_curve.png"):
+    for stale in (SUMMARY_FILE, "metrics.csv", "eval.csv", "learning_curve.png"):
         (out / stale).unlink(missing_ok=True)
     for stale in ("checkpoint", "checkpoint.old", "checkpoint.tmp"):
         shutil.rmtree(out / stale, ignore_errors=True)
@@ -344,29 +344,34 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     return _loop(run, out, progress, should_stop)
 
 
+def load_config(path: str | os.PathLike[str]) -> TrainConfig:
+    """The :class:`TrainConfig` saved in a ``config.json`` (every value checked)."""
+    return TrainConfig.from_json(read_json(path, "run configuration"), str(path))
+
+
 def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None] | None = None,
            should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Continue the run in ``out_dir`` from its checkpoint; equal to never stopping."""
     t0 = time.perf_counter()
     out = Path(out_dir)
-    cfg_path = out / "config.json"
-    if not cfg_path.is_file():
-        raise RlafError(f"{out} holds no config.json; --resume takes the --out directory of "
+    if not (out / CONFIG_FILE).is_file():
+        raise RlafError(f"{out} holds no {CONFIG_FILE}; --resume takes the --out directory of "
                         "an earlier `rlaf train`")
-    config = TrainConfig.from_json(json.loads(cfg_path.read_text()))
+    config = load_config(out / CONFIG_FILE)
     run = _Run(config)
     run.load(out)
     run.wall += time.perf_counter() - t0
-    if run.done and (out / "summary.json").is_file():
+    if run.done and (out / SUMMARY_FILE).is_file():
         log.info("%s is already finished", out)
-        return dict(json.loads((out / "summary.json").read_text()))
+        return dict(read_json(out / SUMMARY_FILE, "run summary"))
     return _loop(run, out, progress, should_stop)
 
 
 def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
           should_stop: Callable[[], bool] | None) -> dict[str, Any]:
     c, learner, method = run.config, run.learner, run.method
-    assert learner is not None and c.steps is not None and c.eval_every is not None
+    assert learner is not None and c.steps is not None
+    every = c.evaluation.eval_every
     last_save = time.perf_counter()
     t_mark = time.perf_counter()
     while not run.done:
@@ -374,7 +379,7 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         budget_left = c.steps - run.env_steps
         round_left = (method.round_steps - q_steps % method.round_steps
                       if method.round_steps else None)
-        chunk = min(c.eval_every - q_steps % c.eval_every, budget_left,
+        chunk = min(every - q_steps % every, budget_left,
                     round_left if round_left is not None else budget_left)
         if chunk <= 0 or method.finished(run.evals):
             run.done = True
@@ -384,14 +389,15 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         run.q_seconds += time.perf_counter() - t1
         if not np.isfinite(learner.q).all():
             raise RlafError(f"Q-learning diverged (non-finite Q values) at {run.env_steps} "
-                            f"env steps; lower --lr (now {c.lr}) or gamma (now {c.gamma})")
+                            f"env steps; lower --lr (now {c.agent.lr}) or --gamma (now "
+                            f"{c.agent.gamma})")
         run.log.extend(batch, method.env_steps)
         now = time.perf_counter()
         run.wall += now - t_mark
         t_mark = now
         at_round = (method.round_steps is not None
                     and learner.env_steps % method.round_steps == 0)
-        if learner.env_steps % c.eval_every == 0 or at_round or run.env_steps >= c.steps:
+        if learner.env_steps % every == 0 or at_round or run.env_steps >= c.steps:
             run.evaluate(round_end=at_round)
         if at_round and run.env_steps < c.steps and not method.finished(run.evals):
             table = method.update(learner, run.rng)
@@ -419,9 +425,9 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
 
 def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
     c, learner = run.config, run.learner
-    assert learner is not None and c.max_episode_steps is not None
-    ev = evaluate(run.product, learner.q, c.final_eval_episodes, c.max_episode_steps,
-                  np.random.default_rng([c.seed, 2]))
+    assert learner is not None
+    ev = evaluate(run.product, learner.q, c.evaluation.final_eval_episodes,
+                  learner.max_episode_steps, np.random.default_rng([c.seed, 2]))
     run.wall += time.perf_counter() - t_mark
     solved = next((e for e in run.evals if e["success_rate"] >= 0.95
                    and run.optimal is not None and e["mean_length"] <= 1.1 * run.optimal), None)
@@ -437,7 +443,7 @@ def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
         "eval_s": round(run.eval_seconds, 3),
         "solved_env_steps": solved["env_steps"] if solved else None,
         "solved_wall_s": solved["wall_s"] if solved else None,
-        "n_envs": c.n_envs, "counterfactual": learner.config.counterfactual,
+        "n_envs": c.agent.n_envs, "counterfactual": learner.config.counterfactual,
         "steps_per_s": round(run.env_steps / run.wall) if run.wall > 0 else None,
         **run.method.info(),
     }
@@ -447,72 +453,24 @@ def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
     run.save(out)
     run.log.write_csv(out / "metrics.csv")
     _write_evals(run.evals, out / "eval.csv")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     try:
         a = run.log.arrays()
         curve = {k: np.array([e[k] for e in run.evals], dtype=float)
                  for k in ("env_steps", "success_rate", "mean_length")}
-        _plot(a["env_steps"], a["success"].astype(float), a["length"].astype(float),
-              curve["env_steps"], curve["success_rate"], curve["mean_length"], run.optimal,
-              f"{c.method} on {c.env} (seed {c.seed})", out / "learning_curve.png")
+        plot_learning_curve(a["env_steps"], a["success"].astype(float), a["length"].astype(float),
+                            curve["env_steps"], curve["success_rate"], curve["mean_length"],
+                            run.optimal, f"{c.method} on {c.env} (seed {c.seed})",
+                            out / "learning_curve.png")
     except Exception as exc:  # a plot must never lose a finished run
         log.warning("could not draw the learning curve: %s", exc)
+    write_json(out / SUMMARY_FILE, summary)  # last: its presence means "finished"
     return summary
 
 
+EVAL_COLUMNS = ("env_steps", "wall_s", "success_rate", "mean_length", "mean_true_return",
+                "round_end")
+
+
 def _write_evals(evals: list[dict[str, float]], path: Path) -> None:
-    cols = ("env_steps", "wall_s", "success_rate", "mean_length", "mean_true_return",
-            "round_end")
-    lines = [",".join(cols)]
-    for e in evals:
-        lines.append(",".join(str(e[k]) if k in ("env_steps", "round_end") else f"{e[k]:.4f}"
-                              for k in cols))
-    path.write_text("\n".join(lines) + "\n")
-
-
-def plot_learning_curve(run_dir: str | os.PathLike[str], optimal: int | None = None,
-                        out: str | os.PathLike[str] | None = None) -> Path:
-    """Draw ``learning_curve.png`` of a run folder: success and length against env steps.
-
-    Training episodes (epsilon-greedy, a moving average) and the greedy
-    evaluations; the optimal length as a dashed line.
-    """
-    run_dir = Path(run_dir)
-    metrics = np.loadtxt(run_dir / "metrics.csv", delimiter=",", skiprows=1, ndmin=2)
-    evals = np.loadtxt(run_dir / "eval.csv", delimiter=",", skiprows=1, ndmin=2)
-    summary = json.loads((run_dir / "summary.json").read_text())
-    return _plot(metrics[:, 0], metrics[:, 3], metrics[:, 2], evals[:, 0], evals[:, 2],
-                 evals[:, 3], optimal, f"{summary['method']} on {summary['env']} "
-                 f"(seed {summary['seed']})", Path(out) if out else run_dir /
-                 "learning_curve.png")
-
-
-def _plot(x: np.ndarray, success: np.ndarray, length: np.ndarray, ex: np.ndarray,
-          e_success: np.ndarray, e_length: np.ndarray, optimal: int | None, title: str,
-          path: Path) -> Path:
-    # Figure without pyplot: no GUI backend, and a third of the import time.
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(10, 3.6))
-    ax1, ax2 = fig.subplots(1, 2)
-    if x.size:
-        k = max(1, min(200, x.size // 20))
-        kernel = np.ones(k) / k
-        step = max(1, (x.size - k + 1) // 2000)  # a few thousand points draw the same line
-        for ax, y in ((ax1, success), (ax2, length)):
-            ax.plot(x[k - 1:][::step], np.convolve(y, kernel, "valid")[::step], color="0.6",
-                    lw=1, label=f"training episodes (mean of {k})")
-    if ex.size:
-        ax1.plot(ex, e_success, "o-", ms=3, color="C0", label="greedy evaluation")
-        ax2.plot(ex, e_length, "o-", ms=3, color="C0", label="greedy evaluation")
-    if optimal:
-        ax2.axhline(optimal, ls="--", color="C3", lw=1, label=f"optimal ({optimal})")
-    ax1.set(xlabel="env steps", ylabel="success rate", ylim=(-0.05, 1.05))
-    ax2.set(xlabel="env steps", ylabel="episode length")
-    for ax in (ax1, ax2):
-        ax.legend(fontsize=7, loc="best")
-        ax.grid(alpha=0.3)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    write_csv(path, EVAL_COLUMNS, ([str(e[k]) if k in ("env_steps", "round_end")
+                                    else f"{e[k]:.4f}" for k in EVAL_COLUMNS] for e in evals))

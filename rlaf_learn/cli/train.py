@@ -1,7 +1,7 @@
 """``rlaf train``: train an agent on a discrete env from its spec, into a run folder.
 
 Registered into the ``rlaf`` dispatcher (:mod:`rlaf_learn.cli`) by
-:func:`register`. The library (:func:`rlaf_learn.train.train`) does the work;
+:func:`register`. The library (:func:`rlaf_learn.experiments.train.train`) does the work;
 this module owns the terminal: a tqdm bar when stderr is a terminal, a plain
 log line every few seconds otherwise, and the signals: SIGINT (Ctrl-C) or
 SIGTERM make the run write a checkpoint and exit with status 130, printing
@@ -21,6 +21,10 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
+from rlaf_learn.cli.options import add_options, config_from_args, given_values, train_options
+from rlaf_learn.methods import METHODS
+from rlaf_spec.errors import RlafError
+
 __all__ = ["register"]
 
 EXIT_INTERRUPTED = 130
@@ -28,46 +32,24 @@ EXIT_INTERRUPTED = 130
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``train`` to the dispatcher's sub-commands."""
-    from rlaf_learn.methods import METHODS
-
     p = sub.add_parser(
         "train", help="train an agent from a spec on a discrete env",
         description="Train a tabular Q-learning agent on the product of a discrete rlaf env "
                     "and its spec, with the reward of METHOD. Writes DIR/config.json, "
                     "metrics.csv, eval.csv, summary.json, learning_curve.png and a checkpoint. "
-                    "Options marked 'per env' default to the env's entry in "
-                    "rlaf_learn.train.ENV_DEFAULTS (see docs/training.md).")
+                    "Every setting has a flag; those marked 'per env' default to the env's "
+                    "own value (see docs/training.md).")
     p.add_argument("--env", metavar="ENV_ID", help="discrete env id, e.g. rlaf/DungeonQuest-v0")
-    p.add_argument("--spec", metavar="SPEC", help=".ltl spec (default: the env's shipped spec)")
-    p.add_argument("--method", default="dynamic", metavar="METHOD",
+    p.add_argument("--method", metavar="METHOD",
                    help="one of " + ", ".join(METHODS) + " (default: dynamic)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seeds everything (0)")
-    p.add_argument("--steps", type=int, metavar="N",
-                   help="budget of env steps, reward data included (per env)")
     p.add_argument("--out", metavar="DIR", help="run folder to write")
-    p.add_argument("--envs", type=int, dest="n_envs", metavar="B",
-                   help="parallel copies stepped at once, 1 allowed; keep it equal across "
-                        "methods you compare (per env)")
-    p.add_argument("--counterfactual", action="store_true",
-                   help="replay each transition for every DFA state with the method's reward")
-    p.add_argument("--coverage-starts", action="store_true",
-                   help="reset training episodes to random product states, not the start")
-    p.add_argument("--lr", type=float, default=0.5, help="Q-learning rate (0.5)")
-    p.add_argument("--gamma", type=float, default=0.99, help="discount (0.99)")
-    p.add_argument("--epsilon-decay-steps", type=int, metavar="N",
-                   help="agent steps over which epsilon falls from 1 to 0.05 (per env)")
-    p.add_argument("--eval-every", type=int, metavar="N",
-                   help="agent steps between greedy evaluations (per env)")
-    p.add_argument("--segments", type=int, dest="n_segments", metavar="N",
-                   help="static: coverage segments the reward is learned from (per env)")
-    p.add_argument("--round-steps", type=int, metavar="N",
-                   help="dynamic: agent steps of Q-learning between rounds (per env)")
-    p.add_argument("--round-segments", type=int, default=300, metavar="N",
-                   help="dynamic: start-state segments rolled out per round (300)")
-    p.add_argument("--reward-lr", type=float, default=0.05,
-                   help="learning rate of the reward model (0.05)")
+    p.add_argument("--config", metavar="FILE",
+                   help="start from a saved config.json (flags given here override it)")
     p.add_argument("--resume", metavar="DIR",
                    help="continue the interrupted run in DIR with its saved config")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a run already in --out (never needed for an empty folder)")
+    add_options(p, train_options())
     p.set_defaults(func=_train)
 
 
@@ -142,34 +124,38 @@ def _configure_logging() -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from rlaf_learn.train import TrainConfig, TrainingInterrupted, resume, train
-    from rlaf_spec.errors import RlafError
+    from rlaf_learn.experiments.run_files import read_json
+    from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
 
     _configure_logging()
     flag = _StopFlag()
+    values = given_values(args, train_options())
     if args.resume:
+        if values or args.env or args.method or args.config or args.out or args.overwrite:
+            raise RlafError("--resume DIR continues a run with its saved settings; give it "
+                            "alone (to change settings, start a new run with --config "
+                            "DIR/config.json and the flags to change)")
         desc, out = f"resume {args.resume}", args.resume
     else:
-        if not args.env or not args.out:
-            raise RlafError("`rlaf train` needs --env ENV_ID and --out DIR "
-                            "(or --resume DIR to continue a run)")
-        config = TrainConfig(
-            env=args.env, method=args.method, spec=args.spec, seed=args.seed, steps=args.steps,
-            n_envs=args.n_envs, counterfactual=args.counterfactual,
-            coverage_starts=args.coverage_starts, gamma=args.gamma, lr=args.lr,
-            epsilon_decay_steps=args.epsilon_decay_steps, eval_every=args.eval_every,
-            n_segments=args.n_segments, round_steps=args.round_steps,
-            round_segments=args.round_segments, reward_lr=args.reward_lr)
-        desc, out = f"{args.method} {args.env.removeprefix('rlaf/')}", args.out
+        if not args.out:
+            raise RlafError("`rlaf train` needs --out DIR (or --resume DIR to continue a run)")
+        base = read_json(args.config, "run configuration") if args.config else None
+        config = config_from_args(values, args.env, args.method, base,
+                                  args.config or "command line")
+        desc, out = f"{config.method} {config.env.removeprefix('rlaf/')}", args.out
     show, close = _reporter(desc)
     try:
         with _signals(flag):
-            summary = resume(out, show, flag) if args.resume else train(config, out, show, flag)
+            summary = (resume(out, show, flag) if args.resume
+                       else train(config, out, show, flag, overwrite=args.overwrite))
     except TrainingInterrupted as exc:
         close()
         print(f"rlaf: {flag.signal or 'stop'}: checkpoint written at {exc.env_steps} env steps; "
               f"continue with: rlaf train --resume {exc.out_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BaseException:
+        close()
+        raise
     close()
     keys = ("success_rate", "mean_length", "optimal_steps", "mean_true_return", "env_steps",
             "wall_s", "reward_model_s", "heldout_accuracy")

@@ -20,10 +20,14 @@ Two of the traps of DESIGN 5.1 are handled here:
   batch are averaged, not summed (summing diverged at ``lr = 0.5``).
 
 >>> import rlaf_learn
->>> from rlaf_learn.product import TabularProduct
+>>> from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import TabularProduct
+
+#: Upper bound of any step count a user may give (a budget of 10**23 is a typo).
+MAX_STEPS = 10**12
 >>> p = TabularProduct.from_env("rlaf/IronSword-v0")
 >>> cfg = QConfig(n_envs=64, epsilon_decay_steps=100_000, max_episode_steps=100)
->>> agent = QLearner(p, cfg, known_reward_table(p))
+>>> agent = QLearner(p, cfg, RewardTable.ending(p.flat_reward))
 >>> rng = np.random.default_rng(0)
 >>> _ = agent.run(150_000, rng)
 >>> evaluate(p, agent.q, 10, 100, rng).mean_length
@@ -32,15 +36,19 @@ Two of the traps of DESIGN 5.1 are handled here:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from rlaf_learn.product import TabularProduct
+from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import TabularProduct
+
+#: Upper bound of any step count a user may give (a budget of 10**23 is a typo).
+MAX_STEPS = 10**12
 
 __all__ = [
     "EpisodeBatch", "EvalResult", "QConfig", "QLearner", "RewardTable", "absorbing_values",
-    "evaluate", "greedy_actions", "known_reward_table", "optimal_q",
+    "evaluate", "greedy_actions", "optimal_q",
 ]
 
 
@@ -48,26 +56,43 @@ __all__ = [
 class QConfig:
     """Hyper-parameters of the vectorised Q-learner."""
 
+    n_envs: int = field(default=64, metadata={"flag": "--envs"})
+    """Parallel copies stepped at once (1 allowed); keep it equal for all methods of a
+    comparison: more copies cost more env steps to learn but far less wall time (DESIGN
+    5.1, trap 4)."""
     gamma: float = 0.99
-    """Discount factor."""
+    """Discount factor (also of the reward model's segment returns)."""
     lr: float = 0.5
     """Learning rate (the environments are deterministic, so a large one is safe)."""
     epsilon_start: float = 1.0
     """Exploration rate at the first step."""
     epsilon_end: float = 0.05
-    """Exploration rate after ``epsilon_decay_steps`` env steps (and from then on)."""
-    epsilon_decay_steps: int = 200_000
+    """Exploration rate after epsilon_decay_steps env steps (and from then on)."""
+    epsilon_decay_steps: int = 300_000
     """Env steps (all copies together) over which epsilon decays linearly."""
-    n_envs: int = 64
-    """Parallel copies ``B`` stepped at once (1 allowed). More copies cost more env steps
-    to learn but far less wall time (DESIGN 5.1, trap 4)."""
-    max_episode_steps: int = 100
-    """Step limit of an episode (truncation, bootstrapped, not terminal)."""
+    max_episode_steps: int | None = None
+    """Step limit of an episode (truncation, bootstrapped, not terminal); None: the env's
+    registered limit."""
     counterfactual: bool = False
-    """Replay each real transition for every live DFA state (CRM-style experience)."""
+    """Replay each real transition for every live DFA state with the method's reward (as
+    crm always does)."""
     coverage_starts: bool = False
     """Reset finished copies to a random valid env state and live DFA state instead of
-    the start state."""
+    the start state (evaluation always starts at the start state)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "n_envs": (self.n_envs >= 1, "must be at least 1"),
+            "gamma": (0.0 < self.gamma < 1.0, "must be in (0, 1)"),
+            "lr": (0.0 < self.lr <= 1.0, "must be in (0, 1]"),
+            "epsilon_start": (0.0 <= self.epsilon_start <= 1.0, "must be in [0, 1]"),
+            "epsilon_end": (0.0 <= self.epsilon_end <= self.epsilon_start,
+                            "must be in [0, epsilon_start]"),
+            "epsilon_decay_steps": (self.epsilon_decay_steps >= 0, "must be >= 0"),
+            "max_episode_steps": (self.max_episode_steps is None
+                                  or 1 <= self.max_episode_steps <= MAX_STEPS,
+                                  f"must be in [1, {MAX_STEPS}]"),
+        })
 
 
 @dataclass(frozen=True)
@@ -87,11 +112,6 @@ class RewardTable:
     def ending(cls, reward: np.ndarray) -> RewardTable:
         """Episodes end at done states with value 0 (the known-reward baselines)."""
         return cls(np.asarray(reward, dtype=np.float64), np.zeros(reward.shape[0]))
-
-
-def known_reward_table(product: TabularProduct) -> RewardTable:
-    """The ``known`` reward (:attr:`TabularProduct.flat_reward`), ending at done states."""
-    return RewardTable.ending(product.flat_reward)
 
 
 def absorbing_values(product: TabularProduct, reward: np.ndarray, gamma: float,
@@ -136,14 +156,19 @@ def optimal_q(product: TabularProduct, table: RewardTable, gamma: float,
     return q
 
 
-def greedy_actions(q_rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Argmax of each row of ``q_rows`` ``(B, A)``, ties broken uniformly at random.
+def greedy_actions(values: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """Argmax of each row of ``values`` ``(B, A)``, exact ties broken by ``noise``.
 
-    Random tie-breaking matters: an untrained row is all zeros, and always
-    taking action 0 there would make a half-trained policy look stuck.
+    ``noise`` is uniform in [0, 1) of the same shape (drawn by the caller, so
+    that one draw can serve several decisions). Random tie-breaking matters:
+    an untrained row is all zeros, and always taking action 0 there would make
+    a half-trained policy look stuck.
+
+    >>> greedy_actions(np.array([[0.0, 1.0, 1.0]]), np.array([[0.9, 0.1, 0.2]])).tolist()
+    [2]
     """
     # Noise far below any meaningful Q difference decides exact ties only.
-    return np.asarray(np.argmax(q_rows + rng.random(q_rows.shape) * 1e-9, axis=1))
+    return np.asarray((values + noise * 1e-9).argmax(axis=1))
 
 
 @dataclass(frozen=True)
@@ -190,7 +215,7 @@ def evaluate(product: TabularProduct, q: np.ndarray, n_episodes: int, max_steps:
     the true return sums ``true_reward`` (default: the ``known`` reward).
     """
     true_reward = product.flat_reward if true_reward is None else true_reward
-    accepting = np.tile(product.accepting, product.n_env_states)
+    accepting = product.flat_accepting
     p = np.full(n_episodes, product.flat_index(*product.initial), dtype=np.int64)
     running = np.ones(n_episodes, dtype=bool)
     length = np.zeros(n_episodes, dtype=np.int64)
@@ -200,7 +225,7 @@ def evaluate(product: TabularProduct, q: np.ndarray, n_episodes: int, max_steps:
         idx = np.flatnonzero(running)
         if idx.size == 0:
             break
-        a = greedy_actions(q[p[idx]], rng)
+        a = greedy_actions(q[p[idx]], rng.random((idx.size, q.shape[1])))
         ret[idx] += true_reward[p[idx], a]
         p2 = product.flat_next[p[idx], a]
         p[idx] = p2
@@ -217,18 +242,20 @@ class QLearner:
     by ``pair = p * A + a``. Rows of done product states hold their terminal
     value (they are never updated). The mutable state (Q, the copies'
     positions, episode counters, ``env_steps``) is plain arrays, so
-    :mod:`rlaf_learn.checkpoint` saves and restores it exactly:
+    :mod:`rlaf_learn.experiments.checkpoint` saves and restores it exactly:
     :meth:`arrays` and :meth:`load_arrays`.
     """
 
     def __init__(self, product: TabularProduct, config: QConfig, table: RewardTable) -> None:
-        if config.n_envs < 1:
-            raise ValueError(f"n_envs={config.n_envs}: need at least one copy")
+        self.max_episode_steps = config.max_episode_steps or product.max_episode_steps
+        if self.max_episode_steps is None:
+            raise ValueError("no episode step limit: set QConfig.max_episode_steps, or build "
+                             "the product from a registered env that has one")
         self.product, self.config = product, config
         b = config.n_envs
         self._n_q, self._n_a = product.n_dfa_states, product.n_actions
         self._n_p = product.n_env_states * self._n_q
-        self._accepting = np.tile(product.accepting, product.n_env_states)
+        self._accepting = product.flat_accepting
         self._live_q = np.flatnonzero(~product.done)
         self._done = product.flat_done
         self._next = np.ascontiguousarray(product.flat_next).reshape(-1)
@@ -295,15 +322,14 @@ class QLearner:
         """
         b, n_a, n_q = self.config.n_envs, self._n_a, self._n_q
         done, nxt, true_r = self._done, self._next, self._true
-        max_len = self.config.max_episode_steps
+        max_len = self.max_episode_steps
         finished: list[tuple[np.ndarray, ...]] = []
         live = self._live_q
         for _ in range(-(-env_steps // b)):
             p = self.pos
             # One draw a step: tie-breaking noise for each action, explore?, random action.
             u = rng.random((b, n_a + 2))
-            # Noise far below any meaningful Q difference decides exact ties only.
-            a = (self.q.take(p, axis=0) + u[:, :n_a] * 1e-9).argmax(axis=1)
+            a = greedy_actions(self.q.take(p, axis=0), u[:, :n_a])
             explore = u[:, n_a] < self.epsilon()
             a[explore] = (u[explore, n_a + 1] * n_a).astype(np.int64)
             pair = p * n_a + a

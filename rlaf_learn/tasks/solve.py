@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rlaf_learn.product import SpecLike, TabularProduct
+from rlaf_learn.tasks.product import SpecLike, TabularProduct
 
 __all__ = ["optimal_plan", "optimal_steps", "solve", "steps_to_acceptance"]
 
@@ -29,7 +29,7 @@ def optimal_steps(product: TabularProduct, start: tuple[int, int] | None = None)
     n_q = product.n_dfa_states
     if product.accepting[q0]:
         return 0
-    accepting = np.tile(product.accepting, product.n_env_states)
+    accepting = product.flat_accepting
     seen = np.zeros(product.n_env_states * n_q, dtype=bool)
     frontier = np.array([s0 * n_q + q0])
     seen[frontier] = True
@@ -50,7 +50,7 @@ def steps_to_acceptance(product: TabularProduct) -> np.ndarray:
 
     Accepting product states are 0 (the episode ends there).
     """
-    accepting = np.tile(product.accepting, product.n_env_states)
+    accepting = product.flat_accepting
     d = np.where(accepting, 0.0, np.inf)
     nxt = product.flat_next
     while True:

@@ -1,6 +1,6 @@
 """Aggregation of a comparison folder: per-seed metrics, intervals, tests, summary.csv, report.md.
 
-:mod:`rlaf_learn.compare` leaves one run folder per (env, method, seed);
+:mod:`rlaf_learn.experiments.compare` leaves one run folder per (env, method, seed);
 this module reads them back (:func:`load_runs`), puts every run's curves on
 a common grid of env steps (:func:`curves`), reduces each run to a handful
 of numbers (:func:`run_metrics`), and summarises them over seeds with a 95%
@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from rlaf_learn.compare import Job, env_slug, finished_jobs, job_dir
+from rlaf_learn.experiments.compare import Job, env_slug, finished_jobs, job_dir
 
 __all__ = [
     "Run", "Curves", "Interval", "Comparison", "METRICS", "load_run", "load_runs", "by_env",
@@ -401,12 +401,12 @@ def run_metrics(run: Run, budget: int | None = None) -> dict[str, float]:
 def optimum(env_id: str) -> tuple[int, float] | None:
     """``(optimal steps, true return of a shortest plan)`` of a discrete env, else ``None``.
 
-    The steps are :func:`rlaf_learn.solve.solve`'s; the return sums the
+    The steps are :func:`rlaf_learn.tasks.solve.solve`'s; the return sums the
     ``known`` reward along one shortest plan (a reference, not a maximum).
     """
     from rlaf_learn.envs.registry import ENVS
-    from rlaf_learn.product import TabularProduct
-    from rlaf_learn.solve import optimal_plan
+    from rlaf_learn.tasks.product import TabularProduct
+    from rlaf_learn.tasks.solve import optimal_plan
 
     if env_id not in ENVS or not ENVS[env_id].discrete:
         return None
@@ -606,7 +606,7 @@ def write_report(out: str | os.PathLike[str], jobs: Iterable[Job] | None = None,
                  plots: bool = True, title: str = "Comparison") -> Path:
     """Write ``summary.csv``, ``report.md`` and (with ``plots``) the figures of folder ``out``.
 
-    Figures go to ``out/plots/<env-slug>/`` (see :mod:`rlaf_learn.plots`).
+    Figures go to ``out/plots/<env-slug>/`` (see :mod:`rlaf_learn.experiments.plots`).
     Returns the path of ``report.md``.
     """
     out = Path(out)
@@ -615,7 +615,7 @@ def write_report(out: str | os.PathLike[str], jobs: Iterable[Job] | None = None,
     write_summary_csv(rows, out / "summary.csv")
     figures: dict[str, str] = {}
     if plots:
-        from rlaf_learn.plots import plot_env
+        from rlaf_learn.experiments.plots import plot_env
 
         for env, methods in by_env(runs).items():
             paths = plot_env(env, methods, out / "plots" / env_slug(env))

@@ -1,8 +1,8 @@
 """The learned reward ``r(s, q, a)`` of a discrete product MDP, fitted to preferences.
 
 Last stage of the RLAF reward pipeline (DESIGN 5): segments
-(:mod:`rlaf_learn.trajectories`) are scored by the DFA
-(:mod:`rlaf_learn.scoring`) and paired (:mod:`rlaf_learn.preferences`); here a
+(:mod:`rlaf_learn.feedback.trajectories`) are scored by the DFA
+(:mod:`rlaf_learn.feedback.scoring`) and paired (:mod:`rlaf_learn.feedback.preferences`); here a
 reward table is trained so that the discounted return
 ``R = sum_t gamma^t r(s_t, q_t, a_t)`` of the preferred segment of each pair
 beats the other's, and exported as a numpy table for the tabular agent.
@@ -34,9 +34,9 @@ segments have the same length), so only differences are learned; the agent
 sees the same absorbing-acceptance semantics the segments had.
 
 >>> import numpy as np, rlaf_learn
->>> from rlaf_learn.product import TabularProduct
+>>> from rlaf_learn.tasks.product import TabularProduct
 >>> p = TabularProduct.from_env("rlaf/IronSword-v0")
->>> fit, seg, prefs = learn_reward(p, np.random.default_rng(0), n_segments=500)
+>>> fit, seg, prefs = learn_reward(p, np.random.default_rng(0), n_segments=500, length=30)
 >>> fit.table.shape, fit.table.dtype
 ((25, 7, 4), dtype('float32'))
 """
@@ -54,10 +54,11 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from rlaf_learn.preferences import TIE, Preferences, preferences, split
-from rlaf_learn.product import TabularProduct
-from rlaf_learn.scoring import ScoreWeights, combined_scores, subtask_scores
-from rlaf_learn.trajectories import Segments, rollout_segments
+from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
+from rlaf_learn.feedback.preferences import TIE, Preferences, preferences, split
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.scoring import ScoreWeights, combined_scores, subtask_scores
+from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 from rlaf_spec.errors import RlafError
 
 __all__ = [
@@ -66,69 +67,6 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
-
-LOSSES = ("hinge", "bt")
-ABSORBING = ("bounds", "learned")
-
-
-@dataclass(frozen=True)
-class RewardConfig:
-    """How the reward model is trained (one field per knob, checked on creation)."""
-
-    loss: str = "hinge"
-    """``"hinge"``: pairwise margin ranking loss on strict pairs (DESIGN 5);
-    ``"bt"``: Bradley-Terry cross-entropy, ties as 0.5."""
-    margin: float = 1.0
-    """Hinge margin ``m``: the return gap a strict pair must show; it sets the reward scale."""
-    gamma: float = 0.99
-    """Discount of the segment return ``sum_t gamma^t r_t``; use the agent's discount."""
-    lr: float = 0.05
-    """Adam learning rate on the table entries."""
-    epochs: int = 10
-    """Passes over the training pairs (with the default 10 pairs a segment; more pairs
-    rank better than more passes over fewer)."""
-    batch_size: int = 512
-    """Pairs per gradient step."""
-    weight_decay: float = 0.0
-    """L2 penalty toward 0 on the table (Adam's ``weight_decay``); helps Bradley-Terry,
-    whose loss keeps pushing separable pairs apart."""
-    holdout: float = 0.1
-    """Fraction of the pairs held out to report the preference accuracy."""
-    seed: int = 0
-    """Seeds the hold-out split and the mini-batch order (no global seeding)."""
-    absorbing: str = "bounds"
-    """How the exported table treats the absorbing DFA states. ``"bounds"``: every
-    action in an accepting state gets the largest learned reward (of the visited
-    state-actions) and every action in a rejecting sink the smallest; ``"learned"``:
-    the table as trained. Segments only compare finite stretches, so a loop near a
-    subgoal can learn more reward per step than the accepting state it leads to, and
-    an agent looking further ahead then circles instead of finishing (DESIGN 5.1,
-    trap 2); once accepted nothing can be gained, so no step should beat being there."""
-    threads: int | None = 1
-    """Torch intra-op threads while training (restored after); ``None`` leaves torch's
-    setting. The tensors are small, so one thread is the fastest."""
-
-    def __post_init__(self) -> None:
-        if self.loss not in LOSSES:
-            raise RlafError(f"RewardConfig.loss={self.loss!r}: expected one of {LOSSES}")
-        for name in ("margin", "lr", "weight_decay"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise RlafError(f"RewardConfig.{name}={value} must be a finite number >= 0; "
-                                f"the default is {getattr(RewardConfig, name)}")
-        if self.lr == 0:
-            raise RlafError("RewardConfig.lr=0 trains nothing; use a positive lr such as 0.05")
-        if not 0.0 < self.gamma <= 1.0:
-            raise RlafError(f"RewardConfig.gamma={self.gamma} must be in (0, 1]")
-        if self.epochs < 0 or self.batch_size < 1:
-            raise RlafError(f"RewardConfig needs epochs >= 0 and batch_size >= 1; "
-                            f"got {self.epochs} and {self.batch_size}")
-        if self.absorbing not in ABSORBING:
-            raise RlafError(f"RewardConfig.absorbing={self.absorbing!r}: expected one of "
-                            f"{ABSORBING}")
-        if not 0.0 <= self.holdout < 1.0:
-            raise RlafError(f"RewardConfig.holdout={self.holdout} must be in [0, 1)")
-
 
 class TableReward(torch.nn.Module):
     """``r(s, q, a)`` as a table over the flat product state-action index, starting at 0.
@@ -280,8 +218,8 @@ def _pair_loss(config: RewardConfig, r1: torch.Tensor, r2: torch.Tensor,
     return bt_loss(r1, r2, label)
 
 
-def _non_finite(config: RewardConfig, epoch: int) -> RlafError:
-    return RlafError(
+def _non_finite(config: RewardConfig, epoch: int) -> RewardDivergedError:
+    return RewardDivergedError(
         f"the reward model's {config.loss} loss became non-finite in epoch {epoch + 1} "
         f"(lr={config.lr}, margin={config.margin}, weight_decay={config.weight_decay}); "
         "lower lr (e.g. 10x), check the scores and the starting model for NaN/inf values, "
@@ -294,12 +232,17 @@ def train_reward(
     prefs: Preferences,
     config: RewardConfig | None = None,
     model: TableReward | None = None,
+    *,
+    gamma: float = 0.99,
+    seed: int = 0,
 ) -> RewardFit:
     """Fit a :class:`TableReward` to ``prefs`` over ``segments`` (mini-batched Adam).
 
     ``config.holdout`` of the pairs is held out for :attr:`RewardFit.heldout_accuracy`.
     Pass ``model`` (e.g. ``fit.model`` of an earlier round) to continue training
-    it. Raises :class:`RlafError` if the loss becomes non-finite.
+    it. ``gamma`` discounts the segment returns (use the agent's); ``seed`` seeds
+    the hold-out split and the mini-batch order (no global seeding). Raises
+    :class:`RlafError` if the loss becomes non-finite.
     """
     config = config or RewardConfig()
     n_sa = product.n_env_states * product.n_dfa_states * product.n_actions
@@ -313,7 +256,7 @@ def train_reward(
         raise RlafError(f"preferences index segments outside 0..{segments.n - 1}; "
                         "label the pairs of these segments")
     start = time.perf_counter()
-    train, held = split(prefs, config.holdout, np.random.default_rng(config.seed))
+    train, held = split(prefs, config.holdout, np.random.default_rng(seed))
     if config.loss == "hinge":
         train = train[train.strict]  # ties carry no hinge gradient: leave them out early
     flat = segments.flat_sa(product)
@@ -322,10 +265,10 @@ def train_reward(
 
     with _threads(config.threads):
         idx = torch.from_numpy(flat)
-        disc = config.gamma ** torch.arange(segments.length, dtype=model.table.dtype)
+        disc = gamma ** torch.arange(segments.length, dtype=model.table.dtype)
         first, second = torch.from_numpy(train.first), torch.from_numpy(train.second)
         label = torch.from_numpy(train.label).to(model.table.dtype)
-        gen = torch.Generator().manual_seed(config.seed)
+        gen = torch.Generator().manual_seed(seed)
         opt = _Adam(model.table, config.lr, config.weight_decay)
         n_train = len(train)
         for epoch in range(config.epochs if n_train else 0):
@@ -353,10 +296,10 @@ def train_reward(
     visited = visited.reshape(model.shape)
     table = export_table(model, product, config.absorbing, visited)
     if not np.isfinite(table).all():
-        raise RlafError(f"the reward table has {int((~np.isfinite(table)).sum())} non-finite "
+        raise RewardDivergedError(f"the reward table has {int((~np.isfinite(table)).sum())} non-finite "
                         "entries after training; lower lr, and start from a finite model")
     # Accuracy of what the agent gets: the exported table, not the raw model.
-    returns = segment_returns(table, segments, product, config.gamma)
+    returns = segment_returns(table, segments, product, gamma)
     fit = RewardFit(table=table, model=model, train_loss=train_loss,
                     heldout_accuracy=preference_accuracy(returns, held),
                     seconds=time.perf_counter() - start,
@@ -370,8 +313,8 @@ def learn_reward(
     product: TabularProduct,
     rng: np.random.Generator,
     *,
-    n_segments: int = 3000,
-    length: int = 30,
+    n_segments: int,
+    length: int,
     n_pairs: int | None = None,
     weights: ScoreWeights | None = None,
     config: RewardConfig | None = None,
@@ -380,6 +323,8 @@ def learn_reward(
     epsilon: float = 0.0,
     q_dfa: np.ndarray | None = None,
     model: TableReward | None = None,
+    gamma: float = 0.99,
+    seed: int = 0,
 ) -> tuple[RewardFit, Segments, Preferences]:
     """The static variant's whole reward stage: roll out, score, pair, train.
 
@@ -394,4 +339,5 @@ def learn_reward(
     scores = (subtask_scores(product, segments, weights) if q_dfa is None
               else combined_scores(product, segments, q_dfa, weights))
     prefs = preferences(scores, 10 * n_segments if n_pairs is None else n_pairs, rng)
-    return train_reward(product, segments, prefs, config, model), segments, prefs
+    fit = train_reward(product, segments, prefs, config, model, gamma=gamma, seed=seed)
+    return fit, segments, prefs

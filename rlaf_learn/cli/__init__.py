@@ -20,9 +20,9 @@ from rlaf_spec.errors import RlafError, SpecError
 #: Modules that contribute sub-commands, in the order `rlaf --help` lists them.
 COMMAND_MODULES = (
     "rlaf_spec.cli",
-    "rlaf_learn.cli_envs",
-    "rlaf_learn.cli_train",
-    "rlaf_learn.cli_compare",
+    "rlaf_learn.cli.envs",
+    "rlaf_learn.cli.train",
+    "rlaf_learn.cli.compare",
 )
 
 EXIT_USER_ERROR = 2

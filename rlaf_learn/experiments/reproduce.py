@@ -2,8 +2,8 @@
 
 A :class:`Study` names its grid (envs, methods, seeds, budget), the claim it
 checks, and how to judge it from the comparison's rows (:func:`judge_outperform`
-by default). ``python -m rlaf_learn.reproduce`` (``make reproduce``) runs every
-study through :func:`rlaf_learn.compare.run_comparison` (finished jobs are
+by default). ``python -m rlaf_learn.experiments.reproduce`` (``make reproduce``) runs every
+study through :func:`rlaf_learn.experiments.compare.run_comparison` (finished jobs are
 skipped, so it resumes), then writes the studies' section of
 ``docs/results.md`` and their figures under ``docs/figures/results/``. Text
 outside the section's markers is kept, so other sections of the file stay.
@@ -28,8 +28,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from rlaf_learn.compare import Job, env_slug, is_finished, job_dir, job_grid, run_comparison
-from rlaf_learn.report import (
+from rlaf_learn.experiments.compare import Job, env_slug, is_finished, job_dir, job_grid, run_comparison
+from rlaf_learn.experiments.report import (
     Row,
     by_env,
     env_sentence,
@@ -45,7 +45,7 @@ from rlaf_learn.report import (
 __all__ = ["Claim", "Study", "Verdict", "STUDIES", "judge_outperform", "results_section",
            "write_results", "main"]
 
-BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.reproduce) -->"
+BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.experiments.reproduce) -->"
 END = "<!-- rlaf reproduce: end -->"
 
 HOLDS, PARTLY, FAILS = "holds", "partly", "does not hold here"
@@ -62,7 +62,7 @@ class Claim:
     baselines: tuple[str, ...]
     """The methods they are claimed to beat."""
     metric: str = "auc_reward"
-    """The per-seed metric of :data:`rlaf_learn.report.METRICS` that decides."""
+    """The per-seed metric of :data:`rlaf_learn.experiments.report.METRICS` that decides."""
     alpha: float = 0.05
     """Significance level of each comparison (after Holm's correction)."""
 
@@ -207,7 +207,7 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
     Copies each env's overview figure (PNG) and headline plot (SVG) into
     ``figures`` and links them relative to ``docs``.
     """
-    from rlaf_learn.plots import plot_env
+    from rlaf_learn.experiments.plots import plot_env
 
     lines = [BEGIN, "", "## Reproduction of the paper's claims", "",
              f"Produced by `{command}` (`make reproduce`; report written at commit "
@@ -319,8 +319,8 @@ def write_results(path: Path, section: str) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rlaf_learn.reproduce``: run the studies (resuming), write docs/results.md."""
-    p = argparse.ArgumentParser(prog="python -m rlaf_learn.reproduce",
+    """``python -m rlaf_learn.experiments.reproduce``: run the studies (resuming), write docs/results.md."""
+    p = argparse.ArgumentParser(prog="python -m rlaf_learn.experiments.reproduce",
                                 description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--out", default="runs/reproduce", help="where the runs go")
     p.add_argument("--docs", default="docs", help="docs folder (results.md, figures/results/)")
@@ -333,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--report-only", action="store_true",
                    help="write the report from the finished runs; run nothing")
     args = p.parse_args(argv)
-    from rlaf_learn.cli_compare import _reporter, parse_list
+    from rlaf_learn.cli.compare import _reporter, parse_list
 
     chosen = [s for s in STUDIES if args.studies == "all" or s.name in parse_list(args.studies)]
     if not chosen:
@@ -360,7 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if any(r.status != "skipped" for r in results):
                 _add_wall(out / study.name, spent)
     given = [a for a in (sys.argv[1:] if argv is None else argv) if a != "--report-only"]
-    command = " ".join(["python -m rlaf_learn.reproduce", *given])
+    command = " ".join(["python -m rlaf_learn.experiments.reproduce", *given])
     docs = Path(args.docs)
     section = results_section(chosen, out, docs / "figures" / "results", docs, command)
     path = write_results(docs / "results.md", section)

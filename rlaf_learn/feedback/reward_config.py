@@ -1,0 +1,76 @@
+"""How the reward model is trained: its settings, without importing torch.
+
+Kept apart from :mod:`rlaf_learn.feedback.reward_model` so that the CLI can
+offer these settings as flags (``--reward-lr``, ``--reward-epochs``, ...) and
+a run that learns no reward never imports torch.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from rlaf_learn.settings import require_fields
+from rlaf_spec.errors import RlafError
+
+__all__ = ["Absorbing", "Loss", "RewardConfig", "RewardDivergedError"]
+
+Loss = Literal["hinge", "bt"]
+Absorbing = Literal["bounds", "learned"]
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """How the reward model is trained (one field per knob, checked on creation).
+
+    The discount of the segment returns is the agent's, and the seed the run's:
+    both are arguments of :func:`~rlaf_learn.feedback.reward_model.train_reward`.
+    """
+
+    loss: Loss = "hinge"
+    """hinge: pairwise margin ranking loss on strict pairs (DESIGN 5); bt: Bradley-Terry
+    cross-entropy, ties as 0.5."""
+    margin: float = 1.0
+    """Hinge margin m: the return gap a strict pair must show; it sets the reward scale."""
+    lr: float = 0.05
+    """Adam learning rate on the table entries."""
+    epochs: int = 30
+    """Passes over the preference pairs per fit."""
+    batch_size: int = 512
+    """Pairs per gradient step."""
+    weight_decay: float = 0.0
+    """L2 penalty toward 0 on the table (Adam's weight_decay); helps Bradley-Terry, whose
+    loss keeps pushing separable pairs apart."""
+    holdout: float = 0.1
+    """Fraction of the pairs held out to report the preference accuracy."""
+    absorbing: Absorbing = "bounds"
+    """How the exported table treats the absorbing DFA states. bounds: every action in an
+    accepting state gets the largest learned reward (of the visited state-actions) and
+    every action in a rejecting sink the smallest; learned: the table as trained.
+    Segments only compare finite stretches, so a loop near a subgoal can learn more
+    reward per step than the accepting state it leads to, and an agent looking further
+    ahead then circles instead of finishing (DESIGN 5.1, trap 2)."""
+    threads: int | None = 1
+    """Torch intra-op threads while training (restored after); None leaves torch's
+    setting. The tensors are small, so one thread is the fastest."""
+
+    def __post_init__(self) -> None:
+        finite = {name: math.isfinite(getattr(self, name)) and getattr(self, name) >= 0
+                  for name in ("margin", "lr", "weight_decay")}
+        require_fields(self, {
+            "loss": (self.loss in ("hinge", "bt"), "must be 'hinge' or 'bt'"),
+            "margin": (finite["margin"], "must be a finite number >= 0"),
+            "lr": (finite["lr"] and self.lr > 0, "must be a finite number > 0, e.g. 0.05"),
+            "weight_decay": (finite["weight_decay"], "must be a finite number >= 0"),
+            "epochs": (0 <= self.epochs <= 100_000, "must be in [0, 100000]"),
+            "batch_size": (self.batch_size >= 1, "must be >= 1"),
+            "holdout": (0.0 <= self.holdout < 1.0, "must be in [0, 1)"),
+            "absorbing": (self.absorbing in ("bounds", "learned"),
+                          "must be 'bounds' or 'learned'"),
+            "threads": (self.threads is None or self.threads >= 1, "must be >= 1 or None"),
+        })
+
+
+class RewardDivergedError(RlafError):
+    """The reward model's loss or table became non-finite; a smaller ``lr`` is the usual fix."""

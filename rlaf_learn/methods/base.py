@@ -1,0 +1,127 @@
+"""What a training method is: its reward, its settings, when the reward changes.
+
+Every method trains the same agent (:class:`~rlaf_learn.agents.q_learning.QLearner`)
+through the same runner (:func:`rlaf_learn.experiments.train.train`); a method only says
+
+- which :class:`~rlaf_learn.agents.q_learning.RewardTable` the agent learns from
+  (:meth:`Method.start`), spending env steps of its own if it collects data,
+- whether it changes that table every :attr:`Method.round_steps` agent steps
+  (:meth:`Method.update`) and when it has seen enough (:meth:`Method.finished`),
+- whether each real transition is replayed for every DFA state
+  (:attr:`Method.counterfactual`),
+- which settings it takes: a frozen dataclass, :attr:`Method.Settings`, declared
+  beside the method, from which the CLI makes its flags.
+
+Methods are looked up by name in :data:`METHODS`; :func:`register_method`
+adds one without touching the runner or the CLI.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from rlaf_learn.agents.q_learning import QLearner, RewardTable
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec.errors import RlafError
+
+if TYPE_CHECKING:
+    import torch
+
+__all__ = ["METHODS", "Method", "NoSettings", "get_method", "register_method"]
+
+
+@dataclass(frozen=True)
+class NoSettings:
+    """The settings of a method that has none."""
+
+    def resolve(self, env_id: str) -> NoSettings:
+        """These settings with every per-env default (``None``) filled in for ``env_id``."""
+        return self
+
+
+class Method:
+    """Base of the methods: a fixed reward, no data of its own, no rounds.
+
+    Subclasses set :attr:`name`, :attr:`summary` and (if they take any)
+    :attr:`Settings`, override :meth:`start` and, for a changing reward,
+    :meth:`update` and :meth:`finished`. State that a checkpoint must keep
+    goes through :meth:`state` / :meth:`load_state` (JSON, numpy arrays,
+    torch tensors).
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    #: The settings dataclass of this method (its fields become CLI flags).
+    Settings: ClassVar[type[Any]] = NoSettings
+    #: Replay each transition for every DFA state by default (``crm``).
+    counterfactual: ClassVar[bool] = False
+    #: The reward is learned from the DFA's preferences (RLAF), not given.
+    learned: ClassVar[bool] = False
+
+    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
+                 seed: int) -> None:
+        self.product, self.settings = product, settings
+        self.gamma, self.seed = gamma, seed
+        #: Env steps the method spent collecting its own data.
+        self.env_steps = 0
+        #: Wall time spent on reward learning (rollouts, scoring, fitting).
+        self.reward_seconds = 0.0
+        #: Agent steps between :meth:`update` calls; ``None``: the reward never changes.
+        self.round_steps: int | None = None
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        """The reward the agent starts with (may collect data and learn)."""
+        raise NotImplementedError
+
+    def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
+        """Called every :attr:`round_steps` agent steps; a new table or ``None``."""
+        return None
+
+    def finished(self, evals: list[dict[str, float]]) -> bool:
+        """Whether to stop before the budget, given the greedy evaluations so far."""
+        return False
+
+    def min_budget(self) -> int:
+        """Env steps the method needs before the agent can take one step."""
+        return 0
+
+    def info(self) -> dict[str, Any]:
+        """What the run's summary reports about the method."""
+        return {}
+
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
+        """``(json, arrays, tensors)`` to restore the method from a checkpoint."""
+        return {"env_steps": self.env_steps, "reward_seconds": self.reward_seconds}, {}, {}
+
+    def load_state(self, js: dict[str, Any], arrays: dict[str, np.ndarray],
+                   tensors: dict[str, torch.Tensor]) -> None:
+        """Restore what :meth:`state` gave."""
+        self.env_steps = int(js["env_steps"])
+        self.reward_seconds = float(js["reward_seconds"])
+
+
+#: Every method, by its ``--method`` name, in the order they were registered.
+METHODS: dict[str, type[Method]] = {}
+
+
+def register_method(cls: type[Method]) -> type[Method]:
+    """Class decorator: make ``cls`` available as ``--method cls.name``."""
+    if not cls.name:
+        raise ValueError(f"{cls.__name__} has no name")
+    METHODS[cls.name] = cls
+    return cls
+
+
+def get_method(name: str) -> type[Method]:
+    """The method called ``name``; an unknown one raises an error listing the known names."""
+    try:
+        return METHODS[name]
+    except (KeyError, TypeError):
+        close = difflib.get_close_matches(str(name), METHODS, n=1)
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        raise RlafError(f"unknown method {name!r}; {hint}choose one of "
+                        + ", ".join(METHODS)) from None

@@ -1,0 +1,333 @@
+"""The RLAF methods: a reward learned from the DFA's preferences (DESIGN 5).
+
+=========  =========================================================================
+``static``   reward learned once from coverage segments (DESIGN 5.1), then Q-learning
+``dynamic``  rounds of start-state rollouts with the current policy, reward re-fitted
+             on all preferences so far, Q-learning continued, until evaluation is stable
+=========  =========================================================================
+
+A learned reward goes to the agent through :func:`learned_table`, anchored so
+that its maximum is 0 and its median -1 (with acceptance absorbing, DESIGN
+5.1, an affine map with positive scale changes no policy's ranking; a
+zero-initialised Q table is then optimistic, so the agent explores instead of
+settling on the first loop it likes) and with the absorbing value of done
+product states as their terminal value.
+
+Both methods import torch (through :mod:`rlaf_learn.feedback.reward_model`)
+only when they first fit, so that a run of a baseline never pays for it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rlaf_learn.agents.q_learning import QLearner, RewardTable, absorbing_values
+from rlaf_learn.feedback.preferences import Preferences, preferences
+from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
+from rlaf_learn.feedback.scoring import ScoreWeights, subtask_scores
+from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
+from rlaf_learn.methods.base import Method, register_method
+from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec.errors import RlafError
+
+if TYPE_CHECKING:
+    import torch
+
+__all__ = ["DynamicSettings", "StaticSettings", "learned_table"]
+
+
+def learned_table(product: TabularProduct, table: np.ndarray, gamma: float,
+                  visited: np.ndarray | None = None) -> tuple[RewardTable, float]:
+    """A learned ``r[s, q, a]`` as the agent's :class:`RewardTable`, and the scale divided by.
+
+    State-actions no training segment visited have no learned value; they get
+    one the DFA justifies: the largest visited value in an accepting DFA state
+    (every score ranks acceptance first), the smallest in a rejecting sink, and
+    the median elsewhere (neither lure nor wall). The table is then mapped
+    affinely so that its maximum is 0 and its median -1, and done product
+    states are absorbing (:func:`~rlaf_learn.agents.q_learning.absorbing_values`).
+    Under absorbing acceptance neither a shift nor a positive scale changes
+    any policy's ranking; the fixed anchor keeps a zero-initialised Q table
+    optimistic and keeps the units the same from one re-fit to the next, so
+    the dynamic method's warm-started Q stays roughly right.
+    """
+    r = np.asarray(table, dtype=np.float64).reshape(-1, product.n_actions).copy()
+    if not np.isfinite(r).all():
+        raise RewardDivergedError("the learned reward has non-finite entries (the reward "
+                                  "model diverged)")
+    if visited is not None and visited.any():
+        seen = np.asarray(visited).reshape(r.shape)
+        q = np.broadcast_to(np.tile(np.arange(product.n_dfa_states),
+                                    product.n_env_states)[:, None], r.shape)
+        unseen = ~seen
+        vals = r[seen]
+        r[unseen] = np.median(vals)
+        r[unseen & product.accepting[q]] = vals.max()
+        r[unseen & product.sink[q]] = vals.min()
+    top, mid = float(r.max()), float(np.median(r))
+    scale = top - mid if top - mid > 1e-12 else 1.0
+    r = (r - top) / scale
+    return RewardTable(r, absorbing_values(product, r, gamma)), scale
+
+
+@dataclass(frozen=True)
+class LearnedSettings:
+    """What every RLAF method shares: how its reward model is trained."""
+
+    reward: RewardConfig = field(default_factory=RewardConfig, metadata={"prefix": "reward-"})
+    """The reward model's training settings (flags --reward-lr, --reward-epochs, ...)."""
+
+    def resolve(self, env_id: str) -> Any:
+        return self
+
+
+#: Coverage segments ``static`` learns from where the default 3000 is not enough: with
+#: 3000, static left 2 seeds in 10 looping on two of the larger grids; the mountain car
+#: has 800 env states x 5 DFA states x 3 actions to cover.
+SEGMENTS_BY_ENV: dict[str, int] = {
+    "rlaf/MountainCarCollection-v0": 10_000,
+    **{f"rlaf/{name}Student-v0": 10_000
+       for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
+}
+
+
+@dataclass(frozen=True)
+class StaticSettings(LearnedSettings):
+    """Settings of ``static``."""
+
+    n_segments: int | None = field(default=None, metadata={"flag": "--segments"})
+    """Coverage segments the reward is learned from; None: 3000, or more on the larger
+    envs (rlaf_learn.methods.rlaf.SEGMENTS_BY_ENV)."""
+    segment_length: int = 30
+    """Steps per segment."""
+    pairs_per_segment: int = 10
+    """Preference pairs drawn per segment."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "n_segments": (self.n_segments is None or 1 <= self.n_segments <= 10**8,
+                           "must be in [1, 10**8]"),
+            "segment_length": (1 <= self.segment_length <= 100_000, "must be in [1, 100000]"),
+            "pairs_per_segment": (1 <= self.pairs_per_segment <= 10_000,
+                                  "must be in [1, 10000]"),
+        })
+
+    def resolve(self, env_id: str) -> StaticSettings:
+        if self.n_segments is not None:
+            return self
+        return replace(self, n_segments=SEGMENTS_BY_ENV.get(env_id, 3000))
+
+
+@dataclass(frozen=True)
+class DynamicSettings(LearnedSettings):
+    """Settings of ``dynamic``."""
+
+    round_segments: int = 300
+    """Start-state segments rolled out per round."""
+    round_length: int = 60
+    """Steps per segment."""
+    round_steps: int = 51_200
+    """Agent env steps of Q-learning between rounds (rounded up to whole batches)."""
+    round_pairs: int = 4
+    """New preference pairs per segment rolled out in a round."""
+    collect_epsilon: float | None = 0.3
+    """Exploration of the rollouts around the greedy policy; None: the agent's current
+    epsilon. Rollouts too close to greedy are near-copies whose pairs mostly tie, and
+    teach the reward model little."""
+    patience: int = 3
+    """Stop after this many stable round evaluations."""
+    stop_success: float = 0.95
+    """Success rate a round evaluation needs to count as stable."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "round_segments": (1 <= self.round_segments <= 10**7, "must be in [1, 10**7]"),
+            "round_length": (1 <= self.round_length <= 100_000, "must be in [1, 100000]"),
+            "round_steps": (1 <= self.round_steps <= 10**12, "must be in [1, 10**12]"),
+            "round_pairs": (1 <= self.round_pairs <= 10_000, "must be in [1, 10000]"),
+            "collect_epsilon": (self.collect_epsilon is None
+                                or 0.0 <= self.collect_epsilon <= 1.0, "must be in [0, 1]"),
+            "patience": (self.patience >= 1, "must be >= 1"),
+            "stop_success": (0.0 <= self.stop_success <= 1.0, "must be in [0, 1]"),
+        })
+
+
+class _Learned(Method):
+    """Shared by the RLAF methods: one reward model, its fit statistics."""
+
+    learned = True
+    settings: LearnedSettings
+
+    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
+                 seed: int) -> None:
+        super().__init__(product, settings, gamma=gamma, seed=seed)
+        self.model: Any = None
+        self.accuracy = math.nan
+        self.scale = 1.0
+        self.fits = 0
+
+    def _fit(self, call: Callable[[], Any]) -> RewardTable:
+        """Run a reward fit (torch is imported by the first) and export its table."""
+        try:
+            fit = call()
+            self.model, self.accuracy = fit.model, float(fit.heldout_accuracy)
+            self.fits += 1
+            table, self.scale = learned_table(self.product, fit.table, self.gamma, fit.visited)
+        except RewardDivergedError as exc:
+            raise RlafError(f"{exc}; lower the reward model's learning rate (--reward-lr, "
+                            f"now {self.settings.reward.lr})") from None
+        return table
+
+    def info(self) -> dict[str, Any]:
+        return {"heldout_accuracy": self.accuracy, "reward_fits": self.fits}
+
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
+        js, arrays, tensors = super().state()
+        js.update(accuracy=self.accuracy, scale=self.scale, fits=self.fits)
+        if self.model is not None:
+            tensors = {f"model.{k}": v for k, v in self.model.state_dict().items()}
+        return js, arrays, tensors
+
+    def load_state(self, js: dict[str, Any], arrays: dict[str, np.ndarray],
+                   tensors: dict[str, torch.Tensor]) -> None:
+        super().load_state(js, arrays, tensors)
+        self.accuracy, self.scale, self.fits = float(js["accuracy"]), float(js["scale"]), \
+            int(js["fits"])
+        if tensors:
+            from rlaf_learn.feedback.reward_model import TableReward  # torch: only when used
+
+            self.model = TableReward.for_product(self.product)
+            self.model.load_state_dict({k[6:]: v for k, v in tensors.items()})
+
+
+@register_method
+class StaticMethod(_Learned):
+    """RLAF, static: the reward is learned once from coverage segments, then Q-learning."""
+
+    name = "static"
+    summary = ("RLAF: reward learned once from random coverage segments ranked by the DFA, "
+               "then Q-learning on it")
+    Settings = StaticSettings
+    settings: StaticSettings
+
+    def min_budget(self) -> int:
+        return (self.settings.n_segments or 0) * self.settings.segment_length
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        t0 = time.perf_counter()
+        from rlaf_learn.feedback.reward_model import learn_reward  # torch: only when used
+
+        s = self.settings
+        n = s.n_segments or 0
+        table = self._fit(lambda: learn_reward(
+            self.product, rng, n_segments=n, length=s.segment_length,
+            n_pairs=s.pairs_per_segment * n, config=s.reward, coverage=True,
+            gamma=self.gamma, seed=self.seed)[0])
+        self.env_steps += n * s.segment_length
+        self.reward_seconds += time.perf_counter() - t0
+        return table
+
+
+@register_method
+class DynamicMethod(_Learned):
+    """RLAF, dynamic: collect with the current policy, re-fit the reward, continue Q-learning.
+
+    Each round rolls out ``round_segments`` start-state segments of
+    ``round_length`` steps, epsilon-greedy on the current Q, labels new pairs
+    among all segments so far, continues training the reward model on all
+    pairs, and continues Q-learning for ``round_steps`` agent steps on the new
+    table. It stops once ``patience`` consecutive round evaluations succeed at
+    least ``stop_success`` of the time with mean lengths within 2% of each other.
+    Rollouts explore around the greedy policy (``collect_epsilon``) so that
+    their pairs do not all tie.
+    """
+
+    name = "dynamic"
+    summary = ("RLAF: rounds of rollouts with the current policy, reward re-fitted on all "
+               "preferences so far, Q-learning continued until evaluation is stable")
+    Settings = DynamicSettings
+    settings: DynamicSettings
+
+    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
+                 seed: int) -> None:
+        super().__init__(product, settings, gamma=gamma, seed=seed)
+        self.round_steps = self.settings.round_steps
+        self.segments: Segments | None = None
+        self.prefs: Preferences | None = None
+        self.rounds = 0
+
+    def min_budget(self) -> int:
+        return self.settings.round_segments * self.settings.round_length
+
+    def _round(self, rng: np.random.Generator, policy: np.ndarray | None,
+               epsilon: float) -> RewardTable:
+        t0 = time.perf_counter()
+        from rlaf_learn.feedback.reward_model import train_reward  # torch: only when used
+
+        s = self.settings
+        new = rollout_segments(self.product, s.round_segments, s.round_length, rng,
+                               policy=policy, coverage=False, epsilon=epsilon)
+        self.env_steps += s.round_segments * s.round_length
+        segments = new if self.segments is None else concat(self.segments, new)
+        scores = subtask_scores(self.product, segments, ScoreWeights())
+        # New pairs are drawn among all segments so far, so old and new get compared.
+        fresh = preferences(scores, s.round_pairs * s.round_segments, rng)
+        prefs = fresh if self.prefs is None else Preferences(
+            *(np.concatenate([getattr(self.prefs, f), getattr(fresh, f)])
+              for f in ("first", "second", "label")))
+        self.segments, self.prefs = segments, prefs
+        table = self._fit(lambda: train_reward(
+            self.product, segments, prefs, s.reward, model=self.model, gamma=self.gamma,
+            seed=self.seed * 1000 + self.rounds))
+        self.rounds += 1
+        self.reward_seconds += time.perf_counter() - t0
+        return table
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return self._round(rng, None, 1.0)
+
+    def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
+        p = self.product
+        policy = learner.q.reshape(p.n_env_states, p.n_dfa_states, p.n_actions)
+        eps = self.settings.collect_epsilon
+        return self._round(rng, policy, learner.epsilon() if eps is None else eps)
+
+    def finished(self, evals: list[dict[str, float]]) -> bool:
+        s = self.settings
+        last = [e for e in evals if e.get("round_end")][-s.patience:]
+        if len(last) < s.patience or any(e["success_rate"] < s.stop_success for e in last):
+            return False
+        lengths = [e["mean_length"] for e in last]
+        return max(lengths) <= 1.02 * min(lengths)
+
+    def info(self) -> dict[str, Any]:
+        return {**super().info(), "rounds": self.rounds,
+                "segments": 0 if self.segments is None else self.segments.n,
+                "pairs": 0 if self.prefs is None else len(self.prefs)}
+
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
+        js, arrays, tensors = super().state()
+        js["rounds"] = self.rounds
+        if self.segments is not None and self.prefs is not None:
+            for f in ("states", "dfa_states", "actions", "label_ids"):
+                arrays[f"segments.{f}"] = getattr(self.segments, f)
+            for f in ("first", "second", "label"):
+                arrays[f"prefs.{f}"] = getattr(self.prefs, f)
+        return js, arrays, tensors
+
+    def load_state(self, js: dict[str, Any], arrays: dict[str, np.ndarray],
+                   tensors: dict[str, torch.Tensor]) -> None:
+        super().load_state(js, arrays, tensors)
+        self.rounds = int(js["rounds"])
+        if "segments.states" in arrays:
+            self.segments = Segments(*(arrays[f"segments.{f}"] for f in
+                                       ("states", "dfa_states", "actions", "label_ids")))
+            self.prefs = Preferences(*(arrays[f"prefs.{f}"] for f in ("first", "second",
+                                                                      "label")))
