@@ -135,4 +135,4 @@ def test_every_method_resolves_with_defaults() -> None:
     for name in METHODS:
         c = resolve(TrainConfig(env="rlaf/BuildingBridge-v0", method=name))
         assert c.steps and c.evaluation.eval_every % c.agent.n_envs == 0
-        assert c.agent.max_episode_steps == 100 and c.settings is not None
+        assert c.agent.max_episode_steps == 150 and c.settings is not None

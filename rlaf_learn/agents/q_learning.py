@@ -20,11 +20,7 @@ Two of the traps of DESIGN 5.1 are handled here:
   batch are averaged, not summed (summing diverged at ``lr = 0.5``).
 
 >>> import rlaf_learn
->>> from rlaf_learn.settings import require_fields
-from rlaf_learn.tasks.product import TabularProduct
-
-#: Upper bound of any step count a user may give (a budget of 10**23 is a typo).
-MAX_STEPS = 10**12
+>>> from rlaf_learn.tasks.product import TabularProduct
 >>> p = TabularProduct.from_env("rlaf/IronSword-v0")
 >>> cfg = QConfig(n_envs=64, epsilon_decay_steps=100_000, max_episode_steps=100)
 >>> agent = QLearner(p, cfg, RewardTable.ending(p.flat_reward))

@@ -181,8 +181,8 @@ class _Learned(Method):
             self.fits += 1
             table, self.scale = learned_table(self.product, fit.table, self.gamma, fit.visited)
         except RewardDivergedError as exc:
-            raise RlafError(f"{exc}; lower the reward model's learning rate (--reward-lr, "
-                            f"now {self.settings.reward.lr})") from None
+            raise RlafError(f"{exc} (from the command line: a smaller --reward-lr; now "
+                            f"{self.settings.reward.lr})") from None
         return table
 
     def info(self) -> dict[str, Any]:
