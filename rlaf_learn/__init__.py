@@ -1,8 +1,32 @@
-"""rlaf_learn: environments, scoring, preferences, reward learning, agents, CLI.
+"""rlaf_learn: learning from automaton feedback, by stage of the pipeline.
 
-Importing this package registers the `rlaf/` gymnasium environments.
+- :mod:`rlaf_learn.envs`: the benchmark environments (they know nothing of DFAs),
+- :mod:`rlaf_learn.tasks`: env x DFA as a product MDP, ground truth, the exact planner,
+- :mod:`rlaf_learn.agents`: the agents (tabular Q-learning),
+- :mod:`rlaf_learn.feedback`: trajectories, DFA scores, preferences, the reward model,
+- :mod:`rlaf_learn.methods`: where each method's reward comes from,
+- :mod:`rlaf_learn.experiments`: training runs, comparison grids, reports, plots,
+- :mod:`rlaf_learn.cli`: argv to a config, and the terminal; nothing else.
+
+Each package imports only the ones listed above it. The Python API that the
+CLI, the comparison runner, the demo and the reproduction all call:
+
+>>> import rlaf_learn, tempfile
+>>> config = rlaf_learn.TrainConfig(env="rlaf/IronSword-v0", method="crm", steps=60_000)
+>>> with tempfile.TemporaryDirectory() as out:
+...     summary = rlaf_learn.train(config, out)
+>>> summary["success_rate"], summary["mean_length"]
+(1.0, 23.0)
+
+Importing this package registers the ``rlaf/`` gymnasium environments; it
+does not import torch (only learning a reward does).
 """
 
 from rlaf_learn.envs.registry import register_envs as _register_envs
 
 _register_envs()
+
+from rlaf_learn.agents.q_learning import QConfig  # noqa: E402
+from rlaf_learn.experiments.train import EvalConfig, TrainConfig, resume, train  # noqa: E402
+
+__all__ = ["EvalConfig", "QConfig", "TrainConfig", "resume", "train"]
