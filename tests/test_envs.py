@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
-import importlib
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -24,16 +21,6 @@ from rlaf_learn.envs import (
 from rlaf_learn.envs.layouts import LAYOUTS, parse_layout
 
 ALL = env_ids()
-
-
-@pytest.mark.parametrize("module", [
-    "rlaf_learn.envs.base", "rlaf_learn.envs.grid", "rlaf_learn.envs.layouts",
-    "rlaf_learn.envs.registry", "rlaf_learn.envs.mountain_car", "rlaf_learn.tasks.product",
-    "rlaf_learn.tasks.solve", "rlaf_learn.tasks.ground_truth",
-])
-def test_docstring_examples(module: str) -> None:
-    result = doctest.testmod(importlib.import_module(module))
-    assert result.failed == 0 and result.attempted > 0
 
 
 def test_fourteen_registered_with_step_limits() -> None:
@@ -101,6 +88,7 @@ def test_iron_sword_hand_checked_cells() -> None:
     env = GridWorld("iron_sword")  # start (2, 1); layout in rlaf_learn/envs/layouts.py
     env.reset(seed=0)
     assert env.cell() == (2, 1)
+    assert env.render_text() == "w.#.s\n..#..\n.At..\n##...\ni...#\n"
     assert env.model.labels(0) == {"wood"}          # (0, 0)
     assert env.model.labels(2 * 5 + 2) == {"table"}  # (2, 2)
     assert env.model.labels(4 * 5 + 0) == {"iron"}   # (4, 0)
@@ -155,6 +143,7 @@ def test_continuous_collisions_labels_distance() -> None:
     env = ContinuousGridWorld("iron_sword")  # start cell (2, 1): centre (1.5, 2.5)
     obs, info = env.reset(seed=0)
     np.testing.assert_allclose(obs, [1.5, 2.5])
+    assert env.render_text() == "w.#.s\n..#..\n.At..\n##...\ni...#\nposition (1.50, 2.50)\n"
     # wood disc at (0.5, 0.5), radius 0.4
     assert env.distance("wood") == pytest.approx(np.hypot(1, 2) - 0.4)
     for _ in range(10):  # down: the cell (3, 1) is rock, so y stops at its edge

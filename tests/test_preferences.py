@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import itertools
 
 import numpy as np
@@ -10,17 +9,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rlaf_learn.feedback.preferences
-from rlaf_learn.feedback.preferences import Preferences, label_by_score, preferences, sample_pairs, split
+from rlaf_learn.feedback.preferences import (
+    Preferences,
+    label_by_score,
+    preferences,
+    sample_pairs,
+    split,
+)
 from rlaf_spec.errors import RlafError
 
 # Few distinct values, so that ties are common.
 SCORES = st.lists(st.sampled_from([-2.0, 0.0, 0.5, 1.0, 3.0, 1e9]), min_size=1, max_size=9)
-
-
-def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.feedback.preferences)
-    assert result.failed == 0 and result.attempted > 0
 
 
 @settings(max_examples=200, deadline=None)

@@ -6,11 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rlaf_learn.settings import SettingError
-
 import rlaf_learn  # noqa: F401  (registers the envs)
-from rlaf_learn.tasks.ground_truth import episode_outcome
-from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.agents.q_learning import (
     QConfig,
     QLearner,
@@ -19,6 +15,9 @@ from rlaf_learn.agents.q_learning import (
     evaluate,
     optimal_q,
 )
+from rlaf_learn.settings import SettingError
+from rlaf_learn.tasks.ground_truth import episode_outcome
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import optimal_plan, optimal_steps
 
 
@@ -58,7 +57,8 @@ def test_on_policy_learner_finds_the_optimal_episode(iron: TabularProduct) -> No
 
 
 def test_single_copy(iron: TabularProduct) -> None:
-    agent = QLearner(iron, QConfig(n_envs=1, epsilon_decay_steps=20_000), RewardTable.ending(iron.flat_reward))
+    agent = QLearner(iron, QConfig(n_envs=1, epsilon_decay_steps=20_000),
+                     RewardTable.ending(iron.flat_reward))
     agent.run(30_000, np.random.default_rng(3))
     assert agent.env_steps == 30_000
     assert evaluate(iron, agent.q, 3, 100, np.random.default_rng(0)).success_rate == 1.0

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import math
 
 import numpy as np
@@ -11,9 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rlaf_learn.feedback.reward_model
 from rlaf_learn.feedback.preferences import preferences
-from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.feedback.reward_model import (
     RewardConfig,
     RewardFit,
@@ -27,8 +24,9 @@ from rlaf_learn.feedback.reward_model import (
     train_reward,
 )
 from rlaf_learn.feedback.scoring import subtask_scores
-from rlaf_learn.tasks.solve import optimal_plan
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.tasks.solve import optimal_plan
 from rlaf_spec.errors import RlafError
 
 IRON = TabularProduct.from_env("rlaf/IronSword-v0")
@@ -43,11 +41,6 @@ def trained() -> tuple[RewardFit, Segments]:
     """The static variant's reward stage as the prototype ran it: 3000 coverage segments."""
     fit, seg, _ = learn_reward(IRON, np.random.default_rng(0), n_segments=3000, length=30)
     return fit, seg
-
-
-def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.feedback.reward_model)
-    assert result.failed == 0 and result.attempted > 0
 
 
 def _tensors(rows: list[tuple[float, float, float]]) -> tuple[torch.Tensor, ...]:

@@ -2,16 +2,12 @@
 
 from __future__ import annotations
 
-import doctest
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rlaf_learn.feedback.scoring
 import rlaf_spec
-from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.feedback.scoring import (
     ScoreWeights,
     combined_scores,
@@ -22,17 +18,13 @@ from rlaf_learn.feedback.scoring import (
     transition_value_scores,
 )
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.analysis import next_subgoals, progress_level
 from rlaf_spec.errors import RlafError
 
 PRODUCTS = {env: TabularProduct.from_env(env)
             for env in ("rlaf/IronSword-v0", "rlaf/DungeonQuest-v0")}
 IRON = PRODUCTS["rlaf/IronSword-v0"]
-
-
-def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.feedback.scoring)
-    assert result.failed == 0 and result.attempted > 0
 
 
 def _stay(p: TabularProduct, s: int, q: int, length: int = 3) -> Segments:

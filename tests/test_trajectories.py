@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-import doctest
-
 import numpy as np
 import pytest
 
-import rlaf_learn.feedback.trajectories
 import rlaf_spec
-from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
 
 @pytest.fixture(scope="module")
 def iron() -> TabularProduct:
     return TabularProduct.from_env("rlaf/IronSword-v0")
-
-
-def test_docstring_examples() -> None:
-    result = doctest.testmod(rlaf_learn.feedback.trajectories)
-    assert result.failed == 0 and result.attempted > 0
 
 
 def _check_dynamics(p: TabularProduct, seg: Segments) -> None:

@@ -21,7 +21,7 @@ from gymnasium import spaces
 
 from rlaf_learn.envs.base import LabelledEnv
 from rlaf_learn.envs.grid import grid_model
-from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, parse_layout
+from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, draw_text, parse_layout
 
 __all__ = ["ContinuousGridWorld", "velocity_plan"]
 
@@ -145,15 +145,9 @@ class ContinuousGridWorld(LabelledEnv):
 
     def render_text(self) -> str:
         """The layout as text, ``A`` in the agent's cell, then its position."""
-        r0, c0 = math.floor(self.pos[1]), math.floor(self.pos[0])
-        lines = []
-        for r, row in enumerate(self.layout.rows):
-            chars = ["." if ch == "@" else ch for ch in row]
-            if r == r0:
-                chars[c0] = "A"
-            lines.append("".join(chars))
-        lines.append(f"position ({self.pos[0]:.2f}, {self.pos[1]:.2f})")
-        return "\n".join(lines) + "\n"
+        cell = (math.floor(self.pos[1]), math.floor(self.pos[0]))
+        return (draw_text(self.layout, cell)
+                + f"position ({self.pos[0]:.2f}, {self.pos[1]:.2f})\n")
 
     def render_rgb(self, cell: int = 24) -> np.ndarray:
         """An RGB picture: obstacles, object discs, the agent as a black dot."""

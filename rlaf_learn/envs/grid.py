@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from rlaf_learn.envs.base import TabularEnv, TabularModel
-from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, parse_layout
+from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, draw_text, parse_layout
 
 __all__ = ["GridWorld", "MOVES", "grid_model"]
 
@@ -70,14 +70,7 @@ class GridWorld(TabularEnv):
 
     def render_text(self) -> str:
         """The layout as text with the agent as ``A``."""
-        r0, c0 = self.cell()
-        lines = []
-        for r, row in enumerate(self.layout.rows):
-            chars = ["." if ch == "@" else ch for ch in row]
-            if r == r0:
-                chars[c0] = "A"
-            lines.append("".join(chars))
-        return "\n".join(lines) + "\n"
+        return draw_text(self.layout, self.cell())
 
     def render_rgb(self, cell: int = 24) -> np.ndarray:
         """An RGB picture of the layout with the agent as a black disc."""

@@ -17,7 +17,7 @@ import numpy as np
 
 __all__ = [
     "LAYOUTS", "LEGENDS", "OBSTACLES", "PROP_COLOURS", "Layout", "draw_disc", "draw_layout",
-    "parse_layout",
+    "draw_text", "parse_layout",
 ]
 
 #: Characters that block movement.
@@ -242,6 +242,23 @@ def draw_layout(layout: Layout, cell: int = 24, prop_radius: float | None = None
             draw_disc(img, (c + 0.5) * cell, (r + 0.5) * cell, prop_radius * cell,
                       PROP_COLOURS[prop])
     return img
+
+
+def draw_text(layout: Layout, agent: tuple[int, int]) -> str:
+    """The layout as text lines (newline-terminated), the start shown free, ``A`` at
+    the agent's cell ``(row, col)``.
+
+    >>> print(draw_text(parse_layout("w.@.t", task="iron_sword"), (0, 1)), end="")
+    wA..t
+    """
+    r0, c0 = agent
+    lines = []
+    for r, row in enumerate(layout.rows):
+        chars = ["." if ch == "@" else ch for ch in row]
+        if r == r0:
+            chars[c0] = "A"
+        lines.append("".join(chars))
+    return "\n".join(lines) + "\n"
 
 
 def draw_disc(img: np.ndarray, cx: float, cy: float, radius: float,
