@@ -32,6 +32,7 @@ Two of the traps of DESIGN 5.1 are handled here:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,8 +44,8 @@ from rlaf_learn.tasks.product import TabularProduct
 MAX_STEPS = 10**12
 
 __all__ = [
-    "EpisodeBatch", "EvalResult", "QConfig", "QLearner", "RewardTable", "absorbing_values",
-    "evaluate", "greedy_actions", "optimal_q",
+    "EpisodeBatch", "EvalResult", "Observer", "QConfig", "QLearner", "RewardTable",
+    "absorbing_values", "evaluate", "greedy_actions", "optimal_q",
 ]
 
 
@@ -165,6 +166,10 @@ def greedy_actions(values: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """
     # Noise far below any meaningful Q difference decides exact ties only.
     return np.asarray((values + noise * 1e-9).argmax(axis=1))
+
+
+#: What :meth:`QLearner.run` shows an observer each batch step: ``(p, a, p2, end)``.
+Observer = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]
 
 
 @dataclass(frozen=True)
@@ -310,11 +315,15 @@ class QLearner:
             count = np.searchsorted(srt, pair, "right") - np.searchsorted(srt, pair, "left")
         np.add.at(flat, pair, (self.config.lr / count) * td)
 
-    def run(self, env_steps: int, rng: np.random.Generator) -> EpisodeBatch:
+    def run(self, env_steps: int, rng: np.random.Generator,
+            observer: Observer | None = None) -> EpisodeBatch:
         """Step all copies until at least ``env_steps`` more env steps are done.
 
         Returns the episodes that finished meanwhile. Every batch step is
         ``n_envs`` env steps, so the count is rounded up to whole batches.
+        ``observer(p, a, p2, end)``, if given, sees every batch step: the flat
+        product states, the actions, the states reached and which copies'
+        episodes ended there (before those copies are reset).
         """
         b, n_a, n_q = self.config.n_envs, self._n_a, self._n_q
         done, nxt, true_r = self._done, self._next, self._true
@@ -341,6 +350,8 @@ class QLearner:
             self.ep_length += 1
             self.env_steps += b
             end = done[p2] | (self.ep_length >= max_len)
+            if observer is not None:
+                observer(p, a, p2, end)
             if end.any():
                 idx = np.flatnonzero(end)
                 finished.append((np.full(idx.size, self.env_steps, dtype=np.int64),

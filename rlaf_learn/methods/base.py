@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from rlaf_learn.agents.q_learning import QLearner, RewardTable
+from rlaf_learn.agents.q_learning import Observer, QLearner, RewardTable
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
@@ -72,6 +72,8 @@ class Method:
         self.reward_seconds = 0.0
         #: Agent steps between :meth:`update` calls; ``None``: the reward never changes.
         self.round_steps: int | None = None
+        #: Sees every step of the agent (:meth:`QLearner.run`'s observer); ``None``: no need.
+        self.observer: Observer | None = None
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         """The reward the agent starts with (may collect data and learn)."""
