@@ -16,9 +16,10 @@ from rlaf_spec.dfa import DFA, Transition
 from rlaf_spec.errors import RlafError, SpecError, StateLimitError
 from rlaf_spec.formula import Formula
 from rlaf_spec.parser import parse
+from rlaf_spec.shipped import shipped_spec, shipped_tasks
 from rlaf_spec.spec import Spec, load_spec, loads_spec
 
 __all__ = [
     "DFA", "Formula", "RlafError", "Spec", "SpecError", "StateLimitError", "Transition",
-    "compile", "load_spec", "loads_spec", "parse",
+    "compile", "load_spec", "loads_spec", "parse", "shipped_spec", "shipped_tasks",
 ]

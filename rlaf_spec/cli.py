@@ -17,13 +17,15 @@ from rlaf_spec.compile import DEFAULT_MAX_STATES, compile
 from rlaf_spec.dfa import DFA
 from rlaf_spec.errors import RlafError
 from rlaf_spec.render import to_dot, to_svg
+from rlaf_spec.shipped import spec_argument
 from rlaf_spec.spec import load_spec
 
 __all__ = ["register", "load_dfa"]
 
 
 def _add_source(p: argparse.ArgumentParser) -> None:
-    p.add_argument("spec", nargs="?", metavar="SPEC.ltl", help="a spec file")
+    p.add_argument("spec", nargs="?", metavar="SPEC.ltl", type=spec_argument,
+                   help="a spec file, or the name of a shipped task (e.g. dungeon_quest)")
     p.add_argument("--formula", metavar="TEXT", help="a bare formula instead of a spec file")
     p.add_argument("--max-states", type=int, default=DEFAULT_MAX_STATES, metavar="N",
                    help=f"stop with an error past N states (default {DEFAULT_MAX_STATES})")

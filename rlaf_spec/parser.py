@@ -32,7 +32,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from importlib.resources.abc import Traversable
-from pathlib import Path
 from typing import NamedTuple
 
 from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
@@ -86,13 +85,9 @@ STATEMENT_KEYWORDS = ("task", "props", "exclusive", "let", "formula")
 
 def grammar_text(name: str) -> str:
     """The text of the shipped grammar ``grammars/<name>.lark`` (``"ltlf"`` or ``"spec"``)."""
-    root: Traversable
-    try:
-        root = resources.files("rlaf_spec.grammars")
-    except ModuleNotFoundError:
-        # A source checkout used without `pip install`: the package
-        # `rlaf_spec.grammars` exists only through pyproject's package-dir map.
-        root = Path(__file__).resolve().parent.parent / "grammars"
+    # `rlaf_spec/grammars` is the top-level `grammars/` folder (a symlink in
+    # the source tree, real files in the wheel): one lookup for every install.
+    root: Traversable = resources.files("rlaf_spec.grammars")
     return (root / f"{name}.lark").read_text(encoding="utf-8")
 
 

@@ -1,8 +1,9 @@
 """The table of rlaf environments and their registration under ``rlaf/``.
 
 Each entry records what gymnasium needs (entry point, keyword arguments, step
-limit) and what rlaf needs besides: the task, whose default spec is
-``specs/<task>.ltl``, and whether the env is discrete (has a tabular model).
+limit) and what rlaf needs besides: the task, whose default spec is the
+shipped ``specs/<task>.ltl`` (:mod:`rlaf_spec.shipped`), and whether the env
+is discrete (has a tabular model).
 :func:`register_envs` runs when :mod:`rlaf_learn` is imported.
 
 >>> import gymnasium as gym
@@ -15,12 +16,14 @@ limit) and what rlaf needs besides: the task, whose default spec is
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+
+from rlaf_spec.errors import RlafError
+from rlaf_spec.shipped import shipped_spec_path, specs_folder
 
 __all__ = ["ENVS", "EnvEntry", "register_envs", "specs_dir", "spec_path", "entry", "env_ids"]
 
@@ -88,8 +91,6 @@ def entry(env_id: str) -> EnvEntry:
     try:
         return ENVS[env_id]
     except KeyError:
-        from rlaf_spec.errors import RlafError
-
         raise RlafError(f"unknown environment {env_id!r}; known ids: "
                         + ", ".join(ENVS)) from None
 
@@ -103,16 +104,10 @@ def register_envs() -> None:
 
 
 def specs_dir() -> Path:
-    """Where the shipped ``.ltl`` specs are: ``$RLAF_SPECS_DIR``, the checkout, or ``./specs``."""
-    env = os.environ.get("RLAF_SPECS_DIR")
-    if env:
-        return Path(env)
-    import rlaf_learn
-
-    repo = Path(rlaf_learn.__file__).resolve().parent.parent / "specs"
-    return repo if repo.is_dir() else Path.cwd() / "specs"
+    """The folder of the shipped ``.ltl`` specs (package data of :mod:`rlaf_spec`)."""
+    return specs_folder()
 
 
 def spec_path(env_id: str) -> Path:
-    """Path of the default spec of ``env_id``: ``specs/<task>.ltl``."""
-    return specs_dir() / f"{entry(env_id).task}.ltl"
+    """Path of the default spec of ``env_id``: the shipped spec of its task."""
+    return shipped_spec_path(entry(env_id).task)
