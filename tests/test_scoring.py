@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
+import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rlaf_spec
+from rlaf_learn.envs import GridWorld
+from rlaf_learn.envs.layouts import Layout
 from rlaf_learn.feedback.scoring import (
     ScoreWeights,
     combined_scores,
@@ -19,59 +25,130 @@ from rlaf_learn.feedback.scoring import (
 )
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 from rlaf_learn.tasks.product import TabularProduct
-from rlaf_spec.analysis import next_subgoals, progress_level
 from rlaf_spec.errors import RlafError
 
-PRODUCTS = {env: TabularProduct.from_env(env)
-            for env in ("rlaf/IronSword-v0", "rlaf/DungeonQuest-v0")}
-IRON = PRODUCTS["rlaf/IronSword-v0"]
+SHIPPED = ("rlaf/IronSword-v0", "rlaf/DungeonQuest-v0", "rlaf/BuildingBridge-v0",
+           "rlaf/BlindCraftsman-v0")
 
 
-def _stay(p: TabularProduct, s: int, q: int, length: int = 3) -> Segments:
-    """A segment that bumps into nothing: it is built by hand, not stepped."""
-    return Segments.from_states(p, np.full(length + 1, s), np.full(length + 1, q),
-                                np.zeros(length, dtype=np.int64))
+def _corridor() -> tuple[TabularProduct, dict[str, int]]:
+    """A hand-made 2 x 5 grid and ``seq(wood, table) & G !stone``; the DFA states by name.
+
+    ::
+
+        w.@.t    cells 0..4  (start at 2)
+        ..s..    cells 5..9  (stone at 7: stepping on it is the rejecting sink)
+    """
+    env = GridWorld("w.@.t\n..s..", task="iron_sword")
+    dfa = rlaf_spec.compile("seq(wood, table) & G !stone", props=list(env.model.props),
+                            exclusive=[env.model.props])
+    start = dfa.initial
+    wood = dfa.step(start, {"wood"})
+    named = {"start": start, "wood": wood, "done": dfa.step(wood, {"table"}),
+             "sink": dfa.step(start, {"stone"})}
+    return TabularProduct(env.model, dfa), named
 
 
-def test_tables_match_the_analysis() -> None:
-    for p in PRODUCTS.values():
-        t = score_tables(p)
-        assert score_tables(p) is t  # cached per product
-        assert t.cap == max(d[np.isfinite(d)].max() for d in p.model.distances.values()) + 1
-        for q in range(p.n_dfa_states):
-            assert t.level[q] == progress_level(p.dfa, q)
-            if p.accepting[q]:
-                assert (t.subgoal_distance[q] == 0).all()
-                continue
-            near = np.min([p.model.distances[g] for g in next_subgoals(p.dfa, q)], axis=0)
-            assert np.array_equal(t.subgoal_distance[q], np.minimum(near, t.cap))
+def _seg(p: TabularProduct, *steps: tuple[int, int]) -> Segments:
+    """One segment through the given (cell, DFA state) pairs (actions are not read)."""
+    cells, qs = zip(*steps, strict=True)
+    return Segments.from_states(p, list(cells), list(qs), [0] * (len(steps) - 1))
 
 
-def test_hand_built_scores() -> None:
-    p, t = IRON, score_tables(IRON)
-    w = resolved_weights(p, ScoreWeights())
-    assert w.w_s == t.cap + 1 == 10.0
-    s = int(p.model.valid_states[3])
-    # No progress within the segment: minus the distance to the next subgoal.
-    idle = subtask_scores(p, _stay(p, s, 2))
-    assert idle.tolist() == [-t.subgoal_distance[2, s]]
-    # From level 2 to level 4: two subgoals, whatever the absolute level.
-    up = Segments.from_states(p, [s, s], [2, 4], [0])
-    assert subtask_scores(p, up).tolist() == [2 * w.w_s - t.subgoal_distance[4, s]]
-    absolute = subtask_scores(p, up, ScoreWeights(relative=False))
-    assert absolute.tolist() == [4 * w.w_s - t.subgoal_distance[4, s]]
-    # Accepting: distance 0.
-    acc = int(np.flatnonzero(p.accepting)[0])
-    done = Segments.from_states(p, [s, s], [5, acc], [0])
-    assert subtask_scores(p, done, ScoreWeights(w_s=3.0, w_d=2.0)).tolist() == [3.0]
+def test_scores_on_a_hand_made_grid() -> None:
+    # By hand: the largest finite grid distance is 5 (wood from cell 9, table from cell 5;
+    # iron is absent), so cap = 6 and the automatic w_s = w_d * (cap + 1) = 7. Levels:
+    # start 0, wood 1, done 2; the sink lies below any live level (0 - (2 - 0) - 1 = -3).
+    p, q = _corridor()
+    t = score_tables(p)
+    assert score_tables(p) is t  # cached per product
+    assert t.cap == 6.0
+    assert resolved_weights(p, ScoreWeights()).w_s == 7.0
+    assert [t.level[q[k]] for k in ("start", "wood", "done", "sink")] == [0, 1, 2, -3]
+    assert t.subgoal_distance[q["start"]].tolist() == [0, 1, 2, 3, 4, 1, 2, 3, 4, 5]  # wood
+    assert t.subgoal_distance[q["wood"]].tolist() == [4, 3, 2, 1, 0, 5, 4, 3, 2, 1]  # table
+    assert (t.subgoal_distance[q["done"]] == 0).all() and (t.subgoal_distance[q["sink"]] == 6).all()
+
+    def score(seg: Segments, **weights: float | bool) -> float:
+        (out,) = subtask_scores(p, seg, ScoreWeights(**weights)).tolist()
+        return out
+
+    idle = _seg(p, (2, q["start"]), (2, q["start"]), (2, q["start"]))
+    assert score(idle) == -2.0  # no progress, two cells from the wood
+    got_wood = _seg(p, (2, q["start"]), (1, q["start"]), (0, q["wood"]))
+    assert score(got_wood) == 7.0 - 4.0  # one subgoal, the table four cells away
+    assert score(got_wood, w_s=3.0, w_d=2.0) == 3.0 - 8.0
+    assert score(got_wood, w_d=0.5) == 0.5 * 7.0 - 0.5 * 4.0
+    finish = _seg(p, (1, q["wood"]), (2, q["wood"]), (3, q["wood"]), (4, q["done"]))
+    assert score(finish) == 7.0  # one subgoal within the segment, distance 0 when done
+    assert score(finish, relative=False) == 14.0  # the absolute level is 2
+    sunk = _seg(p, (2, q["start"]), (7, q["sink"]))
+    assert score(sunk) == 7.0 * -3.0 - 6.0
+    mid = _seg(p, (8, q["wood"]), (8, q["wood"]))  # a coverage start, mid-task, idling
+    assert score(mid) == -2.0 and score(mid, relative=False) == 7.0 - 2.0
+
+
+def _oracle_scores(p: TabularProduct, layout: Layout, seg: Segments,
+                   bfs: Callable[[Layout, str], dict[tuple[int, int], int]],
+                   w_d: float, relative: bool) -> list[float]:
+    """The subtask score by DESIGN 5, from scratch: DFA distance to acceptance by a fixpoint
+    over the letters, next subgoals as the propositions whose letter brings acceptance
+    closer, grid distances by a BFS on the layout's text."""
+    dfa = p.dfa
+    letters = [frozenset(), *(frozenset({x}) for x in dfa.props)]  # exclusive props
+    dist = {q: 0.0 if q in dfa.accepting else math.inf for q in range(dfa.states)}
+    changed = True
+    while changed:
+        changed = False
+        for q in range(dfa.states):
+            best = min([dist[q], *(1 + dist[dfa.step(q, x)] for x in letters)])
+            changed, dist[q] = changed or best < dist[q], best
+    live = [dfa_d for dfa_d in dist.values() if dfa_d < math.inf]
+    lo, hi = dist[dfa.initial] - max(live), dist[dfa.initial] - min(live)
+
+    def level(q: int) -> float:
+        return dist[dfa.initial] - dist[q] if dist[q] < math.inf else lo - (hi - lo) - 1
+
+    grid = {x: bfs(layout, x) for x in dfa.props}
+    cap = max(d for g in grid.values() for d in g.values()) + 1.0
+    w_s = w_d * (cap + 1.0)
+    out = []
+    for i in range(seg.n):
+        q, cell = int(seg.dfa_states[i, -1]), divmod(int(seg.states[i, -1]), layout.width)
+        if q in dfa.accepting:
+            d = 0.0
+        elif dist[q] == math.inf:
+            d = cap
+        else:
+            nxt = [x for x in dfa.props if dist[dfa.step(q, {x})] < dist[q]]
+            d = min([cap, *(grid[x].get(cell, math.inf) for x in nxt)])
+        n_s = level(q) - (level(int(seg.dfa_states[i, 0])) if relative else 0.0)
+        out.append(w_s * n_s - w_d * d)
+    return out
+
+
+@settings(max_examples=12, deadline=None)
+@given(env=st.sampled_from(SHIPPED), seed=st.integers(0, 2**32 - 1),
+       w_d=st.sampled_from([0.5, 1.0, 3.0]), relative=st.booleans())
+def test_scores_agree_with_a_from_scratch_oracle(
+        tabular: Callable[[str], TabularProduct],
+        layout_bfs: Callable[[Layout, str], dict[tuple[int, int], int]],
+        env: str, seed: int, w_d: float, relative: bool) -> None:
+    p = tabular(env)
+    layout = gym.make(env).unwrapped.layout
+    seg = rollout_segments(p, 150, 30, np.random.default_rng(seed))
+    want = _oracle_scores(p, layout, seg, layout_bfs, w_d, relative)
+    got = subtask_scores(p, seg, ScoreWeights(w_d=w_d, relative=relative))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
 
 
 @settings(max_examples=25, deadline=None)
-@given(env=st.sampled_from(sorted(PRODUCTS)), seed=st.integers(0, 2**32 - 1),
+@given(env=st.sampled_from(SHIPPED[:2]), seed=st.integers(0, 2**32 - 1),
        w_d=st.floats(0.01, 100.0), relative=st.booleans(), coverage=st.booleans())
-def test_one_more_subgoal_always_wins(env: str, seed: int, w_d: float, relative: bool,
+def test_one_more_subgoal_always_wins(tabular: Callable[[str], TabularProduct], env: str,
+                                      seed: int, w_d: float, relative: bool,
                                       coverage: bool) -> None:
-    p = PRODUCTS[env]
+    p = tabular(env)
     seg = rollout_segments(p, 400, 30, np.random.default_rng(seed), coverage=coverage)
     weights = ScoreWeights(w_d=w_d, relative=relative)
     scores = subtask_scores(p, seg, weights)
@@ -89,9 +166,9 @@ def test_one_more_subgoal_always_wins(env: str, seed: int, w_d: float, relative:
     assert w.w_s is not None and w.w_s > w.w_d * tables.subgoal_distance.max()
 
 
-def test_a_sink_is_worse_than_any_live_end() -> None:
-    dfa = rlaf_spec.compile("seq(wood, table) & G !stone", props=list(IRON.model.props))
-    p = TabularProduct(IRON.model, dfa)
+def test_a_sink_is_worse_than_any_live_end(iron: TabularProduct) -> None:
+    dfa = rlaf_spec.compile("seq(wood, table) & G !stone", props=list(iron.model.props))
+    p = TabularProduct(iron.model, dfa)
     t = score_tables(p)
     assert p.sink.any() and np.isfinite(t.level).all()
     assert (t.subgoal_distance[p.sink] == t.cap).all()
@@ -102,8 +179,8 @@ def test_a_sink_is_worse_than_any_live_end() -> None:
     assert scores[sunk].max() < scores[~sunk].min()
 
 
-def test_transition_values_sum_q_dfa_over_the_steps() -> None:
-    p = IRON
+def test_transition_values_sum_q_dfa_over_the_steps(iron: TabularProduct) -> None:
+    p = iron
     seg = rollout_segments(p, 50, 20, np.random.default_rng(1))
     q_dfa = np.random.default_rng(2).normal(size=(p.n_dfa_states, len(p.model.label_sets)))
     got = transition_value_scores(q_dfa, seg, p)
@@ -121,10 +198,11 @@ def test_transition_values_sum_q_dfa_over_the_steps() -> None:
         transition_value_scores(q_dfa[:, :-1], seg, p)
 
 
-def test_reindex_labels_moves_columns_by_label_set() -> None:
-    student = TabularProduct.from_env("rlaf/IronSwordStudent-v0")
-    teacher_labels = IRON.model.label_sets
-    q_dfa = np.random.default_rng(3).normal(size=(IRON.n_dfa_states, len(teacher_labels)))
+def test_reindex_labels_moves_columns_by_label_set(
+        iron: TabularProduct, tabular: Callable[[str], TabularProduct]) -> None:
+    student = tabular("rlaf/IronSwordStudent-v0")
+    teacher_labels = iron.model.label_sets
+    q_dfa = np.random.default_rng(3).normal(size=(iron.n_dfa_states, len(teacher_labels)))
     moved = reindex_labels(q_dfa, teacher_labels, student.model.label_sets)
     for j, lab in enumerate(student.model.label_sets):
         assert np.array_equal(moved[:, j], q_dfa[:, teacher_labels.index(lab)])
