@@ -23,10 +23,10 @@ often never changes what the agent learns.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -38,14 +38,29 @@ import numpy as np
 from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig, QLearner, RewardTable, evaluate
 from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.experiments.checkpoint import (
+    CHECKPOINT_DIR,
+    CHECKPOINT_DIRS,
+    Checkpoint,
+    damaged,
+    foreign_files,
+    has_checkpoint,
     load_checkpoint,
+    remove_checkpoint,
     restore_rng,
     rng_state,
     save_checkpoint,
 )
 from rlaf_learn.experiments.episode_log import EpisodeLog
 from rlaf_learn.experiments.learning_curve import plot_learning_curve
-from rlaf_learn.experiments.run_files import read_json, write_csv, write_json
+from rlaf_learn.experiments.run_files import (
+    LOCK_FILE,
+    is_temp_file,
+    lock_folder,
+    make_folder,
+    read_json,
+    write_csv,
+    write_json,
+)
 from rlaf_learn.methods import Method, get_method
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.product import TabularProduct
@@ -59,6 +74,9 @@ log = logging.getLogger(__name__)
 
 CONFIG_FILE = "config.json"
 SUMMARY_FILE = "summary.json"
+METRICS_FILE = "metrics.csv"
+EVAL_FILE = "eval.csv"
+CURVE_FILE = "learning_curve.png"
 
 
 @dataclass(frozen=True)
@@ -301,8 +319,7 @@ class _Run:
                  "eval_seconds": self.eval_seconds, "done": self.done, "method": m_js}
         save_checkpoint(out_dir, state, arrays, m_tensors)
 
-    def load(self, out_dir: Path) -> None:
-        ck = load_checkpoint(out_dir)
+    def load(self, ck: Checkpoint) -> None:
         a, s = ck.arrays, ck.state
         self.method.load_state(s["method"], {k[7:]: v for k, v in a.items()
                                              if k.startswith("method.")}, dict(ck.tensors))
@@ -317,6 +334,106 @@ class _Run:
         self.eval_seconds, self.done = float(s["eval_seconds"]), bool(s["done"])
 
 
+#: The files a run writes at the top of its folder, besides ``checkpoint/`` and the lock
+#: file; ``overwrite=True`` deletes these (and the checkpoint's files) and nothing else.
+RUN_FILES = (CONFIG_FILE, SUMMARY_FILE, METRICS_FILE, EVAL_FILE, CURVE_FILE)
+
+
+def _foreign(out: Path) -> list[Path]:
+    """What ``out`` holds that no rlaf run wrote (its checkpoint directories included)."""
+    found = [f for f in sorted(out.iterdir())
+             if f.name not in (*RUN_FILES, LOCK_FILE, *CHECKPOINT_DIRS)
+             and not is_temp_file(f.name, RUN_FILES)]
+    return found + foreign_files(out)
+
+
+def _refuse_foreign(out: Path, overwrite: bool) -> None:
+    foreign = _foreign(out)
+    if not foreign:
+        return
+    names = ", ".join(str(f.relative_to(out)) for f in foreign[:3]) + \
+        (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+    in_checkpoint = [f for f in foreign if f.parent != out]
+    if in_checkpoint:  # they would have to go for the checkpoint to be written
+        raise RlafError(f"{in_checkpoint[0]} was not written by rlaf, which never deletes such "
+                        f"files; move it out of {in_checkpoint[0].parent} and run again")
+    if not overwrite:
+        raise RlafError(f"{out} holds files that are not part of an rlaf run ({names}); give "
+                        "a new or empty folder, or pass --overwrite to write the run beside "
+                        "them (rlaf deletes only its own files)")
+
+
+def _differences(saved: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+    out = []
+    for key in sorted(set(saved) | set(new)):
+        a, b = saved.get(key), new.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += _differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key} {json.dumps(a)} there, {json.dumps(b)} here")
+    return out
+
+
+def _read_config(out: Path, fix: str) -> TrainConfig:
+    """The config in ``out/config.json``; a damaged one raises an error ending in ``fix``."""
+    path = out / CONFIG_FILE
+    data = read_json(path, "run configuration", fix)
+    try:
+        return TrainConfig.from_json(data, str(path))
+    except RlafError as exc:
+        raise RlafError(f"{path} does not hold a valid run configuration ({exc}); "
+                        f"{fix}") from None
+
+
+def _read_summary(out: Path) -> dict[str, Any] | None:
+    """``summary.json`` of a finished run, or None when it is missing or damaged (the
+    checkpoint of a finished run rewrites it exactly)."""
+    try:
+        summary = read_json(out / SUMMARY_FILE, "run summary", "rewriting it from the checkpoint")
+    except RlafError as exc:
+        if (out / SUMMARY_FILE).exists():
+            log.warning("%s", exc)
+        return None
+    if not isinstance(summary, dict):
+        log.warning("%s is damaged (not a JSON object); rewriting it from the checkpoint",
+                    out / SUMMARY_FILE)
+        return None
+    return summary
+
+
+def _claim(out: Path, config: TrainConfig, overwrite: bool) -> bool:
+    """Make ``out`` ready for the run of ``config`` (the folder lock held); returns whether
+    it already holds that run (to continue, or finished) rather than nothing.
+
+    A folder holding another run, a damaged one or foreign files is refused
+    unless ``overwrite``, which deletes rlaf's own files and nothing else.
+    """
+    _refuse_foreign(out, overwrite)
+    if overwrite:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+        for f in out.iterdir():
+            if is_temp_file(f.name, RUN_FILES):
+                f.unlink()
+        remove_checkpoint(out)
+        return False
+    if not (out / CONFIG_FILE).exists():
+        pieces = [n for n in (*RUN_FILES, *CHECKPOINT_DIRS) if (out / n).exists()]
+        if pieces:
+            raise RlafError(f"{out} holds parts of an rlaf run ({', '.join(pieces)}) but no "
+                            f"{CONFIG_FILE}; pass --overwrite to start over there, or give "
+                            "another folder")
+        return False
+    saved = _read_config(out, "pass --overwrite to start over in this folder, or give "
+                              "another folder")
+    if saved != config:
+        diff = _differences(saved.to_json(), config.to_json())
+        shown = "; ".join(diff[:3]) + (f"; {len(diff) - 3} more" if len(diff) > 3 else "")
+        raise RlafError(f"{out} holds another run ({shown}); give another folder, or pass "
+                        "--overwrite to replace it")
+    return True
+
+
 def train(config: TrainConfig, out_dir: str | os.PathLike[str],
           progress: Callable[[Progress], None] | None = None,
           should_stop: Callable[[], bool] | None = None, *,
@@ -327,20 +444,69 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     ``should_stop()`` turns true the run writes a checkpoint and raises
     :class:`TrainingInterrupted` (:func:`resume` continues it). A user's
     mistake raises :class:`~rlaf_spec.errors.RlafError` before any file is written.
+
+    The folder must be new, empty, or hold this same run: an interrupted one
+    is resumed, a finished one is left as it is (its summary is returned).
+    Anything else (another run, a damaged one, files rlaf did not write) is
+    refused unless ``overwrite``, which deletes rlaf's own run files and never
+    anything else. A lock keeps a second run (``train`` or ``resume``) out of
+    the folder while this one runs.
     """
     t0 = time.perf_counter()
     config = resolve(config)
     run = _Run(config)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / CONFIG_FILE, config.to_json())
-    # A folder reused for a new run must not keep pieces of the old one.
-    for stale in (SUMMARY_FILE, "metrics.csv", "eval.csv", "learning_curve.png"):
-        (out / stale).unlink(missing_ok=True)
-    for stale in ("checkpoint", "checkpoint.old", "checkpoint.tmp"):
-        shutil.rmtree(out / stale, ignore_errors=True)
-    run.start()
+    if out.is_dir():  # refuse a foreign folder before putting a lock file into it
+        _refuse_foreign(out, overwrite)
+    make_folder(out)
+    with lock_folder(out):
+        if _claim(out, config, overwrite):
+            summary = _read_summary(out) if (out / SUMMARY_FILE).exists() else None
+            if summary is not None:
+                log.warning("%s already holds this run, finished; nothing to do (pass "
+                            "--overwrite to train it again)", out)
+                return summary
+            if not (out / SUMMARY_FILE).exists():
+                log.warning("%s holds an interrupted run of this configuration: resuming it "
+                            "(pass --overwrite to start over instead)", out)
+            return _continue(run, out, progress, should_stop, t0)
+        write_json(out / CONFIG_FILE, config.to_json())
+        return _first(run, out, progress, should_stop, t0)
+
+
+def _first(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
+           should_stop: Callable[[], bool] | None, t0: float) -> dict[str, Any]:
+    """Start ``run`` from nothing, its config.json already written."""
+    try:
+        run.start()
+        run.wall += time.perf_counter() - t0
+        return _loop(run, out, progress, should_stop)
+    except TrainingInterrupted:
+        raise
+    except BaseException:
+        # A run that fails before its first checkpoint leaves nothing to resume; without
+        # its config.json the folder is free again for the corrected command.
+        if not has_checkpoint(out):
+            (out / CONFIG_FILE).unlink(missing_ok=True)
+        raise
+
+
+def _continue(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
+              should_stop: Callable[[], bool] | None, t0: float) -> dict[str, Any]:
+    """Continue ``run`` from the checkpoint in ``out`` (from the start when it has none)."""
+    if not has_checkpoint(out):  # stopped before its first checkpoint: nothing was kept
+        return _first(run, out, progress, should_stop, t0)
+    ck = load_checkpoint(out)
+    try:
+        run.load(ck)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise damaged(out / CHECKPOINT_DIR, f"{type(exc).__name__}: {exc}", out) from None
     run.wall += time.perf_counter() - t0
+    if run.done:
+        summary = _read_summary(out)
+        if summary is not None:
+            log.info("%s already holds this run, finished; nothing to do", out)
+            return summary
     return _loop(run, out, progress, should_stop)
 
 
@@ -351,20 +517,22 @@ def load_config(path: str | os.PathLike[str]) -> TrainConfig:
 
 def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None] | None = None,
            should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
-    """Continue the run in ``out_dir`` from its checkpoint; equal to never stopping."""
+    """Continue the run in ``out_dir`` from its checkpoint; equal to never stopping.
+
+    A finished run is left as it is (its summary is returned); a damaged one
+    raises an error naming the file and saying how to start over.
+    """
     t0 = time.perf_counter()
     out = Path(out_dir)
     if not (out / CONFIG_FILE).is_file():
-        raise RlafError(f"{out} holds no {CONFIG_FILE}; --resume takes the --out directory of "
-                        "an earlier `rlaf train`")
-    config = load_config(out / CONFIG_FILE)
-    run = _Run(config)
-    run.load(out)
-    run.wall += time.perf_counter() - t0
-    if run.done and (out / SUMMARY_FILE).is_file():
-        log.info("%s is already finished", out)
-        return dict(read_json(out / SUMMARY_FILE, "run summary"))
-    return _loop(run, out, progress, should_stop)
+        what = "holds no rlaf run (no config.json)" if out.is_dir() else "is not a folder"
+        raise RlafError(f"{out} {what}; --resume takes the --out folder of an earlier "
+                        "`rlaf train`")
+    with lock_folder(out):
+        config = _read_config(out, "the run cannot be resumed; start it over with the "
+                                   "original `rlaf train` command and --overwrite")
+        run = _Run(config)
+        return _continue(run, out, progress, should_stop, t0)
 
 
 def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
@@ -385,7 +553,7 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
             run.done = True
             break
         t1 = time.perf_counter()
-        batch = learner.run(chunk, run.rng)
+        batch = learner.run(chunk, run.rng, method.observer)
         run.q_seconds += time.perf_counter() - t1
         if not np.isfinite(learner.q).all():
             raise RlafError(f"Q-learning diverged (non-finite Q values) at {run.env_steps} "
@@ -414,11 +582,11 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
                               getattr(method, "rounds", 0)))
         if should_stop is not None and should_stop():
             run.save(out)
-            run.log.write_csv(out / "metrics.csv")
+            run.log.write_csv(out / METRICS_FILE)
             raise TrainingInterrupted(out, run.env_steps)
         if now - last_save > c.checkpoint_seconds:
             run.save(out)
-            run.log.write_csv(out / "metrics.csv")
+            run.log.write_csv(out / METRICS_FILE)
             last_save = time.perf_counter()
     return _finish(run, out, t_mark)
 
@@ -451,8 +619,8 @@ def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
                for k, v in summary.items()}
     run.done = True
     run.save(out)
-    run.log.write_csv(out / "metrics.csv")
-    _write_evals(run.evals, out / "eval.csv")
+    run.log.write_csv(out / METRICS_FILE)
+    _write_evals(run.evals, out / EVAL_FILE)
     try:
         a = run.log.arrays()
         curve = {k: np.array([e[k] for e in run.evals], dtype=float)
@@ -460,7 +628,7 @@ def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
         plot_learning_curve(a["env_steps"], a["success"].astype(float), a["length"].astype(float),
                             curve["env_steps"], curve["success_rate"], curve["mean_length"],
                             run.optimal, f"{c.method} on {c.env} (seed {c.seed})",
-                            out / "learning_curve.png")
+                            out / CURVE_FILE)
     except Exception as exc:  # a plot must never lose a finished run
         log.warning("could not draw the learning curve: %s", exc)
     write_json(out / SUMMARY_FILE, summary)  # last: its presence means "finished"
