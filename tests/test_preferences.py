@@ -18,29 +18,45 @@ from rlaf_learn.feedback.preferences import (
 )
 from rlaf_spec.errors import RlafError
 
-# Few distinct values, so that ties are common.
-SCORES = st.lists(st.sampled_from([-2.0, 0.0, 0.5, 1.0, 3.0, 1e9]), min_size=1, max_size=9)
+# Few distinct values, so that ties are common; any float too (infinities, -0.0 == 0.0).
+SCORES = st.lists(st.one_of(st.sampled_from([-2.0, 0.0, -0.0, 0.5, 1.0, 3.0, 1e9]),
+                            st.floats(allow_nan=False)), min_size=1, max_size=9)
+
+
+def _by_hand(x: float, y: float) -> float:
+    """The label of the pair (x, y) by the rule of DESIGN 5: higher preferred, ties tie."""
+    if x > y:
+        return 1.0
+    if x < y:
+        return 0.0
+    return 0.5
 
 
 @settings(max_examples=200, deadline=None)
 @given(scores=SCORES)
-def test_score_relation_is_a_total_preorder(scores: list[float]) -> None:
+def test_labels_agree_with_a_plain_comparison_and_form_a_total_preorder(
+        scores: list[float]) -> None:
     n = len(scores)
-    i, j = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
-    label = label_by_score(np.array(scores), i, j).label.reshape(n, n)
-    geq = label >= 0.5  # i is at least as good as j
-    strict = label == 1.0
-    assert set(np.unique(label)) <= {0.0, 0.5, 1.0}
-    assert geq.diagonal().all()  # reflexive
-    assert (geq | geq.T).all()  # complete
-    for a, b, c in itertools.product(range(n), repeat=3):
-        if geq[a, b] and geq[b, c]:
-            assert geq[a, c]  # transitive
-    assert not (strict & strict.T).any()  # antisymmetric on strict preferences
-    assert np.array_equal(label, 1.0 - label.T)  # swapping a pair swaps its label
-    s = np.array(scores)
-    assert np.array_equal(geq, s[:, None] >= s[None, :])  # agrees with the scores
-    assert np.array_equal(label == 0.5, s[:, None] == s[None, :])  # ties are ties
+    pairs = [(i, j) for i in range(n) for j in range(n)]
+    first, second = (np.array(c, dtype=np.int64) for c in zip(*pairs, strict=True))
+    got = label_by_score(np.array(scores), first, second).label.tolist()
+    label = dict(zip(pairs, got, strict=True))
+    for i, j in pairs:
+        assert label[i, j] == _by_hand(scores[i], scores[j]), (scores[i], scores[j])
+
+    # "i at least as good as j": a total preorder, whatever the scores.
+    def geq(i: int, j: int) -> bool:
+        return label[i, j] >= 0.5
+
+    for i, j in pairs:
+        assert geq(i, i)  # reflexive
+        assert geq(i, j) or geq(j, i)  # total
+        assert label[j, i] == 1.0 - label[i, j]  # swapping a pair swaps its label
+        if label[i, j] == 0.5:
+            assert label[j, i] == 0.5  # ties are symmetric
+    for i, j, k in itertools.product(range(n), repeat=3):
+        if geq(i, j) and geq(j, k):
+            assert geq(i, k)  # transitive
 
 
 @settings(max_examples=50, deadline=None)
@@ -63,12 +79,13 @@ def test_sample_pairs_cover_all_ordered_pairs_and_repeat_by_seed() -> None:
 
 
 def test_labels_and_nan_scores() -> None:
-    prefs = preferences(np.array([1.0, 1.0, 2.0]), 100, np.random.default_rng(1))
-    s = np.array([1.0, 1.0, 2.0])
-    expect = np.where(s[prefs.first] > s[prefs.second], 1.0,
-                      np.where(s[prefs.first] < s[prefs.second], 0.0, 0.5))
-    assert np.array_equal(prefs.label, expect)
-    assert np.array_equal(prefs.strict, expect != 0.5)
+    scores = [1.0, 1.0, 2.0]
+    prefs = preferences(np.array(scores), 100, np.random.default_rng(1))
+    expect = [_by_hand(scores[i], scores[j])
+              for i, j in zip(prefs.first.tolist(), prefs.second.tolist(), strict=True)]
+    assert prefs.label.tolist() == expect
+    assert prefs.strict.tolist() == [x != 0.5 for x in expect]
+    assert {0.0, 0.5, 1.0} <= set(expect)  # both orders and the tie occur
     with pytest.raises(RlafError, match="check the scores"):
         label_by_score(np.array([0.0, np.nan]), np.array([0]), np.array([1]))
     with pytest.raises(ValueError, match="one length"):
