@@ -5,15 +5,21 @@ its sub-commands with ``set_defaults(func=handler)``; a handler takes the
 parsed arguments and returns the exit status. A user's mistake raises an
 :class:`~rlaf_spec.errors.RlafError`; the dispatcher prints it (with file,
 line, column and caret for a :class:`~rlaf_spec.errors.SpecError`) and exits
-with status 2 instead of showing a traceback.
+with status 2 instead of showing a traceback. Argument errors (a bad integer,
+an unknown flag) are one line ``rlaf CMD: error: ...`` with status 2 too,
+without the usage block; ``--help`` shows it. The library's warnings are
+shown as ``rlaf: warning: ...``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from rlaf_spec.errors import RlafError, SpecError
 
@@ -28,9 +34,33 @@ COMMAND_MODULES = (
 EXIT_USER_ERROR = 2
 
 
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, not the usage block and a line."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {message} (see `{self.prog} "
+                                   "--help`)\n")
+
+
+class _StderrHandler(logging.Handler):
+    """Log records as ``rlaf: warning: ...`` on whatever ``sys.stderr`` is now."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"rlaf: {record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
+
+
+def _configure_logging() -> None:
+    # The library logs and never prints (house style); the CLI shows its warnings.
+    root = logging.getLogger("rlaf_learn")
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        root.addHandler(_StderrHandler(logging.WARNING))
+        if root.level == logging.NOTSET:
+            root.setLevel(logging.WARNING)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argparse parser with every registered sub-command."""
-    parser = argparse.ArgumentParser(
+    """The argparse parser with every registered sub-command (they inherit its class)."""
+    parser = Parser(
         prog="rlaf",
         description="Reinforcement Learning from Automaton Feedback: LTLf specs -> DFAs -> agents.",
     )
@@ -50,7 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `rlaf` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # reported by the sub-command that was given them, as argparse would not
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    _configure_logging()
     try:
         status = args.func(args)
     except SpecError as exc:
@@ -65,10 +99,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         # The reader went away (`rlaf envs --json | head`): not an error of ours.
         # Point stdout at devnull so the interpreter's final flush stays quiet.
-        import os
-
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        # The machine's refusal (a full disk, a file that vanished) reaching us outside the
+        # places that name it: still one line, and which file.
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"rlaf: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
     return int(status or 0)
 
 

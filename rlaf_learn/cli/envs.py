@@ -9,6 +9,7 @@ unknown id, ``solve`` on a continuous env) raises
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 from pathlib import Path
@@ -18,6 +19,8 @@ import gymnasium as gym
 import numpy as np
 
 from rlaf_learn.envs.registry import ENVS, entry, spec_path
+from rlaf_learn.experiments.run_files import write_bytes
+from rlaf_spec.errors import RlafError
 
 __all__ = ["register", "env_table", "save_layout_png"]
 
@@ -63,8 +66,25 @@ def _envs(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Picture formats of ``rlaf show -o``, by file suffix.
+PICTURE_FORMATS = ("png", "svg", "pdf")
+
+
+def _picture_format(out: str | os.PathLike[str]) -> str:
+    suffix = Path(out).suffix.lower().removeprefix(".")
+    if suffix not in PICTURE_FORMATS:
+        raise RlafError(f"{os.fspath(out)}: cannot tell the picture format from the suffix "
+                        f"{Path(out).suffix or '(none)'!r}; end the name in "
+                        + ", ".join("." + f for f in PICTURE_FORMATS))
+    return suffix
+
+
 def save_layout_png(env_id: str, out: str | os.PathLike[str]) -> None:
-    """Draw the start state of ``env_id`` with a colour legend into a PNG (or SVG) file."""
+    """Draw the start state of ``env_id`` with a colour legend into a PNG (or SVG, PDF) file.
+
+    The format follows the suffix of ``out``; the file is written atomically.
+    """
+    fmt = _picture_format(out)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -100,14 +120,17 @@ def save_layout_png(env_id: str, out: str | os.PathLike[str]) -> None:
     handles.append(Patch(color="black", label="agent"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
               frameon=False)
-    fig.savefig(out, bbox_inches="tight")
+    buf = io.BytesIO()
+    fig.savefig(buf, format=fmt, bbox_inches="tight")
     plt.close(fig)
     env.close()
+    write_bytes(out, buf.getvalue())
 
 
 def _show(args: argparse.Namespace) -> int:
     entry(args.env_id)
     if args.output:
+        _picture_format(args.output)  # before the drawing, which takes a while
         save_layout_png(args.env_id, args.output)
         print(f"wrote {args.output}")
         return 0
@@ -122,7 +145,7 @@ def _solve(args: argparse.Namespace) -> int:
     from rlaf_learn.tasks.solve import solve
 
     entry(args.env_id)
-    steps = solve(args.env_id, args.spec)
+    steps = solve(args.env_id, args.spec)  # names the propositions the env never labels
     if args.json:
         print(json.dumps({"env": args.env_id, "optimal_steps": steps}))
     elif steps is None:
@@ -143,7 +166,8 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser("show", help="draw an environment's layout",
                               description="Print the layout as text, or draw it into a PNG.")
     p.add_argument("env_id", metavar="ENV_ID", help="e.g. rlaf/IronSword-v0 (see `rlaf envs`)")
-    p.add_argument("-o", "--output", metavar="PNG", help="write a picture instead of text")
+    p.add_argument("-o", "--output", metavar="PNG",
+                   help="write a picture instead of text (.png, .svg or .pdf)")
     p.set_defaults(func=_show)
 
     p = subparsers.add_parser("solve", help="optimal steps to acceptance (discrete envs)",

@@ -64,7 +64,7 @@ from rlaf_learn.experiments.run_files import (
 from rlaf_learn.methods import Method, get_method
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.product import TabularProduct
-from rlaf_learn.tasks.solve import optimal_steps
+from rlaf_learn.tasks.solve import check_labels, optimal_steps
 from rlaf_spec.errors import RlafError
 
 __all__ = ["BUDGETS", "EvalConfig", "Progress", "TrainConfig", "TrainingInterrupted",
@@ -209,19 +209,10 @@ def resolve(config: TrainConfig) -> TrainConfig:
 
 
 def _check_spec(product: TabularProduct, config: TrainConfig) -> None:
-    """The spec and the env must speak about the same propositions."""
-    spec_props, env_props = set(product.dfa.props), set(product.model.props)
-    where = config.spec or "the default spec"
-    missing = sorted(spec_props - env_props)
-    if missing:
-        raise RlafError(f"{where} uses {', '.join(missing)}, which {config.env} never labels "
-                        f"(it labels {', '.join(sorted(env_props))}); rename the "
-                        "propositions in the spec or pick the env the spec was written for")
-    extra = sorted(env_props - spec_props)
-    if extra:
-        log.warning("%s labels %s, which %s does not declare: the task ignores them",
-                    config.env, ", ".join(extra), where)
+    """The spec must speak about the env's propositions, and its task be possible there."""
+    check_labels(product, config.env, config.spec)
     if optimal_steps(product) is None:
+        where = config.spec or "the default spec"
         raise RlafError(f"the task of {where} cannot be completed in {config.env}: no "
                         "accepting product state is reachable; check the spec")
 

@@ -13,11 +13,37 @@ as the optimal value of every product state.
 
 from __future__ import annotations
 
+import logging
+import os
+
 import numpy as np
 
 from rlaf_learn.tasks.product import SpecLike, TabularProduct
+from rlaf_spec.errors import RlafError
 
-__all__ = ["optimal_plan", "optimal_steps", "solve", "steps_to_acceptance"]
+__all__ = ["check_labels", "optimal_plan", "optimal_steps", "solve", "steps_to_acceptance"]
+
+log = logging.getLogger(__name__)
+
+
+def check_labels(product: TabularProduct, env_id: str, spec: SpecLike = None) -> None:
+    """The spec and the env must speak about the same propositions.
+
+    A proposition of the spec that the env never labels raises
+    :class:`~rlaf_spec.errors.RlafError` naming it (the task could never see it
+    true); one the env labels but the spec does not declare is only logged.
+    """
+    spec_props, env_props = set(product.dfa.props), set(product.model.props)
+    where = os.fspath(spec) if isinstance(spec, str | os.PathLike) else "the default spec"
+    missing = sorted(spec_props - env_props)
+    if missing:
+        raise RlafError(f"{where} uses {', '.join(missing)}, which {env_id} never labels "
+                        f"(it labels {', '.join(sorted(env_props))}); rename the "
+                        "propositions in the spec or pick the env the spec was written for")
+    extra = sorted(env_props - spec_props)
+    if extra:
+        log.warning("%s labels %s, which %s does not declare: the task ignores them",
+                    env_id, ", ".join(extra), where)
 
 
 def optimal_steps(product: TabularProduct, start: tuple[int, int] | None = None) -> int | None:
@@ -78,7 +104,10 @@ def optimal_plan(product: TabularProduct) -> list[int]:
 def solve(env_id: str, spec: SpecLike = None) -> int | None:
     """Optimal steps to acceptance from the start of a discrete registered env.
 
-    ``spec`` defaults to the env's shipped spec; an unknown or continuous id
+    ``spec`` defaults to the env's shipped spec; an unknown or continuous id,
+    or a spec over propositions the env never labels (:func:`check_labels`),
     raises :class:`~rlaf_spec.errors.RlafError`.
     """
-    return optimal_steps(TabularProduct.from_env(env_id, spec))
+    product = TabularProduct.from_env(env_id, spec)
+    check_labels(product, env_id, spec)
+    return optimal_steps(product)
