@@ -11,7 +11,15 @@ Measures, on one task (default ``rlaf/DungeonQuest-v0`` with its shipped spec):
 3. the vectorised Q-learning itself (:meth:`QLearner.run`) for several numbers
    of parallel copies, with and without counterfactual replay.
 
+First, the headline: a default ``rlaf train --method known`` (no flags but
+``--env``, ``--method``, ``--out``), timed end to end as a subprocess
+``--repeat`` times right after the plain loop, its ratio to the plain loop,
+the ceiling that ratio has at zero fixed cost (the Q-learning alone), and the
+fixed cost itself, split into the interpreter with the dispatcher's imports
+(``rlaf --help``) and the rest.
+
     python benchmarks/train_bench.py                      # print the tables
+    python benchmarks/train_bench.py --quick              # the headline only
     python benchmarks/train_bench.py --write docs/benchmarks-train.md
 
 Numbers depend on the machine and on its load; the script prints both.
@@ -23,10 +31,12 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +44,9 @@ import gymnasium as gym
 import numpy as np
 
 import rlaf_learn  # noqa: F401  (registers the envs)
+from rlaf_learn.agents.q_learning import QConfig, QLearner, RewardTable, evaluate
 from rlaf_learn.envs.registry import entry
 from rlaf_learn.tasks.product import ProductWrapper, TabularProduct
-from rlaf_learn.agents.q_learning import QConfig, QLearner, RewardTable, evaluate
 from rlaf_learn.tasks.solve import optimal_steps
 
 GAMMA, LR, EPS_START, EPS_END, DECAY = 0.99, 0.5, 1.0, 0.05, 300_000
@@ -108,6 +118,43 @@ def rlaf_train(env_id: str, method: str, steps: int | None, n_envs: int | None,
             "solved_env_steps": s["solved_env_steps"], "solved_wall_s": s["solved_wall_s"]}
 
 
+def command_seconds(argv: list[str], cwd: str | None = None) -> float:
+    """Wall time of ``python -m rlaf_learn.cli ARGV`` in a fresh process."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "rlaf_learn.cli", *argv], check=True,
+                   capture_output=True, cwd=cwd)
+    return time.perf_counter() - t0
+
+
+def headline(env_id: str, plain_steps_per_s: float, repeat: int,
+             say: Callable[[str], None]) -> None:
+    """The default ``rlaf train --method known`` against the plain loop, with its fixed cost."""
+    runs = [rlaf_train(env_id, "known", None, None) for _ in range(repeat)]
+    helps = [command_seconds(["--help"]) for _ in range(repeat)]
+    checks = [command_seconds(["check", entry(env_id).task]) for _ in range(repeat)]
+    med = statistics.median
+    cmd = med(r["command_s"] for r in runs)
+    q = med(r["q_s"] for r in runs)
+    steps = runs[0]["env_steps"]
+    ratio = steps / cmd / plain_steps_per_s
+    ceiling = steps / q / plain_steps_per_s
+    spread = ", ".join(f"{steps / r['command_s'] / plain_steps_per_s:.1f}x" for r in runs)
+    say(f"**Headline: default `rlaf train --env {env_id} --method known`** ({runs[0]['n_envs']} "
+        f"copies, {steps:,} env steps; median of {repeat} runs): {cmd:.2f} s end to end = "
+        f"{steps / cmd:,.0f} env steps/s = **{ratio:.1f}x the plain loop** (runs: {spread}; "
+        f"goal 30x). Its Q-learning alone takes {q:.2f} s, so even with no fixed cost the "
+        f"ratio could not pass **{ceiling:.1f}x**.")
+    say("")
+    fixed = cmd - q
+    say(f"Fixed cost of that command, {fixed:.2f} s (end to end minus Q-learning): "
+        f"`rlaf --help` (interpreter, dispatcher, `import rlaf_learn`) {med(helps):.2f} s; "
+        f"`rlaf check {entry(env_id).task}` {med(checks):.2f} s; the rest of the run "
+        f"(product MDP, optimum, evaluations, run files, learning_curve.png) "
+        f"{fixed - med(helps):.2f} s. The run's own wall_s (set-up to summary, no imports): "
+        f"{med(r['train_wall_s'] for r in runs):.2f} s.")
+    say("")
+
+
 def kernel(env_id: str, n_envs: int, counterfactual: bool, steps: int) -> float:
     """Product steps per second of :meth:`QLearner.run` alone."""
     product = TabularProduct.from_env(env_id)
@@ -127,6 +174,10 @@ def main() -> None:
     p.add_argument("--plain-steps", type=int, default=150_000,
                    help="steps of the plain loop (it is slow)")
     p.add_argument("--baseline", default="crm")
+    p.add_argument("--repeat", type=int, default=3,
+                   help="runs of the headline command (the median is reported)")
+    p.add_argument("--quick", action="store_true",
+                   help="only the plain loop and the headline, not the tables")
     p.add_argument("--write", help="also write the markdown to this file")
     args = p.parse_args()
     env = args.env
@@ -150,6 +201,11 @@ def main() -> None:
         f"per Python iteration): {plain['steps']:,} steps in {plain['seconds']:.1f} s = "
         f"**{pps:,.0f} steps/s**; {solved}.")
     say()
+    headline(env, pps, args.repeat, say)
+    if args.quick:
+        if args.write:
+            Path(args.write).write_text("\n".join(out) + "\n")
+        return
     say("**`rlaf train` end to end** (a fresh process: imports, training, evaluation, files, "
         "plot). Speed-up = end-to-end env steps per second over the plain loop's; "
         "\"w/o reward model\" leaves the reward model's fitting time out.")

@@ -42,6 +42,8 @@ def plot_learning_curve(x: np.ndarray, success: np.ndarray, length: np.ndarray,
         ax.legend(fontsize=7, loc="best")
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    # Fixed margins for the fixed figure size: tight_layout would draw the whole
+    # figure once more only to measure its labels (a fifth of rlaf train's plot time).
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.14, top=0.89, wspace=0.2)
     fig.savefig(path, dpi=110)
     return path
