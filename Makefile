@@ -59,7 +59,7 @@ bench: setup reference
 
 # The reproduction report docs/results.md and its figures, from real runs.
 reproduce: setup
-	$(BIN)/python -m rlaf_learn.experiments.reproduce --out runs/reproduce --docs docs
+	$(BIN)/python -m rlaf_learn.cli.reproduce --out runs/reproduce --docs docs
 
 clean:
 	rm -rf $(VENV) $(REFVENV) build *.egg-info

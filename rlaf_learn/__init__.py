@@ -9,7 +9,8 @@
 - :mod:`rlaf_learn.cli`: argv to a config, and the terminal; nothing else.
 
 Each package imports only the ones listed above it. The Python API that the
-CLI, the comparison runner, the demo and the reproduction all call:
+CLI, the comparison runner, the demo and the reproduction all call
+(:func:`train` for one run; :func:`grid` and :func:`compare` for a comparison):
 
 >>> import rlaf_learn, tempfile
 >>> config = rlaf_learn.TrainConfig(env="rlaf/IronSword-v0", method="crm", steps=60_000)
@@ -27,6 +28,9 @@ from rlaf_learn.envs.registry import register_envs as _register_envs
 _register_envs()
 
 from rlaf_learn.agents.q_learning import QConfig  # noqa: E402
+from rlaf_learn.experiments.compare import CompareResult, compare  # noqa: E402
+from rlaf_learn.experiments.grid import Job, grid  # noqa: E402
 from rlaf_learn.experiments.train import EvalConfig, TrainConfig, resume, train  # noqa: E402
 
-__all__ = ["EvalConfig", "QConfig", "TrainConfig", "resume", "train"]
+__all__ = ["CompareResult", "EvalConfig", "Job", "QConfig", "TrainConfig", "compare", "grid",
+           "resume", "train"]

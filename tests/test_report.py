@@ -1,8 +1,9 @@
-"""Tests of the comparison report (rlaf_learn.experiments.report) and its plots (rlaf_learn.experiments.plots).
+"""Tests of the statistics, curves, report, plots and reproduction of a comparison
+(rlaf_learn.experiments.stats, curves, report, plots, reproduce).
 
 The statistics are checked against brute force (the exact Mann-Whitney
 distribution by enumerating every split) and closed forms; the aggregation
-on synthetic run folders written in the layout of rlaf_learn.experiments.compare.
+on synthetic run folders installed in the layout of rlaf_learn.experiments.compare.
 """
 
 from __future__ import annotations
@@ -19,23 +20,24 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rlaf_learn.experiments.compare import Job, JobOutcome, install
-from rlaf_learn.experiments.report import (
-    _binned,
-    band,
-    curves,
-    holm,
-    load_runs,
-    mann_whitney_u,
-    optimum,
-    rank_methods,
-    run_metrics,
-    summarise,
-    t_interval,
-    t_quantile,
-    write_report,
-    write_summary_csv,
+from rlaf_learn.experiments.backends import JobOutcome
+from rlaf_learn.experiments.compare import install
+from rlaf_learn.experiments.curves import binned, curves, load_runs, optimum, run_metrics
+from rlaf_learn.experiments.grid import Job
+from rlaf_learn.experiments.plots import method_colour
+from rlaf_learn.experiments.report import rank_methods, summarise, write_report, write_summary_csv
+from rlaf_learn.experiments.reproduce import (
+    BEGIN,
+    END,
+    Claim,
+    Study,
+    judge_outperform,
+    results_section,
+    write_results,
 )
+from rlaf_learn.experiments.stats import band, holm, mann_whitney_u, t_interval, t_quantile
+from rlaf_learn.experiments.train import TrainConfig
+from rlaf_learn.methods import METHODS
 
 
 def brute_force_u_p(a: list[float], b: list[float]) -> float:
@@ -104,13 +106,13 @@ def test_binned_means_fill_forward_and_back() -> None:
     edges = np.array([0.0, 10, 20, 30, 40])
     x = np.array([12.0, 14, 31])
     y = np.array([1.0, 3, 10])
-    assert list(_binned(x, y, edges)) == [2.0, 2.0, 2.0, 10.0]
+    assert list(binned(x, y, edges)) == [2.0, 2.0, 2.0, 10.0]
 
 
 def fake_run(out: Path, env: str, method: str, seed: int, level: float,
              budget: int = 1000, solved_at: int | None = 400) -> None:
     """Write a finished run folder: returns rise to ``level``, greedy success at ``solved_at``."""
-    job = Job(env, method, seed, budget)
+    job = Job(TrainConfig(env, method, seed=seed, steps=budget))
     steps = np.arange(50, budget + 1, 50)
     ret = level * np.minimum(1.0, steps / 500) + 0.01 * seed
     metrics = "env_steps,episode,length,success,true_return\n" + "".join(
@@ -131,7 +133,8 @@ def test_run_metrics_of_a_synthetic_run(tmp_path: Path) -> None:
     fake_run(tmp_path, "rlaf/IronSword-v0", "known", 0, level=10.0)
     fake_run(tmp_path, "rlaf/IronSword-v0", "rm", 0, level=10.0, solved_at=None)
     runs = load_runs(tmp_path)
-    assert [r.job.method for r in runs] == ["known", "rm"]
+    assert [r.method for r in runs] == ["known", "rm"]
+    assert runs[0].budget == 1000 and (runs[0].env, runs[0].seed) == ("rlaf/IronSword-v0", 0)
     m = run_metrics(runs[0])
     assert m["steps_to_95"] == 400 and m["reached_95"] == 1.0
     assert m["auc_success"] == pytest.approx(0.6, abs=0.02)  # solved from 40% of the budget
@@ -181,6 +184,22 @@ def test_plots_are_written_as_png_and_svg(tmp_path: Path) -> None:
     assert "plots/rlaf_IronSword-v0/overview.png" in report
 
 
+def test_every_method_has_its_own_colour() -> None:
+    colours = [method_colour(m) for m in METHODS]
+    assert len(set(colours)) == len(colours)
+    assert method_colour("a-method-not-yet-registered").startswith("#")
+
+
+def test_runs_of_an_older_layout_are_read_from_their_config(tmp_path: Path) -> None:
+    folder = tmp_path / "rlaf_IronSword-v0" / "rm" / "seed3"
+    folder.mkdir(parents=True)
+    (folder / "job.json").write_text(json.dumps({"env": "rlaf/IronSword-v0", "method": "rm",
+                                                 "seed": 3, "steps": 500, "extra": []}))
+    (folder / "summary.json").write_text(json.dumps({"success_rate": 1.0, "env_steps": 500}))
+    (run,) = load_runs(tmp_path)
+    assert (run.env, run.method, run.seed, run.budget) == ("rlaf/IronSword-v0", "rm", 3, 500)
+
+
 def test_optimum_is_the_solver_s() -> None:
     from rlaf_learn.tasks.solve import solve
 
@@ -191,8 +210,6 @@ def test_optimum_is_the_solver_s() -> None:
 
 
 def test_reproduce_judges_the_claim_and_keeps_other_sections(tmp_path: Path) -> None:
-    from rlaf_learn.experiments.reproduce import BEGIN, END, Claim, judge_outperform, write_results
-
     env, other = "rlaf/IronSword-v0", "rlaf/DungeonQuest-v0"
     for seed in range(5):
         fake_run(tmp_path, env, "static", seed, level=10.0)
@@ -214,3 +231,21 @@ def test_reproduce_judges_the_claim_and_keeps_other_sections(tmp_path: Path) -> 
     text = doc.read_text()
     assert "The train helper's table." in text and "second" in text and "first" not in text
     assert text.count(BEGIN) == 1
+
+
+def test_a_study_reports_its_finished_runs_of_its_own_config(tmp_path: Path) -> None:
+    env = "rlaf/IronSword-v0"
+    study = Study("toy", "Toy study", (env,), ("static", "known"),
+                  Claim("static beats known", ("static",), ("known",)), seeds=5, steps=1000)
+    jobs = study.jobs()
+    assert len(jobs) == 10 and {j.config.steps for j in jobs} == {1000}
+    assert study.command("runs") == ("rlaf compare --env rlaf/IronSword-v0 --methods "
+                                     "static,known --seeds 5 --steps 1000 --out runs/toy")
+    out = tmp_path / "runs"
+    for seed in range(5):
+        fake_run(out / "toy", env, "static", seed, level=10.0)
+        fake_run(out / "toy", env, "known", seed, level=5.0, budget=1000 if seed else 900)
+    text = results_section([study], out, tmp_path / "figures", tmp_path, "make reproduce")
+    assert "**Verdict: holds.**" in text
+    assert "9 of 10 runs finished" in text and "1 finished with other settings" in text
+    assert (tmp_path / "figures" / "toy-rlaf_IronSword-v0.png").stat().st_size > 1000

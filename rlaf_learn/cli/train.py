@@ -15,13 +15,12 @@ import json
 import logging
 import signal
 import sys
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
-from typing import Any
 
 from rlaf_learn.cli.options import add_options, config_from_args, given_values, train_options
+from rlaf_learn.cli.progress import train_progress
 from rlaf_learn.methods import METHODS
 from rlaf_spec.errors import RlafError
 
@@ -78,35 +77,6 @@ def _signals(flag: _StopFlag) -> Iterator[None]:
             signal.signal(s, h)
 
 
-def _reporter(desc: str) -> tuple[Callable[[Any], None], Callable[[], None]]:
-    """A progress callback and its closer: tqdm on a terminal, log lines otherwise."""
-    if sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(total=None, desc=desc, unit="step", unit_scale=True, file=sys.stderr,
-                   dynamic_ncols=True)
-
-        def show(p: Any) -> None:
-            if bar.total != p.budget:
-                bar.total = p.budget
-            bar.update(p.env_steps - bar.n)
-            bar.set_postfix(eval_success=f"{p.eval_success:.2f}",
-                            eval_len=f"{p.eval_length:.0f}", refresh=False)
-
-        return show, bar.close
-    last = [0.0]
-
-    def line(p: Any) -> None:
-        now = time.monotonic()
-        if now - last[0] >= 5.0 or p.env_steps >= p.budget:
-            last[0] = now
-            print(f"{desc}: {p.env_steps}/{p.budget} env steps, {p.episodes} episodes, "
-                  f"greedy success {p.eval_success:.2f}, length {p.eval_length:.1f}",
-                  file=sys.stderr, flush=True)
-
-    return line, lambda: None
-
-
 class _StderrHandler(logging.Handler):
     """Log records as ``rlaf: warning: ...`` on whatever ``sys.stderr`` is now."""
 
@@ -143,7 +113,7 @@ def _train(args: argparse.Namespace) -> int:
         config = config_from_args(values, args.env, args.method, base,
                                   args.config or "command line")
         desc, out = f"{config.method} {config.env.removeprefix('rlaf/')}", args.out
-    show, close = _reporter(desc)
+    show, close = train_progress(desc)
     try:
         with _signals(flag):
             summary = (resume(out, show, flag) if args.resume

@@ -1,7 +1,8 @@
 """The four plots of a comparison, per env: mean over seeds, a 95% band, one line per method.
 
-Drawn from the runs :mod:`rlaf_learn.experiments.report` loads, on the same grids it
-computes its areas on, so a plot and the numbers in ``report.md`` agree:
+Drawn from the runs and on the grids of :mod:`rlaf_learn.experiments.curves`,
+the same the report computes its areas on, so a plot and the numbers in
+``report.md`` agree:
 
 1. ``reward_per_episode``: true return (the ``known`` reward) of each training
    episode, against the episode number;
@@ -14,6 +15,8 @@ computes its areas on, so a plot and the numbers in ``report.md`` agree:
 Each is saved as PNG and SVG; ``overview`` puts the four side by side. The
 optimum of :func:`rlaf_learn.tasks.solve.solve` is a dashed reference line where
 the env has one: the optimal steps, and the true return of a shortest plan.
+Figures are drawn with :class:`matplotlib.figure.Figure`, without pyplot (no
+GUI backend, no global state).
 """
 
 from __future__ import annotations
@@ -21,11 +24,16 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rlaf_learn.experiments.report import Run, band, curves, episode_curve, optimum
+from rlaf_learn.experiments.curves import Run, curves, episode_curve, optimum
+from rlaf_learn.experiments.stats import band
+from rlaf_learn.methods import METHODS
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["PLOTS", "method_colour", "plot_env"]
 
@@ -37,15 +45,21 @@ PLOTS = (
     ("success", "greedy success", "env steps", "greedy success rate"),
 )
 
-_ORDER = ("static", "dynamic", "known", "shaping", "rm", "crm", "lpopl")
+#: matplotlib's default colour cycle, one colour per registered method in turn.
+_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+            "#7f7f7f", "#bcbd22", "#17becf")
 
 
 def method_colour(method: str) -> str:
-    """A fixed colour per method, the same in every figure (RLAF's in warm tones)."""
-    palette = ("#d62728", "#ff7f0e", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b", "#17becf")
-    if method in _ORDER:
-        return palette[_ORDER.index(method)]
-    return f"C{7 + sum(map(ord, method)) % 3}"
+    """A fixed colour per method, the same in every figure: by the method's position in
+    :data:`rlaf_learn.methods.METHODS`, so a new method gets the next colour.
+
+    >>> method_colour("known") == method_colour("known") != method_colour("crm")
+    True
+    """
+    names = list(METHODS)
+    i = names.index(method) if method in names else len(names) + sum(map(ord, method))
+    return _PALETTE[i % len(_PALETTE)]
 
 
 def _series(stem: str, runs: Sequence[Run], budget: int) -> tuple[np.ndarray, np.ndarray]:
@@ -86,14 +100,12 @@ def plot_env(env: str, methods: dict[str, list[Run]], out_dir: str | os.PathLike
              formats: Sequence[str] = ("png", "svg")) -> dict[str, Path]:
     """Draw the four plots and the overview of one env into ``out_dir``.
 
-    ``methods`` maps each method to its runs (one per seed). Returns the PNG
-    path of each plot by stem (``reward_per_episode``, ..., ``overview``);
-    every format of ``formats`` is written beside it.
+    ``methods`` maps each method to its runs (one per seed). Returns the path
+    of each plot by stem (``reward_per_episode``, ..., ``overview``) in the
+    first of ``formats``; every format is written beside it.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # Imported here, not above: matplotlib would cost every `import rlaf_learn` its import time.
+    from matplotlib.figure import Figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -102,20 +114,21 @@ def plot_env(env: str, methods: dict[str, list[Run]], out_dir: str | os.PathLike
     name = env.removeprefix("rlaf/")
     paths: dict[str, Path] = {}
 
-    def save(fig: Any, stem: str) -> None:
-        fig.tight_layout()
+    def save(fig: Figure, stem: str, dpi: int) -> None:
         for fmt in formats:
-            fig.savefig(out / f"{stem}.{fmt}", dpi=110)
-        plt.close(fig)
+            fig.savefig(out / f"{stem}.{fmt}", dpi=dpi)
         paths[stem] = out / f"{stem}.{formats[0]}"
 
     for stem, title, xlabel, ylabel in PLOTS:
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        fig = Figure(figsize=(6.4, 4.0))
+        ax = fig.subplots()
         _draw(ax, stem, methods, budget, opt)
         ax.set(title=f"{name}: {title}", xlabel=xlabel, ylabel=ylabel)
         ax.legend(fontsize=7, loc="best")
-        save(fig, stem)
-    fig, axes = plt.subplots(1, 4, figsize=(19, 4.0))
+        fig.tight_layout()
+        save(fig, stem, 110)
+    fig = Figure(figsize=(19, 4.0))
+    axes = fig.subplots(1, 4)
     for ax, (stem, title, xlabel, ylabel) in zip(axes, PLOTS, strict=True):
         _draw(ax, stem, methods, budget, opt)
         ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
@@ -124,8 +137,5 @@ def plot_env(env: str, methods: dict[str, list[Run]], out_dir: str | os.PathLike
                bbox_to_anchor=(0.5, -0.01))
     fig.suptitle(f"{env}: mean over seeds, 95% t-band", fontsize=11)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
-    for fmt in formats:
-        fig.savefig(out / f"overview.{fmt}", dpi=100)
-    plt.close(fig)
-    paths["overview"] = out / f"overview.{formats[0]}"
+    save(fig, "overview", 100)
     return paths

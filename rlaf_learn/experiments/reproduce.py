@@ -2,11 +2,14 @@
 
 A :class:`Study` names its grid (envs, methods, seeds, budget), the claim it
 checks, and how to judge it from the comparison's rows (:func:`judge_outperform`
-by default). ``python -m rlaf_learn.experiments.reproduce`` (``make reproduce``) runs every
-study through :func:`rlaf_learn.experiments.compare.run_comparison` (finished jobs are
-skipped, so it resumes), then writes the studies' section of
-``docs/results.md`` and their figures under ``docs/figures/results/``. Text
-outside the section's markers is kept, so other sections of the file stay.
+by default). :func:`run_study` runs a study's grid through
+:func:`rlaf_learn.experiments.compare.run_comparison` (finished jobs of the
+same config are kept, so it resumes); :func:`results_section` and
+:func:`write_results` write the studies' section of ``docs/results.md`` and
+their figures under ``docs/figures/results/``. Text outside the section's
+markers is kept, so other sections of the file stay.
+``python -m rlaf_learn.cli.reproduce`` (``make reproduce``,
+:mod:`rlaf_learn.cli.reproduce`) is the command line over these.
 
 A later study (continuous control, transfer) is one more entry of
 :data:`STUDIES`, with its own claim and, if it needs one, its own judge.
@@ -14,38 +17,42 @@ A later study (continuous control, transfer) is one more entry of
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import platform
 import shutil
-import subprocess
-import sys
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-from rlaf_learn.experiments.compare import Job, env_slug, is_finished, job_dir, job_grid, run_comparison
+from rlaf_learn.agents.q_learning import QConfig
+from rlaf_learn.experiments.backends import Backend
+from rlaf_learn.experiments.compare import JobResult, run_comparison, stale_jobs
+from rlaf_learn.experiments.curves import by_env, load_runs
+from rlaf_learn.experiments.grid import JOB_FILE, Job, env_slug, grid, is_finished, job_dir
+from rlaf_learn.experiments.plots import plot_env
 from rlaf_learn.experiments.report import (
     Row,
-    by_env,
     env_sentence,
     env_table,
-    holm,
-    load_runs,
-    mann_whitney_u,
     rank_methods,
     summarise,
     write_summary_csv,
 )
+from rlaf_learn.experiments.run_files import read_json, write_json, write_text
+from rlaf_learn.experiments.stats import holm, mann_whitney_u
+from rlaf_learn.experiments.train import TrainConfig
+from rlaf_learn.experiments.version import code_version
+from rlaf_spec.errors import RlafError
 
 __all__ = ["Claim", "Study", "Verdict", "STUDIES", "judge_outperform", "results_section",
-           "write_results", "main"]
+           "run_study", "write_results"]
 
-BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.experiments.reproduce) -->"
+BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.cli.reproduce) -->"
 END = "<!-- rlaf reproduce: end -->"
 
 HOLDS, PARTLY, FAILS = "holds", "partly", "does not hold here"
@@ -138,13 +145,15 @@ class Study:
     """Env-step budget of every run (``None``: each env's ``rlaf train`` default)."""
     n_envs: int | None = None
     """Parallel copies per run (``None``: the train default, the same for all methods)."""
-    extra: tuple[str, ...] = ()
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    """Settings of some methods (their ``Settings`` objects); the others take their defaults."""
     judge: Callable[[Sequence[Row], Claim], Verdict] = field(default=judge_outperform)
 
     def jobs(self) -> list[Job]:
         """The study's grid."""
-        return job_grid(self.envs, self.methods, self.seeds, self.steps, self.n_envs,
-                        extra=self.extra)
+        agent = QConfig() if self.n_envs is None else QConfig(n_envs=self.n_envs)
+        base = TrainConfig(self.envs[0], self.methods[0], steps=self.steps, agent=agent)
+        return grid(base, self.envs, self.methods, self.seeds, self.settings)
 
     def command(self, out: str) -> str:
         """The ``rlaf compare`` command that runs the same grid."""
@@ -154,9 +163,10 @@ class Study:
             parts += ["--steps", str(self.steps)]
         if self.n_envs is not None:
             parts += ["--envs", str(self.n_envs)]
-        if self.extra:
-            parts += ["--train-args", "'" + " ".join(self.extra) + "'"]
-        return " ".join(parts + ["--out", f"{out}/{self.name}"])
+        command = " ".join(parts + ["--out", f"{out}/{self.name}"])
+        if self.settings:
+            command += " (with the settings of " + ", ".join(self.settings) + " in STUDIES)"
+        return command
 
 
 #: Every study of the reproduction, in the order of the report.
@@ -175,28 +185,36 @@ STUDIES: tuple[Study, ...] = (
 )
 
 
-def _git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True, cwd=Path(__file__).parent).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def _add_wall(folder: Path, seconds: float) -> None:
     """Add ``seconds`` to the wall time the study's runs took (``timing.json``)."""
     path = folder / "timing.json"
-    old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
-    path.write_text(json.dumps({"wall_s": round(old.get("wall_s", 0.0) + seconds, 1),
-                                "sessions": old.get("sessions", 0) + 1}), encoding="utf-8")
+    try:
+        old = read_json(path, "timing file") if path.is_file() else {}
+    except RlafError:
+        old = {}
+    write_json(path, {"wall_s": round(old.get("wall_s", 0.0) + seconds, 1),
+                      "sessions": old.get("sessions", 0) + 1})
+
+
+def run_study(study: Study, out: Path, backend: Backend = "local", workers: int | None = None,
+              address: str | None = None,
+              on_result: Callable[[JobResult], None] | None = None,
+              overwrite: bool = False) -> list[JobResult]:
+    """Run ``study``'s jobs not yet finished in ``out/<name>/``; count the wall time spent."""
+    t0 = time.perf_counter()
+    results = run_comparison(study.jobs(), out / study.name, backend, workers, address,
+                             on_result, overwrite=overwrite)
+    if any(r.status != "skipped" for r in results):
+        _add_wall(out / study.name, time.perf_counter() - t0)
+    return results
 
 
 def _run_code(path: Path) -> str:
     """The code version a run folder records in its ``job.json`` (``unknown`` if none)."""
     try:
-        return str(json.loads((path / "job.json").read_text(encoding="utf-8"))
+        return str(json.loads((path / JOB_FILE).read_text(encoding="utf-8"))
                    .get("code", "unknown"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, AttributeError):
         return "unknown"
 
 
@@ -207,11 +225,9 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
     Copies each env's overview figure (PNG) and headline plot (SVG) into
     ``figures`` and links them relative to ``docs``.
     """
-    from rlaf_learn.experiments.plots import plot_env
-
     lines = [BEGIN, "", "## Reproduction of the paper's claims", "",
              f"Produced by `{command}` (`make reproduce`; report written at commit "
-             f"`{_git_commit()}`) on "
+             f"`{code_version()}`) on "
              f"{os.cpu_count()} cores ({platform.machine()}, Python "
              f"{platform.python_version()}).", "",
              "Every number is a real run: mean over seeds with a 95% t-interval in brackets. "
@@ -224,7 +240,8 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
     for study in studies:
         jobs = study.jobs()
         folder = out / study.name
-        done = [j for j in jobs if is_finished(job_dir(folder, j))]
+        stale = {j.key for j, _ in stale_jobs(folder, jobs)} if folder.is_dir() else set()
+        done = [j for j in jobs if is_finished(job_dir(folder, j)) and j.key not in stale]
         runs = load_runs(folder, done)
         rows = summarise(runs)
         if folder.is_dir() and rows:
@@ -254,10 +271,13 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
             continue
         lines += [f"**Verdict: {verdict.overall}.**", ""]
         if len(done) < len(jobs):
-            missing = sorted({j.env for j in jobs if j not in set(done)})
+            have = {j.key for j in done}
+            missing = sorted({j.env for j in jobs if j.key not in have})
             lines += [f"Not complete: {len(done)} of {len(jobs)} runs finished; missing runs "
-                      f"on {', '.join(f'`{e}`' for e in missing)}. Rerun the command to "
-                      "finish them (finished runs are kept).", ""]
+                      f"on {', '.join(f'`{e}`' for e in missing)}"
+                      + (f" ({len(stale)} finished with other settings: rerun with "
+                         "--overwrite)" if stale else "")
+                      + ". Rerun the command to finish them (finished runs are kept).", ""]
         n_env = len({r.env for r in rows})
         final = []
         for m in study.methods:
@@ -314,59 +334,4 @@ def write_results(path: Path, section: str) -> Path:
     else:
         text = "# Results\n\nWhat the shipped methods achieve, from real runs.\n\n" + section
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rlaf_learn.experiments.reproduce``: run the studies (resuming), write docs/results.md."""
-    p = argparse.ArgumentParser(prog="python -m rlaf_learn.experiments.reproduce",
-                                description=__doc__.splitlines()[0] if __doc__ else None)
-    p.add_argument("--out", default="runs/reproduce", help="where the runs go")
-    p.add_argument("--docs", default="docs", help="docs folder (results.md, figures/results/)")
-    p.add_argument("--studies", default="all", help="comma-separated study names, or all")
-    p.add_argument("--seeds", type=int, help="override every study's number of seeds")
-    p.add_argument("--envs", help="comma-separated subset of each study's envs")
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--workers", type=int, help="jobs at once (default: all cores)")
-    p.add_argument("--address", help="Ray cluster address (with --backend ray)")
-    p.add_argument("--report-only", action="store_true",
-                   help="write the report from the finished runs; run nothing")
-    args = p.parse_args(argv)
-    from rlaf_learn.cli.compare import _reporter, parse_list
-
-    chosen = [s for s in STUDIES if args.studies == "all" or s.name in parse_list(args.studies)]
-    if not chosen:
-        p.error(f"no study named {args.studies!r}; known: {', '.join(s.name for s in STUDIES)}")
-    if args.seeds:
-        chosen = [replace(s, seeds=args.seeds) for s in chosen]
-    if args.envs:
-        keep = parse_list(args.envs)
-        chosen = [replace(s, envs=tuple(e for e in s.envs if e in keep)) for s in chosen]
-    out = Path(args.out)
-    failed = 0
-    if not args.report_only:
-        for study in chosen:
-            jobs = study.jobs()
-            show, close = _reporter(len(jobs))
-            t0 = time.perf_counter()
-            try:
-                results = run_comparison(jobs, out / study.name, args.backend, args.workers,
-                                         args.address, on_result=show)
-            finally:
-                close()
-            spent = time.perf_counter() - t0
-            failed += sum(r.status == "failed" for r in results)
-            if any(r.status != "skipped" for r in results):
-                _add_wall(out / study.name, spent)
-    given = [a for a in (sys.argv[1:] if argv is None else argv) if a != "--report-only"]
-    command = " ".join(["python -m rlaf_learn.experiments.reproduce", *given])
-    docs = Path(args.docs)
-    section = results_section(chosen, out, docs / "figures" / "results", docs, command)
-    path = write_results(docs / "results.md", section)
-    print(f"wrote {path} ({failed} failed jobs)", file=sys.stderr)
-    return 1 if failed else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return write_text(path, text)
