@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import signal
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import FrameType
 
 from rlaf_learn.cli.options import add_options, config_from_args, given_values, train_options
@@ -77,27 +77,10 @@ def _signals(flag: _StopFlag) -> Iterator[None]:
             signal.signal(s, h)
 
 
-class _StderrHandler(logging.Handler):
-    """Log records as ``rlaf: warning: ...`` on whatever ``sys.stderr`` is now."""
-
-    def emit(self, record: logging.LogRecord) -> None:
-        print(f"rlaf: {record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
-
-
-def _configure_logging() -> None:
-    # The library logs and never prints (house style); the CLI shows its warnings.
-    root = logging.getLogger("rlaf_learn")
-    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
-        root.addHandler(_StderrHandler(logging.WARNING))
-        if root.level == logging.NOTSET:
-            root.setLevel(logging.WARNING)
-
-
 def _train(args: argparse.Namespace) -> int:
     from rlaf_learn.experiments.run_files import read_json
     from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
 
-    _configure_logging()
     flag = _StopFlag()
     values = given_values(args, train_options())
     if args.resume:
@@ -109,7 +92,16 @@ def _train(args: argparse.Namespace) -> int:
     else:
         if not args.out:
             raise RlafError("`rlaf train` needs --out DIR (or --resume DIR to continue a run)")
-        base = read_json(args.config, "run configuration") if args.config else None
+        base = None
+        if args.config:  # a run folder stands for its config.json
+            path = Path(args.config)
+            if path.is_dir() and (path / "config.json").is_file():
+                path = path / "config.json"
+            base = read_json(path, "run configuration",
+                             "give --config the config.json of an rlaf run")
+            if not isinstance(base, dict):
+                raise RlafError(f"{path}: expected a JSON object (the config.json of an rlaf "
+                                f"run), got {type(base).__name__}")
         config = config_from_args(values, args.env, args.method, base,
                                   args.config or "command line")
         desc, out = f"{config.method} {config.env.removeprefix('rlaf/')}", args.out
