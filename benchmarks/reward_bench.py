@@ -29,10 +29,10 @@ import torch
 import rlaf_learn  # noqa: F401  (registers the environments)
 from rlaf_learn.envs.registry import ENVS
 from rlaf_learn.feedback.preferences import Preferences, preferences, split
-from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.feedback.reward_model import RewardConfig, TableReward, hinge_loss, train_reward
 from rlaf_learn.feedback.scoring import subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
+from rlaf_learn.tasks.product import TabularProduct
 
 
 def loop_epoch_seconds(product: TabularProduct, seg: Segments, prefs: Preferences,

@@ -49,16 +49,18 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import get_args
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch.optim.adam import adam
 
-from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
 from rlaf_learn.feedback.preferences import TIE, Preferences, preferences, split
-from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.feedback.reward_config import Absorbing, RewardConfig, RewardDivergedError
 from rlaf_learn.feedback.scoring import ScoreWeights, combined_scores, subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
 __all__ = [
@@ -141,7 +143,7 @@ def export_table(model: TableReward, product: TabularProduct, absorbing: str = "
     if absorbing == "learned":
         return table
     if absorbing != "bounds":
-        raise RlafError(f"absorbing={absorbing!r}: expected one of {ABSORBING}")
+        raise RlafError(f"absorbing={absorbing!r}: expected one of {get_args(Absorbing)}")
     seen = table[visited] if visited is not None and visited.any() else table.ravel()
     table[:, product.accepting] = seen.max()
     table[:, product.sink] = seen.min()
@@ -183,32 +185,29 @@ def _threads(n: int | None) -> Iterator[None]:
 
 
 class _Adam:
-    """Adam (Kingma & Ba 2015) with coupled L2 on one parameter tensor.
+    """Adam (Kingma & Ba 2015) with coupled L2 on one parameter tensor: torch's functional
+    ``torch.optim.adam.adam``, with the state kept here.
 
-    Written out because ``torch.optim`` imports ``torch._dynamo`` on first use,
-    which costs seconds, more than the whole training of a table takes.
+    Not ``torch.optim.Adam``: its first step imports ``torch._dynamo`` (about 2.5 s, more
+    than training a table takes); the functional form does not (torch 2.13), and gives
+    the same parameters (``tests/test_reward_model.py``).
     """
 
     def __init__(self, param: torch.nn.Parameter, lr: float, weight_decay: float,
                  betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
-        self.param, self.lr, self.weight_decay, self.eps = param, lr, weight_decay, eps
-        self.b1, self.b2 = betas
-        self.m = torch.zeros_like(param)
-        self.v = torch.zeros_like(param)
-        self.t = 0
+        self.param = param
+        self._exp_avg = [torch.zeros_like(param)]
+        self._exp_avg_sq = [torch.zeros_like(param)]
+        self._step = [torch.zeros(())]
+        self._hyper = {"beta1": betas[0], "beta2": betas[1], "lr": lr,
+                       "weight_decay": weight_decay, "eps": eps}
 
     def step(self, loss: torch.Tensor) -> None:
         """Back-propagate ``loss`` and take one step."""
         (grad,) = torch.autograd.grad(loss, self.param)
         with torch.no_grad():
-            if self.weight_decay:
-                grad = grad + self.weight_decay * self.param
-            self.t += 1
-            self.m.mul_(self.b1).add_(grad, alpha=1 - self.b1)
-            self.v.mul_(self.b2).addcmul_(grad, grad, value=1 - self.b2)
-            m_hat = self.m / (1 - self.b1 ** self.t)
-            v_hat = self.v / (1 - self.b2 ** self.t)
-            self.param.sub_(self.lr * m_hat / (v_hat.sqrt() + self.eps))
+            adam([self.param], [grad], self._exp_avg, self._exp_avg_sq, [], self._step,
+                 foreach=False, amsgrad=False, maximize=False, **self._hyper)
 
 
 def _pair_loss(config: RewardConfig, r1: torch.Tensor, r2: torch.Tensor,
@@ -296,8 +295,9 @@ def train_reward(
     visited = visited.reshape(model.shape)
     table = export_table(model, product, config.absorbing, visited)
     if not np.isfinite(table).all():
-        raise RewardDivergedError(f"the reward table has {int((~np.isfinite(table)).sum())} non-finite "
-                        "entries after training; lower lr, and start from a finite model")
+        raise RewardDivergedError(
+            f"the reward table has {int((~np.isfinite(table)).sum())} non-finite entries "
+            "after training; lower lr, and start from a finite model")
     # Accuracy of what the agent gets: the exported table, not the raw model.
     returns = segment_returns(table, segments, product, gamma)
     fit = RewardFit(table=table, model=model, train_loss=train_loss,
