@@ -126,6 +126,20 @@ def command_seconds(argv: list[str], cwd: str | None = None) -> float:
     return time.perf_counter() - t0
 
 
+def import_seconds(argv: list[str], cwd: str) -> dict[str, float]:
+    """Seconds of ``-X importtime`` self time of ``rlaf ARGV``, summed by top-level package."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "rlaf_learn.cli", *argv],
+                          check=True, capture_output=True, text=True, cwd=cwd)
+    by: dict[str, float] = {}
+    for line in done.stderr.splitlines():
+        if line.startswith("import time:") and "|" in line:
+            self_us, _, name = line[len("import time:"):].split("|")
+            if self_us.strip().isdigit():
+                top = name.strip().split(".")[0]
+                by[top] = by.get(top, 0.0) + int(self_us) / 1e6
+    return by
+
+
 def headline(env_id: str, plain_steps_per_s: float, repeat: int,
              say: Callable[[str], None]) -> None:
     """The default ``rlaf train --method known`` against the plain loop, with its fixed cost."""
@@ -152,6 +166,14 @@ def headline(env_id: str, plain_steps_per_s: float, repeat: int,
         f"(product MDP, optimum, evaluations, run files, learning_curve.png) "
         f"{fixed - med(helps):.2f} s. The run's own wall_s (set-up to summary, no imports): "
         f"{med(r['train_wall_s'] for r in runs):.2f} s.")
+    say("")
+    with tempfile.TemporaryDirectory() as tmp:
+        by = import_seconds(["train", "--env", env_id, "--method", "known", "--out", "run"], tmp)
+    top = sorted(by.items(), key=lambda kv: -kv[1])
+    shown = ", ".join(f"{name} {sec:.2f}" for name, sec in top[:8])
+    say(f"Imports of that command (`python -X importtime`, self time by top-level package, "
+        f"one more run): {sum(by.values()):.2f} s in all; {shown}; torch "
+        f"{'imported' if 'torch' in by else 'not imported'}.")
     say("")
 
 
