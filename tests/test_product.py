@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -42,9 +43,10 @@ def test_reset_reads_the_first_label() -> None:
     assert obs == (env.unwrapped.model.initial, env.dfa.initial)  # type: ignore[attr-defined]
 
 
-def test_optimal_plan_accepts_and_returns_the_known_reward() -> None:
+def test_optimal_plan_accepts_and_returns_the_known_reward(
+        tabular: Callable[[str], TabularProduct]) -> None:
     env = ProductWrapper(gym.make("rlaf/DungeonQuest-v0"))
-    plan = optimal_plan(TabularProduct.from_env("rlaf/DungeonQuest-v0"))
+    plan = optimal_plan(tabular("rlaf/DungeonQuest-v0"))
     _, info = env.reset(seed=0)
     total, progressed = 0.0, 0
     for t, a in enumerate(plan):
@@ -114,9 +116,10 @@ def test_no_default_spec_for_foreign_envs() -> None:
 
 
 @pytest.mark.parametrize("env_id", DISCRETE)
-def test_batched_step_agrees_with_the_wrapper(env_id: str) -> None:
+def test_batched_step_agrees_with_the_wrapper(tabular: Callable[[str], TabularProduct],
+                                              env_id: str) -> None:
     batch, horizon = 8, 60
-    product = TabularProduct.from_env(env_id)
+    product = tabular(env_id)
     rng = np.random.default_rng(0)
     s, q = product.reset(batch, rng, coverage=True)
     s[0], q[0] = product.initial  # one copy from the real start
@@ -143,8 +146,8 @@ def test_batched_step_agrees_with_the_wrapper(env_id: str) -> None:
         s, q = out.states, out.dfa_states
 
 
-def test_reward_table_is_the_known_reward() -> None:
-    product = TabularProduct.from_env("rlaf/BlindCraftsman-v0")
+def test_reward_table_is_the_known_reward(tabular: Callable[[str], TabularProduct]) -> None:
+    product = tabular("rlaf/BlindCraftsman-v0")
     for qq in range(product.n_dfa_states):
         for j, letter in enumerate(product.model.label_sets):
             assert product.reward[qq, j] == known_reward(product.dfa, qq, letter)

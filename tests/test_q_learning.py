@@ -21,11 +21,6 @@ from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import optimal_plan, optimal_steps
 
 
-@pytest.fixture(scope="module")
-def iron() -> TabularProduct:
-    return TabularProduct.from_env("rlaf/IronSword-v0")
-
-
 def _live_valid_rows(p: TabularProduct) -> np.ndarray:
     valid = np.zeros(p.n_env_states, dtype=bool)
     valid[p.model.valid_states] = True

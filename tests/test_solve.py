@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import json
 from collections import deque
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -55,8 +56,9 @@ def _brute_force(product: TabularProduct, max_len: int) -> int | None:
 
 
 @pytest.mark.parametrize("env_id", DISCRETE)
-def test_every_discrete_task_is_solvable_and_real(env_id: str) -> None:
-    product = TabularProduct.from_env(env_id)
+def test_every_discrete_task_is_solvable_and_real(tabular: Callable[[str], TabularProduct],
+                                                  env_id: str) -> None:
+    product = tabular(env_id)
     steps = solve(env_id)
     assert steps is not None and steps == _naive_bfs(product)
     n_subgoals = distances(product.dfa)[product.dfa.initial]
@@ -96,8 +98,9 @@ def test_unreachable_acceptance_is_none() -> None:
     ("rlaf/BlindCraftsman-v0", "wood", 3),
     ("rlaf/MountainCarCollection-v0", "base_station", 1),
 ])
-def test_optimal_plans_revisit_subgoals(env_id: str, prop: str, visits: int) -> None:
-    product = TabularProduct.from_env(env_id)
+def test_optimal_plans_revisit_subgoals(tabular: Callable[[str], TabularProduct], env_id: str,
+                                        prop: str, visits: int) -> None:
+    product = tabular(env_id)
     plan = optimal_plan(product)
     env = ProductWrapper(gym.make(env_id))
     env.reset(seed=0)
@@ -110,8 +113,9 @@ def test_optimal_plans_revisit_subgoals(env_id: str, prop: str, visits: int) -> 
 
 
 @pytest.mark.parametrize("env_id", DISCRETE)
-def test_random_policy_rarely_succeeds(env_id: str) -> None:
-    product = TabularProduct.from_env(env_id)
+def test_random_policy_rarely_succeeds(tabular: Callable[[str], TabularProduct],
+                                       env_id: str) -> None:
+    product = tabular(env_id)
     rng = np.random.default_rng(0)
     batch = 200
     s, q = product.reset(batch)

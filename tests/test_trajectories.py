@@ -11,11 +11,6 @@ from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
 
-@pytest.fixture(scope="module")
-def iron() -> TabularProduct:
-    return TabularProduct.from_env("rlaf/IronSword-v0")
-
-
 def _check_dynamics(p: TabularProduct, seg: Segments) -> None:
     s, q, a = seg.states, seg.dfa_states, seg.actions
     assert np.array_equal(s[:, 1:], p.env_next[s[:, :-1], a])
@@ -48,12 +43,11 @@ def test_start_state_rollouts(iron: TabularProduct) -> None:
     assert (seg.dfa_states[:, 0] == iron.initial[1]).all()
 
 
-def test_acceptance_is_absorbing_and_the_segment_goes_on() -> None:
+def test_acceptance_is_absorbing_and_the_segment_goes_on(iron: TabularProduct) -> None:
     # `F(wood & last)` accepts on a wood tile and leaves acceptance when the
     # agent steps off it; segments must stay accepting and keep moving.
-    base = TabularProduct.from_env("rlaf/IronSword-v0")
-    dfa = rlaf_spec.compile("F(wood & last)", props=list(base.model.props))
-    p = TabularProduct(base.model, dfa)
+    dfa = rlaf_spec.compile("F(wood & last)", props=list(iron.model.props))
+    p = TabularProduct(iron.model, dfa)
     (accepting,) = dfa.accepting
     assert p.delta[accepting, 0] != accepting  # the DFA itself leaves acceptance
     seg = rollout_segments(p, 400, 40, np.random.default_rng(4))
