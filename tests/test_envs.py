@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -18,7 +20,7 @@ from rlaf_learn.envs import (
     env_ids,
     graph_distances,
 )
-from rlaf_learn.envs.layouts import LAYOUTS, parse_layout
+from rlaf_learn.envs.layouts import LAYOUTS, Layout, parse_layout
 
 ALL = env_ids()
 
@@ -107,26 +109,21 @@ def test_iron_sword_hand_checked_cells() -> None:
         env.distance("dragon")
 
 
-def test_grid_distance_is_bfs_around_obstacles() -> None:
+def test_grid_distance_is_bfs_around_obstacles(
+        layout_bfs: Callable[[Layout, str], dict[tuple[int, int], int]]) -> None:
     t = np.array([[0, 0, 1, 0], [0, 1, 2, 1], [1, 2, 2, 2]])  # a 1 x 3 corridor
     assert graph_distances(t, np.array([True, False, False])).tolist() == [0.0, 1.0, 2.0]
     for name in ("iron_sword", "building_bridge", "dungeon_quest_student"):
         env = GridWorld(name)
         lay = env.layout
         for p in env.props:  # an independent BFS on the layout itself
-            dist = {rc: 0 for rc, q in lay.cell_props.items() if q == p}
-            frontier = list(dist)
-            while frontier:
-                nxt = []
-                for r, c in frontier:
-                    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-                        rc = (r + dr, c + dc)
-                        if not lay.blocked(*rc) and rc not in dist:
-                            dist[rc] = dist[(r, c)] + 1
-                            nxt.append(rc)
-                frontier = nxt
+            dist = layout_bfs(lay, p)
+            assert dist, (name, p)
             for (r, c), d in dist.items():
                 assert env.model.distances[p][r * lay.width + c] == d, (name, p, r, c)
+            unreached = [s for s in range(lay.height * lay.width)
+                         if divmod(s, lay.width) not in dist]
+            assert np.isinf(env.model.distances[p][unreached]).all(), (name, p)
 
 
 def test_reset_options() -> None:
