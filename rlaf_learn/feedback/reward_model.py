@@ -195,19 +195,19 @@ class _Adam:
 
     def __init__(self, param: torch.nn.Parameter, lr: float, weight_decay: float,
                  betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
-        self.param = param
+        self.param, self.lr, self.weight_decay, self.eps = param, lr, weight_decay, eps
+        self.b1, self.b2 = betas
         self._exp_avg = [torch.zeros_like(param)]
         self._exp_avg_sq = [torch.zeros_like(param)]
         self._step = [torch.zeros(())]
-        self._hyper = {"beta1": betas[0], "beta2": betas[1], "lr": lr,
-                       "weight_decay": weight_decay, "eps": eps}
 
     def step(self, loss: torch.Tensor) -> None:
         """Back-propagate ``loss`` and take one step."""
         (grad,) = torch.autograd.grad(loss, self.param)
         with torch.no_grad():
             adam([self.param], [grad], self._exp_avg, self._exp_avg_sq, [], self._step,
-                 foreach=False, amsgrad=False, maximize=False, **self._hyper)
+                 foreach=False, amsgrad=False, maximize=False, beta1=self.b1, beta2=self.b2,
+                 lr=self.lr, weight_decay=self.weight_decay, eps=self.eps)
 
 
 def _pair_loss(config: RewardConfig, r1: torch.Tensor, r2: torch.Tensor,
