@@ -7,9 +7,9 @@ The grid is the four teacher grid worlds x every discrete method x K seeds
   (default 2), into a fresh folder;
 - **sequential**: the same jobs with ``workers=1`` (the same machinery, one
   after another), into another fresh folder;
-- **plain**: a sample of the same jobs as separate ``rlaf train`` processes,
-  one after another, as a shell loop would run them (each pays the
-  interpreter and torch import); its total is extrapolated to the grid.
+- **plain**: a sample of the same jobs as separate ``rlaf train --config``
+  processes, one after another, as a shell loop would run them (each pays
+  the interpreter and torch import); its total is extrapolated to the grid.
 
 It also checks that the parallel and sequential runs wrote identical
 ``metrics.csv`` files. Usage::
@@ -21,6 +21,7 @@ It also checks that the parallel and sequential runs wrote identical
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import subprocess
@@ -29,7 +30,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from rlaf_learn.experiments.compare import Job, job_dir, job_grid, run_comparison
+from rlaf_learn.experiments.compare import run_comparison
+from rlaf_learn.experiments.grid import Job, grid, job_dir
+from rlaf_learn.experiments.train import TrainConfig
 
 TEACHERS = ("rlaf/IronSword-v0", "rlaf/DungeonQuest-v0", "rlaf/BlindCraftsman-v0",
             "rlaf/BuildingBridge-v0")
@@ -44,10 +47,17 @@ def timed_grid(jobs: list[Job], out: Path, workers: int) -> tuple[float, int]:
 
 def timed_plain(jobs: list[Job], out: Path) -> float:
     """Wall seconds to run ``jobs`` as separate ``rlaf train`` processes, one by one."""
+    configs = out / "configs"
+    configs.mkdir(parents=True)
+    argvs = []
+    for j in jobs:  # each job's whole config, as `rlaf train --config` reruns it
+        path = configs / f"{j.slug}.json"
+        path.write_text(json.dumps(j.config.to_json()))
+        argvs.append([sys.executable, "-m", "rlaf_learn.cli", "train", "--config", str(path),
+                      "--out", str(out / j.key)])
     t0 = time.perf_counter()
-    for j in jobs:
-        subprocess.run([sys.executable, "-m", "rlaf_learn.cli", *j.train_argv(out / j.key)],
-                       check=True, capture_output=True)
+    for argv in argvs:
+        subprocess.run(argv, check=True, capture_output=True)
     return time.perf_counter() - t0
 
 
@@ -94,7 +104,7 @@ def main() -> None:
     if args.probe_only:
         return
     methods = args.methods.split(",")
-    jobs = job_grid(TEACHERS, methods, args.seeds)
+    jobs = grid(TrainConfig(TEACHERS[0]), TEACHERS, methods, args.seeds)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     with tempfile.TemporaryDirectory(prefix="rlaf-bench-") as tmp:
         root = Path(tmp)

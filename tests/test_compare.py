@@ -18,6 +18,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -87,10 +88,11 @@ def test_grid_varies_env_method_seed_and_takes_settings_from_the_base() -> None:
     assert own[0].config.settings == StaticSettings(n_segments=50)
     assert Job.from_json(json.loads(json.dumps(jobs[1].to_json()))) == jobs[1]
     assert [j.key for j in grid(base())] == ["rlaf_IronSword-v0/known/seed0"]
+    bad: dict[str, Any]
     for bad in ({"methods": []}, {"seeds": 0}, {"envs": ["rlaf/IronSwordContinuous-v0"]},
                 {"methods": ["nope"]}, {"settings": {"rm": None}}, {"seeds": [1, 1]}):
         with pytest.raises(RlafError):
-            grid(base(), **bad)  # type: ignore[arg-type]
+            grid(base(), **bad)
 
 
 def test_the_key_of_a_job_is_its_resolved_config() -> None:
@@ -318,3 +320,20 @@ def test_ray_backend_gives_the_local_summary(tmp_path: Path) -> None:
     for j in grid(TINY_BASE, ENVS, METHODS, 2):
         a = (tmp_path / "local" / j.key / "metrics.csv").read_text()
         assert (tmp_path / "ray" / j.key / "metrics.csv").read_text() == a
+
+
+@pytest.mark.slow
+def test_the_python_example_of_the_docs_runs(tmp_path: Path) -> None:
+    doc = (Path(__file__).parent.parent / "docs" / "experiments.md").read_text()
+    (example,) = [block.split("```", 1)[0] for block in doc.split("```python\n")[1:]]
+    script = tmp_path / "example.py"
+    script.write_text(example)
+    run = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
+                         text=True, check=False)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith("6 jobs run; runs/cmp-python/report.md")
+    report = (tmp_path / "runs" / "cmp-python" / "report.md").read_text()
+    assert "| `static` | 2 |" in report
+    stored = json.loads((tmp_path / "runs" / "cmp-python" / "rlaf_IronSword-v0" / "static"
+                         / "seed1" / "job.json").read_text())
+    assert stored["config"]["settings"]["n_segments"] == 500

@@ -225,11 +225,13 @@ def test_reproduce_judges_the_claim_and_keeps_other_sections(tmp_path: Path) -> 
     assert v.per_env[other][0] == "holds" and v.overall == "partly"
     assert judge_outperform([r for r in rows if r.env == other], claim).overall == "holds"
     doc = tmp_path / "results.md"
-    doc.write_text("# Results\n\nThe train helper's table.\n")
+    doc.write_text("# Results\n\nThe train helper's table.\n\n<!-- rlaf reproduce: begin "
+                   "(written by an older version) -->\nzeroth\n<!-- rlaf reproduce: end -->\n")
     write_results(doc, f"{BEGIN}\nfirst\n{END}\n")
     write_results(doc, f"{BEGIN}\nsecond\n{END}\n")
     text = doc.read_text()
     assert "The train helper's table." in text and "second" in text and "first" not in text
+    assert "zeroth" not in text and "older version" not in text
     assert text.count(BEGIN) == 1
 
 

@@ -54,6 +54,7 @@ __all__ = ["Claim", "Study", "Verdict", "STUDIES", "judge_outperform", "results_
 
 BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.cli.reproduce) -->"
 END = "<!-- rlaf reproduce: end -->"
+BEGIN_PREFIX = "<!-- rlaf reproduce: begin"
 
 HOLDS, PARTLY, FAILS = "holds", "partly", "does not hold here"
 
@@ -325,8 +326,10 @@ def write_results(path: Path, section: str) -> Path:
     """Put ``section`` into ``path`` between the markers, keeping the rest of the file."""
     if path.is_file():
         text = path.read_text(encoding="utf-8")
-        if BEGIN in text and END in text:
-            head, rest = text.split(BEGIN, 1)
+        # Any begin marker counts: older versions named another module in it.
+        begin = text.find(BEGIN_PREFIX)
+        if begin >= 0 and END in text[begin:]:
+            head, rest = text[:begin], text[begin:]
             tail = rest.split(END, 1)[1].lstrip("\n")
             text = head + section + ("\n" + tail if tail else "")
         else:
