@@ -83,7 +83,7 @@ def test_resume_after_interrupt_equals_uninterrupted(
 
 def test_sigterm_writes_a_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                      capsys: pytest.CaptureFixture[str]) -> None:
-    real = cli_train._reporter
+    real = cli_train.train_progress
 
     def killing_reporter(desc: str) -> Any:
         show, close = real(desc)
@@ -97,7 +97,7 @@ def test_sigterm_writes_a_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyP
 
         return show_and_kill, close
 
-    monkeypatch.setattr(cli_train, "_reporter", killing_reporter)
+    monkeypatch.setattr(cli_train, "train_progress", killing_reporter)
     out = tmp_path / "run"
     assert main(["train", "--env", IRON, "--method", "crm", "--steps", "40000", "--envs", "16",
                  "--eval-every", "4096", "--out", str(out)]) == 130
@@ -156,7 +156,7 @@ def test_env_propositions_the_spec_ignores_warn(tmp_path: Path,
 
 def test_resume_needs_a_run_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "--resume", str(tmp_path)]) == 2
-    assert "--resume takes the --out directory" in capsys.readouterr().err
+    assert "--resume takes the --out folder" in capsys.readouterr().err
 
 
 def test_a_short_dynamic_run_learns_the_optimal_policy(tmp_path: Path) -> None:

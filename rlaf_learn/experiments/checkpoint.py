@@ -111,9 +111,12 @@ def foreign_files(run_dir: str | os.PathLike[str]) -> list[Path]:
     return found
 
 
-def remove_checkpoint(run_dir: str | os.PathLike[str]) -> None:
-    """Delete the checkpoint of ``run_dir`` (rlaf's files only; see :func:`foreign_files`)."""
-    for name in CHECKPOINT_DIRS:
+def remove_checkpoint(run_dir: str | os.PathLike[str], only_unfinished: bool = False) -> None:
+    """Delete the checkpoint of ``run_dir`` (rlaf's files only; see :func:`foreign_files`).
+
+    ``only_unfinished``: only a save that never completed (``checkpoint.tmp``).
+    """
+    for name in (TMP_DIR,) if only_unfinished else CHECKPOINT_DIRS:
         _discard(Path(run_dir) / name)
 
 

@@ -103,9 +103,11 @@ def read_json(path: str | os.PathLike[str], what: str = "file",
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise RlafError(f"{path}: no such {what}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RlafError(f"{path}: cannot read the {what}: "
-                        f"{getattr(exc, 'strerror', None) or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise RlafError(f"{path}: the {what} is damaged (not UTF-8 text: {exc.reason} at byte "
+                        f"{exc.start}); {fix}") from None
+    except OSError as exc:
+        raise RlafError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
     try:
         return json.loads(text)
     except ValueError as exc:

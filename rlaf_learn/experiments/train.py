@@ -339,19 +339,32 @@ def _foreign(out: Path) -> list[Path]:
 
 
 def _refuse_foreign(out: Path, overwrite: bool) -> None:
+    """Refuse a folder whose files rlaf did not write, unless it may write beside them.
+
+    Beside them means: with ``overwrite``, or when the folder already holds a run
+    (whose claim decides). Foreign files inside the checkpoint directories are
+    always refused, since a checkpoint could not be written without deleting them.
+    """
     foreign = _foreign(out)
-    if not foreign:
-        return
-    names = ", ".join(str(f.relative_to(out)) for f in foreign[:3]) + \
-        (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
     in_checkpoint = [f for f in foreign if f.parent != out]
-    if in_checkpoint:  # they would have to go for the checkpoint to be written
+    if in_checkpoint:
         raise RlafError(f"{in_checkpoint[0]} was not written by rlaf, which never deletes such "
                         f"files; move it out of {in_checkpoint[0].parent} and run again")
-    if not overwrite:
+    if foreign and not overwrite and not (out / CONFIG_FILE).exists():
+        names = ", ".join(str(f.relative_to(out)) for f in foreign[:3]) + \
+            (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
         raise RlafError(f"{out} holds files that are not part of an rlaf run ({names}); give "
                         "a new or empty folder, or pass --overwrite to write the run beside "
                         "them (rlaf deletes only its own files)")
+
+
+def _sweep(out: Path) -> None:
+    """Delete what killed runs leave behind: temporary files and a half-written checkpoint
+    (the folder lock held, so no live run is writing them)."""
+    for f in out.iterdir():
+        if is_temp_file(f.name, RUN_FILES):
+            f.unlink()
+    remove_checkpoint(out, only_unfinished=True)
 
 
 def _differences(saved: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
@@ -386,8 +399,8 @@ def _read_summary(out: Path) -> dict[str, Any] | None:
             log.warning("%s", exc)
         return None
     if not isinstance(summary, dict):
-        log.warning("%s is damaged (not a JSON object); rewriting it from the checkpoint",
-                    out / SUMMARY_FILE)
+        log.warning("%s: the run summary is damaged (not a JSON object); rewriting it from "
+                    "the checkpoint", out / SUMMARY_FILE)
         return None
     return summary
 
@@ -400,12 +413,10 @@ def _claim(out: Path, config: TrainConfig, overwrite: bool) -> bool:
     unless ``overwrite``, which deletes rlaf's own files and nothing else.
     """
     _refuse_foreign(out, overwrite)
+    _sweep(out)
     if overwrite:
         for name in RUN_FILES:
             (out / name).unlink(missing_ok=True)
-        for f in out.iterdir():
-            if is_temp_file(f.name, RUN_FILES):
-                f.unlink()
         remove_checkpoint(out)
         return False
     if not (out / CONFIG_FILE).exists():
@@ -452,15 +463,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     make_folder(out)
     with lock_folder(out):
         if _claim(out, config, overwrite):
-            summary = _read_summary(out) if (out / SUMMARY_FILE).exists() else None
-            if summary is not None:
-                log.warning("%s already holds this run, finished; nothing to do (pass "
-                            "--overwrite to train it again)", out)
-                return summary
-            if not (out / SUMMARY_FILE).exists():
-                log.warning("%s holds an interrupted run of this configuration: resuming it "
-                            "(pass --overwrite to start over instead)", out)
-            return _continue(run, out, progress, should_stop, t0)
+            return _continue(run, out, progress, should_stop, t0, rerun=True)
         write_json(out / CONFIG_FILE, config.to_json())
         return _first(run, out, progress, should_stop, t0)
 
@@ -483,8 +486,18 @@ def _first(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
 
 
 def _continue(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
-              should_stop: Callable[[], bool] | None, t0: float) -> dict[str, Any]:
-    """Continue ``run`` from the checkpoint in ``out`` (from the start when it has none)."""
+              should_stop: Callable[[], bool] | None, t0: float,
+              rerun: bool = False) -> dict[str, Any]:
+    """Continue ``run`` from the checkpoint in ``out`` (from the start when it has none).
+
+    ``rerun``: called by :func:`train` for a folder holding this run, which it says.
+    """
+    summary = _read_summary(out) if (out / SUMMARY_FILE).exists() else None
+    if summary is not None:  # finished: the checkpoint says the same
+        if rerun:
+            log.warning("%s already holds this run, finished; nothing to do (pass "
+                        "--overwrite to train it again)", out)
+        return summary
     if not has_checkpoint(out):  # stopped before its first checkpoint: nothing was kept
         return _first(run, out, progress, should_stop, t0)
     ck = load_checkpoint(out)
@@ -493,11 +506,9 @@ def _continue(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise damaged(out / CHECKPOINT_DIR, f"{type(exc).__name__}: {exc}", out) from None
     run.wall += time.perf_counter() - t0
-    if run.done:
-        summary = _read_summary(out)
-        if summary is not None:
-            log.info("%s already holds this run, finished; nothing to do", out)
-            return summary
+    if rerun and not run.done:
+        log.warning("%s holds an interrupted run of this configuration: resuming it at %d "
+                    "env steps (pass --overwrite to start over instead)", out, run.env_steps)
     return _loop(run, out, progress, should_stop)
 
 
@@ -523,6 +534,8 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
         config = _read_config(out, "the run cannot be resumed; start it over with the "
                                    "original `rlaf train` command and --overwrite")
         run = _Run(config)
+        _refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
+        _sweep(out)
         return _continue(run, out, progress, should_stop, t0)
 
 
