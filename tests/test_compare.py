@@ -37,8 +37,9 @@ from rlaf_learn.experiments.grid import (
     grid,
     is_finished,
     job_dir,
+    resolved_json,
 )
-from rlaf_learn.experiments.train import EvalConfig, TrainConfig
+from rlaf_learn.experiments.train import EvalConfig, TrainConfig, resolve
 from rlaf_learn.methods.rlaf import DynamicSettings, StaticSettings
 from rlaf_spec.errors import RlafError
 
@@ -122,7 +123,8 @@ def test_local_backend_skips_finished_and_reports_failures(tmp_path: Path) -> No
     done = job_dir(tmp_path, jobs[0])
     assert is_finished(done) and (done / "sub" / "extra.txt").read_text() == "x"
     recorded = json.loads((done / "job.json").read_text())
-    assert recorded["config"] == config_key(jobs[0].config) and recorded["code"]
+    assert recorded["config"] == resolved_json(jobs[0].config) and recorded["code"]
+    assert Job.from_json(recorded).config == resolve(jobs[0].config)
     # one fresh process per job
     pids = {json.loads((job_dir(tmp_path, j) / "summary.json").read_text())["pid"]
             for j in jobs if j.seed < 7}

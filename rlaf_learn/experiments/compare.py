@@ -13,11 +13,11 @@ finished job is reused only when its stored config is the job's; a grid that
 differs refuses with the first differing setting, unless ``overwrite``,
 which reruns the stale jobs.
 
->>> import rlaf_learn, tempfile
->>> base = rlaf_learn.TrainConfig("rlaf/IronSword-v0", steps=60_000)
->>> jobs = rlaf_learn.grid(base, methods=["known", "crm"], seeds=1)
->>> with tempfile.TemporaryDirectory() as out:  # doctest: +SKIP
-...     done = rlaf_learn.compare(jobs, out, workers=2)
+From Python (docs/experiments.md has a worked example that a test runs)::
+
+    base = rlaf_learn.TrainConfig("rlaf/IronSword-v0", steps=60_000)
+    jobs = rlaf_learn.grid(base, methods=["known", "crm"], seeds=2)
+    done = rlaf_learn.compare(jobs, "runs/cmp", workers=2)
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ from rlaf_learn.experiments.grid import (
     first_difference,
     is_finished,
     job_dir,
+    resolved_json,
     stored_config,
 )
 from rlaf_learn.experiments.report import write_report
@@ -70,7 +71,7 @@ LOG_FILE = "train.log"
 def install(out: str | os.PathLike[str], outcome: JobOutcome, code: str | None = None) -> Path:
     """Write a successful outcome's files into its job folder; ``summary.json`` last.
 
-    ``job.json`` records the job's resolved config and ``code``
+    ``job.json`` records the job's whole resolved config and ``code``
     (:func:`~rlaf_learn.experiments.version.code_version` of the driver). A
     folder already there (an interrupted or a stale run) is replaced. A failed
     outcome goes to ``out/failed/<job-slug>.txt`` (error, then log) instead.
@@ -87,7 +88,7 @@ def install(out: str | os.PathLike[str], outcome: JobOutcome, code: str | None =
     target.mkdir(parents=True)
     files = dict(outcome.files)
     summary = files.pop(SUMMARY_FILE)
-    files[JOB_FILE] = json.dumps({"config": config_key(outcome.job.config),
+    files[JOB_FILE] = json.dumps({"config": resolved_json(outcome.job.config),
                                   "code": code or "unknown"}, indent=2).encode()
     files[LOG_FILE] = outcome.log.encode()
     for name, data in files.items():

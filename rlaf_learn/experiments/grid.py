@@ -38,7 +38,7 @@ from rlaf_spec.errors import RlafError
 __all__ = [
     "FAILED_DIR", "GRID_FILE", "JOB_FILE", "SCRATCH_DIR", "SUMMARY_FILE", "Job", "config_key",
     "env_slug", "failure_file", "finished_folders", "first_difference", "grid", "is_finished",
-    "job_dir", "stored_config",
+    "job_dir", "resolved_json", "stored_config",
 ]
 
 JOB_FILE = "job.json"
@@ -157,15 +157,20 @@ def is_finished(path: str | os.PathLike[str]) -> bool:
     return True
 
 
+def resolved_json(config: TrainConfig) -> dict[str, Any]:
+    """The whole config with every default filled in, as JSON (what ``job.json`` stores)."""
+    return dict(json.loads(json.dumps(resolve(config).to_json())))
+
+
 def config_key(config: TrainConfig) -> dict[str, Any]:
     """What identifies a job's results: its resolved config as JSON, minus :data:`NOT_KEYED`.
 
     Resolving makes a default and the same value given explicitly one key.
     """
-    data = json.loads(json.dumps(resolve(config).to_json()))
+    data = resolved_json(config)
     for k in NOT_KEYED:
         data.pop(k, None)
-    return dict(data)
+    return data
 
 
 def stored_config(path: str | os.PathLike[str]) -> dict[str, Any] | None:
