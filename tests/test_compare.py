@@ -339,3 +339,30 @@ def test_the_python_example_of_the_docs_runs(tmp_path: Path) -> None:
     stored = json.loads((tmp_path / "runs" / "cmp-python" / "rlaf_IronSword-v0" / "static"
                          / "seed1" / "job.json").read_text())
     assert stored["config"]["settings"]["n_segments"] == 500
+
+
+@pytest.mark.slow
+def test_jobs_stop_and_clean_up_when_the_driver_is_killed(tmp_path: Path) -> None:
+    out = tmp_path / "cmp"
+    proc = subprocess.Popen(_rlaf("compare", "--env", ENVS[0], "--methods", "known",
+                                  "--seeds", "1", "--steps", "50_000_000", "--workers", "1",
+                                  "--out", str(out), "--no-plots"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    scratch = out / SCRATCH_DIR
+    while not (scratch.is_dir() and any(scratch.iterdir())):  # the job has started
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    (folder,) = scratch.iterdir()
+    pid = int(folder.name.rpartition(".")[2])
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while True:  # the job notices that its driver is gone, stops and removes its folder
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.monotonic() < deadline, "the job process outlived its driver by 30 s"
+        time.sleep(0.1)
+    assert not folder.exists()
