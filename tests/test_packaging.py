@@ -103,3 +103,28 @@ def test_installed_rlaf_outside_the_repo(installed: tuple[Path, dict[str, str]],
           "--envs", "16", "--out", "run"], tmp_path, env)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["env"] == "rlaf/IronSword-v0" and summary["env_steps"] >= 20000
+
+
+def test_task_names_on_the_command_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """A bare name is a shipped task unless a file of that name exists; an unknown
+    name is a one-line argument error that lists the shipped tasks."""
+    from rlaf_learn.cli import main
+    from rlaf_spec.shipped import shipped_tasks
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["check", "iron_sword"]) == 0
+    assert capsys.readouterr().out.startswith("iron_sword: ok")
+
+    (tmp_path / "iron_sword").write_text((ROOT / "specs" / "dungeon_quest.ltl").read_text())
+    assert main(["check", "iron_sword"]) == 0  # the file in the working folder wins
+    assert capsys.readouterr().out.startswith("dungeon_quest: ok")
+
+    try:
+        status = main(["check", "iron_swrod"])
+    except SystemExit as exc:  # argparse's own exit, where the dispatcher lets it through
+        status = exc.code
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "no shipped task" in err and ", ".join(shipped_tasks()) in err
+    assert "Traceback" not in err
