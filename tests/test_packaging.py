@@ -120,6 +120,7 @@ def test_task_names_on_the_command_line(tmp_path: Path, monkeypatch: pytest.Monk
     assert main(["check", "iron_sword"]) == 0  # the file in the working folder wins
     assert capsys.readouterr().out.startswith("dungeon_quest: ok")
 
+    status: int | str | None
     try:
         status = main(["check", "iron_swrod"])
     except SystemExit as exc:  # argparse's own exit, where the dispatcher lets it through
