@@ -179,6 +179,9 @@ def test_non_finite_lr_and_loss_are_clear_errors(iron: TabularProduct) -> None:
         model.table[seg.flat_sa(iron)[0, 0]] = float("nan")
     with pytest.raises(RlafError, match="non-finite.*lower lr"):
         train_reward(iron, seg, prefs, RewardConfig(epochs=1), model=model)
+    # A step too large for float32 overflows the table: a divergence, not a torch error.
+    with pytest.raises(RlafError, match="non-finite.*lower lr"):
+        train_reward(iron, seg, prefs, RewardConfig(epochs=1, lr=1e38))
 
 
 @pytest.mark.parametrize("weight_decay", [0.0, 0.01])

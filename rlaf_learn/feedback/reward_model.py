@@ -54,7 +54,6 @@ from typing import get_args
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.optim.adam import adam
 
 from rlaf_learn.feedback.preferences import TIE, Preferences, preferences, split
 from rlaf_learn.feedback.reward_config import Absorbing, RewardConfig, RewardDivergedError
@@ -185,29 +184,36 @@ def _threads(n: int | None) -> Iterator[None]:
 
 
 class _Adam:
-    """Adam (Kingma & Ba 2015) with coupled L2 on one parameter tensor: torch's functional
-    ``torch.optim.adam.adam``, with the state kept here.
+    """Adam (Kingma & Ba 2015) with coupled L2 on one parameter tensor.
 
-    Not ``torch.optim.Adam``: its first step imports ``torch._dynamo`` (about 2.5 s, more
-    than training a table takes); the functional form does not (torch 2.13), and gives
-    the same parameters (``tests/test_reward_model.py``).
+    Written out because ``torch.optim.Adam`` imports ``torch._dynamo`` on its first
+    step, which costs seconds, more than the whole training of a table takes. Torch's
+    functional ``torch.optim.adam.adam`` does not (torch 2.13), but it raises on a step
+    too large for float32 where this one lets the table overflow to inf, which
+    :func:`train_reward` reports as a divergence with a hint (``--reward-lr``). Tested
+    step by step against ``torch.optim.Adam`` in ``tests/test_reward_model.py``.
     """
 
     def __init__(self, param: torch.nn.Parameter, lr: float, weight_decay: float,
                  betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
         self.param, self.lr, self.weight_decay, self.eps = param, lr, weight_decay, eps
         self.b1, self.b2 = betas
-        self._exp_avg = [torch.zeros_like(param)]
-        self._exp_avg_sq = [torch.zeros_like(param)]
-        self._step = [torch.zeros(())]
+        self.m = torch.zeros_like(param)
+        self.v = torch.zeros_like(param)
+        self.t = 0
 
     def step(self, loss: torch.Tensor) -> None:
         """Back-propagate ``loss`` and take one step."""
         (grad,) = torch.autograd.grad(loss, self.param)
         with torch.no_grad():
-            adam([self.param], [grad], self._exp_avg, self._exp_avg_sq, [], self._step,
-                 foreach=False, amsgrad=False, maximize=False, beta1=self.b1, beta2=self.b2,
-                 lr=self.lr, weight_decay=self.weight_decay, eps=self.eps)
+            if self.weight_decay:
+                grad = grad + self.weight_decay * self.param
+            self.t += 1
+            self.m.mul_(self.b1).add_(grad, alpha=1 - self.b1)
+            self.v.mul_(self.b2).addcmul_(grad, grad, value=1 - self.b2)
+            m_hat = self.m / (1 - self.b1 ** self.t)
+            v_hat = self.v / (1 - self.b2 ** self.t)
+            self.param.sub_(self.lr * m_hat / (v_hat.sqrt() + self.eps))
 
 
 def _pair_loss(config: RewardConfig, r1: torch.Tensor, r2: torch.Tensor,
