@@ -285,7 +285,7 @@ class _Run:
         self.learner = QLearner(self.product, self.q_config, table)
 
     def evaluate(self, round_end: bool) -> dict[str, float]:
-        assert self.learner is not None
+        assert self.learner is not None and self.learner.max_episode_steps is not None
         t0 = time.perf_counter()
         ev = evaluate(self.product, self.learner.q, self.config.evaluation.eval_episodes,
                       self.learner.max_episode_steps, self.eval_rng)
@@ -597,7 +597,7 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
 
 def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
     c, learner = run.config, run.learner
-    assert learner is not None
+    assert learner is not None and learner.max_episode_steps is not None
     ev = evaluate(run.product, learner.q, c.evaluation.final_eval_episodes,
                   learner.max_episode_steps, np.random.default_rng([c.seed, 2]))
     run.wall += time.perf_counter() - t_mark
