@@ -20,6 +20,9 @@ from pathlib import Path
 
 import pytest
 
+from rlaf_learn.cli import main
+from rlaf_spec.shipped import shipped_tasks
+
 ROOT = Path(__file__).resolve().parent.parent
 #: What the wheel is built from (pyproject's readme is README.md).
 SOURCES = ("pyproject.toml", "README.md", "rlaf_spec", "rlaf_learn", "specs", "grammars")
@@ -71,8 +74,11 @@ def test_wheel_holds_specs_and_grammars() -> None:
     assert {p.name for p in (ROOT / "rlaf_spec" / "specs").glob("*.ltl")} == names
 
 
-def test_wheel_contents(installed: tuple[Path, dict[str, str]]) -> None:
-    venv, _ = installed
+def test_installed_rlaf_outside_the_repo(installed: tuple[Path, dict[str, str]],
+                                         tmp_path: Path) -> None:
+    """The wheel's contents; then the installed `rlaf` from an unrelated folder."""
+    venv, env = installed
+    # One test, so that under pytest-xdist a single worker builds the wheel.
     (wheel,) = (venv.parent / "dist").glob("rlaf-*.whl")
     files = set(zipfile.ZipFile(wheel).namelist())
     for p in (ROOT / "specs").glob("*.ltl"):
@@ -81,10 +87,6 @@ def test_wheel_contents(installed: tuple[Path, dict[str, str]]) -> None:
     for pkg in ("cli", "envs", "tasks", "agents", "feedback", "methods", "experiments"):
         assert f"rlaf_learn/{pkg}/__init__.py" in files, pkg
 
-
-def test_installed_rlaf_outside_the_repo(installed: tuple[Path, dict[str, str]],
-                                         tmp_path: Path) -> None:
-    venv, env = installed
     rlaf = str(venv / "bin" / "rlaf")
     where = _run([str(venv / "bin" / "python"), "-c",
                   "import rlaf_spec, rlaf_learn; print(rlaf_spec.__file__, rlaf_learn.__file__)"],
@@ -109,9 +111,6 @@ def test_task_names_on_the_command_line(tmp_path: Path, monkeypatch: pytest.Monk
                                         capsys: pytest.CaptureFixture[str]) -> None:
     """A bare name is a shipped task unless a file of that name exists; an unknown
     name is a one-line argument error that lists the shipped tasks."""
-    from rlaf_learn.cli import main
-    from rlaf_spec.shipped import shipped_tasks
-
     monkeypatch.chdir(tmp_path)
     assert main(["check", "iron_sword"]) == 0
     assert capsys.readouterr().out.startswith("iron_sword: ok")
