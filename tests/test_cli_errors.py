@@ -24,6 +24,7 @@ def _files(tmp: Path) -> dict[str, Path]:
     (tmp / "unknown.json").write_text(json.dumps({"env": IRON, "colour": "red"}))
     (tmp / "types.json").write_text(json.dumps({"env": IRON, "agent": {"lr": "fast"}}))
     (tmp / "list.json").write_text("[1, 2]")
+    (tmp / "broken-link").symlink_to(tmp / "nowhere")
     (tmp / "norun").mkdir()
     (tmp / "norun" / "notes.txt").write_text("mine\n")
     return {p.name: p for p in tmp.iterdir()}
@@ -35,6 +36,7 @@ CASES = [
     ([*KNOWN, "--out", "{file.txt}"], "is a file, not a folder"),
     ([*KNOWN, "--out", "{file.txt}/sub"], "a part of the path is a file"),
     ([*KNOWN, "--out", "/proc/x"], "cannot create the run folder /proc/x"),
+    ([*KNOWN, "--out", "{broken-link}"], "exists and is not a folder (a broken link?)"),
     ([*KNOWN, "--out", "/proc/self"], "not part of an rlaf run"),
     ([*KNOWN, "--out", "{norun}"], "holds files that are not part of an rlaf run (notes.txt)"),
     (["train", "--env", IRON], "needs --out DIR"),
@@ -129,3 +131,22 @@ def test_help_still_works(capsys: pytest.CaptureFixture[str]) -> None:
     assert rlaf(["train", "--help"]) == 0
     out = capsys.readouterr().out
     assert "--overwrite" in out and "--config" in out and "usage:" in out
+
+
+@pytest.mark.parametrize(("error", "message"), [
+    (MemoryError(), "rlaf: error: out of memory"),
+    (OSError(28, "No space left on device", "runs/x/metrics.csv"),
+     "rlaf: error: runs/x/metrics.csv: No space left on device"),
+])
+def test_the_machine_refusing_is_one_line_too(monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str],
+                                              error: BaseException, message: str) -> None:
+    import rlaf_learn.cli.envs as cli_envs
+
+    def refuse(rows: object = None) -> list[dict[str, object]]:
+        raise error
+
+    monkeypatch.setattr(cli_envs, "env_table", refuse)
+    assert rlaf(["envs"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(message) and len(err.strip().splitlines()) == 1

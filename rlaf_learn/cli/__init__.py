@@ -101,6 +101,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Point stdout at devnull so the interpreter's final flush stays quiet.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except MemoryError:
+        print("rlaf: error: out of memory: the settings ask for more than this machine has "
+              "(fewer parallel copies --envs, segments or episodes)", file=sys.stderr)
+        return EXIT_USER_ERROR
     except OSError as exc:
         # The machine's refusal (a full disk, a file that vanished) reaching us outside the
         # places that name it: still one line, and which file.

@@ -128,8 +128,9 @@ def make_folder(path: str | os.PathLike[str], what: str = "run folder") -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        below_file = isinstance(exc, NotADirectoryError | FileExistsError)
-        reason = "a part of the path is a file" if below_file else exc.strerror or str(exc)
+        reason = ("a part of the path is a file" if isinstance(exc, NotADirectoryError)
+                  else "it exists and is not a folder (a broken link?)"
+                  if isinstance(exc, FileExistsError) else exc.strerror or str(exc))
         raise RlafError(f"cannot create the {what} {path}: {reason}; give a folder you can "
                         "write") from None
     if not os.access(path, os.W_OK | os.X_OK):
