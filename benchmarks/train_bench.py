@@ -12,11 +12,12 @@ Measures, on one task (default ``rlaf/DungeonQuest-v0`` with its shipped spec):
    of parallel copies, with and without counterfactual replay.
 
 First, the headline: a default ``rlaf train --method known`` (no flags but
-``--env``, ``--method``, ``--out``), timed end to end as a subprocess
-``--repeat`` times right after the plain loop, its ratio to the plain loop,
-the ceiling that ratio has at zero fixed cost (the Q-learning alone), and the
-fixed cost itself, split into the interpreter with the dispatcher's imports
-(``rlaf --help``) and the rest.
+``--env``, ``--method``, ``--out``), timed end to end as a subprocess in
+``--repeat`` rounds, each right after its own plain loop; the median ratio to
+the plain loop, the ceiling that ratio has at zero fixed cost (the Q-learning
+alone), and the fixed cost itself, split into the interpreter with the
+dispatcher's imports (``rlaf --help``) and the rest, with the imports by
+top-level package (``-X importtime``).
 
     python benchmarks/train_bench.py                      # print the tables
     python benchmarks/train_bench.py --quick              # the headline only
@@ -140,24 +141,33 @@ def import_seconds(argv: list[str], cwd: str) -> dict[str, float]:
     return by
 
 
-def headline(env_id: str, plain_steps_per_s: float, repeat: int,
-             say: Callable[[str], None]) -> None:
-    """The default ``rlaf train --method known`` against the plain loop, with its fixed cost."""
-    runs = [rlaf_train(env_id, "known", None, None) for _ in range(repeat)]
+def headline(env_id: str, plain_steps: int, repeat: int, say: Callable[[str], None]) -> None:
+    """The default ``rlaf train --method known`` against the plain loop, with its fixed cost.
+
+    Each of the ``repeat`` rounds times the plain loop and then the command, and
+    takes their ratio, so that a change of the machine's load between rounds
+    moves both sides of a ratio alike; the median ratio is the headline.
+    """
+    pairs = [(float(plain_loop(env_id, plain_steps)["steps_per_s"] or 1.0),
+              rlaf_train(env_id, "known", None, None)) for _ in range(repeat)]
+    runs = [r for _, r in pairs]
     helps = [command_seconds(["--help"]) for _ in range(repeat)]
     checks = [command_seconds(["check", entry(env_id).task]) for _ in range(repeat)]
     med = statistics.median
     cmd = med(r["command_s"] for r in runs)
     q = med(r["q_s"] for r in runs)
     steps = runs[0]["env_steps"]
-    ratio = steps / cmd / plain_steps_per_s
-    ceiling = steps / q / plain_steps_per_s
-    spread = ", ".join(f"{steps / r['command_s'] / plain_steps_per_s:.1f}x" for r in runs)
+    ratios = [r["env_steps"] / r["command_s"] / pps for pps, r in pairs]
+    ceilings = [r["agent_steps"] / r["q_s"] / pps for pps, r in pairs]
+    shown = ", ".join(f"{x:.1f}x" for x in ratios)
+    plains = ", ".join(f"{pps:,.0f}" for pps, _ in pairs)
+    commands = ", ".join(f"{r['command_s']:.2f}" for r in runs)
     say(f"**Headline: default `rlaf train --env {env_id} --method known`** ({runs[0]['n_envs']} "
-        f"copies, {steps:,} env steps; median of {repeat} runs): {cmd:.2f} s end to end = "
-        f"{steps / cmd:,.0f} env steps/s = **{ratio:.1f}x the plain loop** (runs: {spread}; "
-        f"goal 30x). Its Q-learning alone takes {q:.2f} s, so even with no fixed cost the "
-        f"ratio could not pass **{ceiling:.1f}x**.")
+        f"copies, {steps:,} env steps), {repeat} rounds of the plain loop "
+        f"({plains} steps/s) then the command ({commands} s): "
+        f"**{med(ratios):.1f}x the plain loop** (median; rounds: {shown}; goal 30x). "
+        f"Its Q-learning alone (median {q:.2f} s) runs at {med(ceilings):.1f}x the plain "
+        f"loop: the ratio's ceiling with no fixed cost at all.")
     say("")
     fixed = cmd - q
     say(f"Fixed cost of that command, {fixed:.2f} s (end to end minus Q-learning): "
@@ -223,7 +233,7 @@ def main() -> None:
         f"per Python iteration): {plain['steps']:,} steps in {plain['seconds']:.1f} s = "
         f"**{pps:,.0f} steps/s**; {solved}.")
     say()
-    headline(env, pps, args.repeat, say)
+    headline(env, args.plain_steps, args.repeat, say)
     if args.quick:
         if args.write:
             Path(args.write).write_text("\n".join(out) + "\n")
