@@ -443,17 +443,23 @@ def test_sigkill_at_random_and_aimed_moments_then_rerun_gives_the_same_run(
         assert r.returncode == -signal.SIGKILL, (kind, r.stderr)
     finish(aimed)
 
-    # Random moments: a few kills a random time after the start, then a rerun each.
+    # Random moments: three runs into one folder, each killed a random time after it has
+    # taken the folder (its pid in the lock file: imports take longer than the training),
+    # each resuming what the last one left; then reruns that finish.
     rng = random.Random(8)
     wall = json.loads((whole / "summary.json").read_text())["wall_s"]
-    shot = tmp_path / "random"
+    shot, kills = tmp_path / "random", 0
     for _ in range(3):
         p = subprocess.Popen([sys.executable, "-m", "rlaf_learn.cli", *train, "--out",
                               str(shot)], env=env, stderr=subprocess.DEVNULL,
                              stdout=subprocess.DEVNULL)
+        lock = shot / LOCK_FILE
+        while p.poll() is None and not (lock.is_file() and lock.read_text().strip() == str(p.pid)):
+            time.sleep(0.005)
         try:
-            p.wait(timeout=rng.uniform(0.5, 1.5 + wall))
+            p.wait(timeout=rng.uniform(0.0, wall))
         except subprocess.TimeoutExpired:
             p.send_signal(signal.SIGKILL)
-            p.wait()
+            kills += p.wait() == -signal.SIGKILL
+    assert kills >= 1  # the first, killed at 0.23 of the training's wall time, at least
     finish(shot)
