@@ -39,6 +39,7 @@ from rlaf_learn.experiments.grid import (
     job_dir,
     resolved_json,
 )
+from rlaf_learn.experiments.run_files import lock_folder
 from rlaf_learn.experiments.train import EvalConfig, TrainConfig, resolve
 from rlaf_learn.methods.rlaf import DynamicSettings, StaticSettings
 from rlaf_spec.errors import RlafError
@@ -164,6 +165,17 @@ def test_a_grid_of_other_settings_refuses_or_reruns_the_stale_jobs(tmp_path: Pat
     assert pending_jobs(tmp_path, lr) == []
     stored = json.loads((job_dir(tmp_path, lr[2]) / "job.json").read_text())
     assert stored["config"]["agent"]["lr"] == 0.3
+
+
+def test_two_comparisons_never_share_a_folder(tmp_path: Path) -> None:
+    # as a running comparison holds it
+    with lock_folder(tmp_path), pytest.raises(RlafError, match="in use by another rlaf run"):
+        run_comparison(grid(base()), tmp_path, execute_fn=fake_execute)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(RlafError, match="is a file"):
+        run_comparison(grid(base()), tmp_path / "file", execute_fn=fake_execute)
+    with pytest.raises(RlafError, match="a part of the path is a file"):
+        run_comparison(grid(base()), tmp_path / "file" / "sub", execute_fn=fake_execute)
 
 
 def test_unfinished_folders_are_replaced(tmp_path: Path) -> None:

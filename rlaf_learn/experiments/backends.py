@@ -156,8 +156,10 @@ def execute(job: Job, scratch_root: Path | None = None) -> JobOutcome:
     removed in every case but a kill (see :func:`sweep_scratch`).
     """
     _limit_threads()
+    # Per user: another user's folder of the same name would not be ours to write or sweep.
+    user = os.getuid() if hasattr(os, "getuid") else 0
     root = Path(scratch_root) if scratch_root is not None else \
-        Path(tempfile.gettempdir()) / "rlaf-scratch"
+        Path(tempfile.gettempdir()) / f"rlaf-scratch-{user}"
     root.mkdir(parents=True, exist_ok=True)
     sweep_scratch(root)
     run = scratch_folder(root, job, os.getpid())

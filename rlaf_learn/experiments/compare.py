@@ -56,7 +56,13 @@ from rlaf_learn.experiments.grid import (
     stored_config,
 )
 from rlaf_learn.experiments.report import write_report
-from rlaf_learn.experiments.run_files import write_bytes, write_json, write_text
+from rlaf_learn.experiments.run_files import (
+    lock_folder,
+    make_folder,
+    write_bytes,
+    write_json,
+    write_text,
+)
 from rlaf_learn.experiments.version import code_version
 from rlaf_spec.errors import RlafError
 
@@ -158,7 +164,7 @@ def run_comparison(jobs: Sequence[Job], out: str | os.PathLike[str],
     first, before any job runs); the others as ``done`` or ``failed``, in the
     order they end. ``out/grid.json`` records the grid. Nothing runs when a
     finished job has another config and ``overwrite`` is false (see
-    :func:`pending_jobs`).
+    :func:`pending_jobs`), nor while another comparison holds the folder's lock.
     """
     if backend not in BACKENDS:
         raise RlafError(f"unknown backend {backend!r}; use one of: {', '.join(BACKENDS)}")
@@ -166,14 +172,18 @@ def run_comparison(jobs: Sequence[Job], out: str | os.PathLike[str],
         raise RlafError("--address is for the Ray backend; add --backend ray")
     if len({j.key for j in jobs}) != len(jobs):
         raise RlafError("the grid lists a job twice (same env, method and seed)")
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise RlafError(f"--out {out} is a file; give a folder for the comparison")
+    out = make_folder(out, "comparison folder")
+    with lock_folder(out):  # two drivers must never run jobs into one folder
+        return _run(jobs, out, backend, workers, address, on_result, execute_fn, overwrite)
+
+
+def _run(jobs: Sequence[Job], out: Path, backend: Backend, workers: int | None,
+         address: str | None, on_result: Callable[[JobResult], None] | None,
+         execute_fn: ExecuteFn, overwrite: bool) -> list[JobResult]:
     todo = pending_jobs(out, jobs, overwrite)
     for j in todo:  # a stale run that is rerun must not outlive a failed rerun
         if is_finished(job_dir(out, j)):
             shutil.rmtree(job_dir(out, j))
-    out.mkdir(parents=True, exist_ok=True)
     write_json(out / GRID_FILE, {"jobs": [j.key for j in jobs]})
     scratch = out / SCRATCH_DIR
     sweep_scratch(scratch)
@@ -204,8 +214,7 @@ def run_comparison(jobs: Sequence[Job], out: str | os.PathLike[str],
         if close:
             close()
         sweep_scratch(scratch)
-        with_files = scratch.is_dir() and any(scratch.iterdir())
-        if scratch.is_dir() and not with_files:
+        if scratch.is_dir() and not any(scratch.iterdir()):
             scratch.rmdir()
     return results
 
