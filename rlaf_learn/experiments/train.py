@@ -346,7 +346,7 @@ def _refuse_foreign(out: Path, overwrite: bool) -> None:
     always refused, since a checkpoint could not be written without deleting them.
     """
     foreign = _foreign(out)
-    in_checkpoint = [f for f in foreign if f.parent != out]
+    in_checkpoint = [f for f in foreign if f.parent != out or f.name in CHECKPOINT_DIRS]
     if in_checkpoint:
         raise RlafError(f"{in_checkpoint[0]} was not written by rlaf, which never deletes such "
                         f"files; move it out of {in_checkpoint[0].parent} and run again")
