@@ -25,6 +25,7 @@ def _files(tmp: Path) -> dict[str, Path]:
     (tmp / "types.json").write_text(json.dumps({"env": IRON, "agent": {"lr": "fast"}}))
     (tmp / "list.json").write_text("[1, 2]")
     (tmp / "broken-link").symlink_to(tmp / "nowhere")
+    (tmp / "lockdir" / ".rlaf.lock").mkdir(parents=True)
     (tmp / "norun").mkdir()
     (tmp / "norun" / "notes.txt").write_text("mine\n")
     return {p.name: p for p in tmp.iterdir()}
@@ -37,6 +38,7 @@ CASES = [
     ([*KNOWN, "--out", "{file.txt}/sub"], "a part of the path is a file"),
     ([*KNOWN, "--out", "/proc/x"], "cannot create the run folder /proc/x"),
     ([*KNOWN, "--out", "{broken-link}"], "exists and is not a folder (a broken link?)"),
+    ([*KNOWN, "--out", "{lockdir}"], "cannot create the lock file"),
     ([*KNOWN, "--out", "/proc/self"], "not part of an rlaf run"),
     ([*KNOWN, "--out", "{norun}"], "holds files that are not part of an rlaf run (notes.txt)"),
     (["train", "--env", IRON], "needs --out DIR"),

@@ -463,3 +463,11 @@ def test_sigkill_at_random_and_aimed_moments_then_rerun_gives_the_same_run(
             kills += p.wait() == -signal.SIGKILL
     assert kills >= 1  # the first, killed at 0.23 of the training's wall time, at least
     finish(shot)
+
+    # and a damaged checkpoint through the real command: one line, exit 2
+    (shot / "summary.json").unlink()
+    _truncate(shot / "checkpoint" / "state.json")
+    r = subprocess.run([sys.executable, "-m", "rlaf_learn.cli", "train", "--resume", str(shot)],
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stdout == ""
+    assert "state.json is damaged" in _one_line(r.stderr)
