@@ -3,12 +3,12 @@
 :mod:`~rlaf_learn.methods.base` defines what a method is and the registry;
 :mod:`~rlaf_learn.methods.baselines` the automaton baselines (``known``,
 ``shaping``, ``rm``, ``crm``, ``lpopl``); :mod:`~rlaf_learn.methods.rlaf` the
-RLAF methods (``static``, ``dynamic``). Importing this package registers them
-all, in that order.
+RLAF methods (``static``, ``dynamic``); :mod:`~rlaf_learn.methods.online` the
+``online`` RLAF method. Importing this package registers them all, in that order.
 """
 
-from rlaf_learn.methods import baselines, rlaf
+from rlaf_learn.methods import baselines, online, rlaf
 from rlaf_learn.methods.base import METHODS, Method, NoSettings, get_method, register_method
 
-__all__ = ["METHODS", "Method", "NoSettings", "baselines", "get_method", "register_method",
-           "rlaf"]
+__all__ = ["METHODS", "Method", "NoSettings", "baselines", "get_method", "online",
+           "register_method", "rlaf"]

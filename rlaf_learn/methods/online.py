@@ -1,0 +1,366 @@
+"""``online``: RLAF from the agent's own experience, with a learned potential (issue 10).
+
+The reward model learns from windows of the Q-learner's own episodes, so no
+env step is spent on separate data collection:
+
+1. **Windows.** Every ``window`` steps of each parallel copy become one
+   window of env states (an episode that ends early pads its window with its
+   last state, as absorbing acceptance does in DESIGN 5.1).
+2. **Relabelling.** The env part of a window is the same whatever the DFA
+   state was; each window is replayed from every live DFA state (the DFA run
+   recomputed on the window's labels, frozen once done), so one window gives
+   ``|live Q|`` segments, most of them in DFA states the agent has not reached.
+3. **Preferences.** Segments are scored by the subtask score (DESIGN 5) and
+   random pairs ranked by the score, ties kept as ties.
+4. **A potential.** The reward is a sparse base reward, ``-c`` a step until
+   acceptance (entering a rejecting sink costs ``c / (1 - gamma)``: never
+   arriving), plus ``gamma * phi(s', q') - phi(s, q)`` with ``phi = 0`` in
+   done product states, so the optimal policy is the base reward's, fastest
+   to acceptance, whatever ``phi`` is (Ng et al. 1999). A window's shaped
+   return telescopes to ``gamma^T phi(end) - phi(start)`` (plus the base
+   reward of its steps), so ``phi`` is fitted
+   with the hinge loss of DESIGN 5 on those endpoint returns: full-batch Adam
+   on the ``(S*Q,)`` table in numpy, no torch.
+5. **Refits without restarts.** ``phi`` is refitted every ``refit_steps``
+   agent steps from all windows so far (the newest ``max_windows``); the
+   Q-values the agent has already updated are shifted by the change of
+   potential, ``Q += phi_old - phi_new``, since the shaped values are the
+   unshaped ones minus ``phi``. Only those: shifting every entry would keep
+   the unshaped values of the untried ones at the *first* potential for ever
+   (shaped Q-learning is Q-learning initialised at ``phi``, Wiewiora 2003),
+   and no refit would then change what the agent does.
+6. **Counterfactual replay.** Each real transition updates Q for every live
+   DFA state, as ``crm`` does, with the learned reward.
+
+Before the first fit ``phi`` is the DFA's own progress, ``w_s * level(q)``
+(:mod:`rlaf_learn.feedback.scoring`): the automaton's coarse structure is
+known from the start and the windows add what only experience shows, the
+distances in the env (``prior="zero"`` starts from nothing instead).
+
+Status, measured (``solved_env_steps``: env steps until the greedy policy
+succeeds in >= 95% of 10 episodes at <= 1.1x the optimal length, greedy
+evaluation every 640 env steps, 64 copies, seeds 0-2): on DungeonQuest
+``online`` needs 7,040-24,320 env steps and ``crm`` 5,120-6,400; on
+BlindCraftsman 7,040-9,216 against 2,560-3,200. The potential of the prior
+alone (``fit_iterations=0``) does better than the fitted one (5,760-8,320
+and 4,480-6,144), and the hand-written potential ``w_s level - w_d d`` with
+the env's true distances better still (4,096-5,120 and 3,072-4,480): the
+fit from a few thousand steps of random-policy windows does not yet recover
+the distances well enough. This method does not beat ``crm`` yet.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from rlaf_learn.agents.q_learning import QLearner, RewardTable
+from rlaf_learn.feedback.preferences import preferences
+from rlaf_learn.feedback.scoring import ScoreWeights, resolved_weights, score_tables
+from rlaf_learn.methods.base import Method, register_method
+from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import TabularProduct
+
+if TYPE_CHECKING:
+    import torch
+
+__all__ = ["OnlineSettings", "fit_potential", "relabel_windows", "shaped_table"]
+
+
+@dataclass(frozen=True)
+class OnlineSettings:
+    """Settings of ``online``."""
+
+    window: int = 30
+    """Steps per window of the agent's experience (the preference segments)."""
+    stride: int = 10
+    """Each copy contributes a window (its last window steps) every stride steps."""
+    refit_steps: int = 1024
+    """Agent env steps between refits of the potential (rounded up to whole batches)."""
+    pairs_per_window: int = 2
+    """Preference pairs drawn per relabelled window at each refit."""
+    max_windows: int = 20_000
+    """Windows kept (the newest); older experience is dropped."""
+    relabel: bool = True
+    """Replay each window from every live DFA state (else only from the state it had)."""
+    correct_q: bool = True
+    """Shift the Q-values already updated by the change of potential at each refit
+    (Q += phi_old - phi_new); the untried ones start afresh from the new potential."""
+    prior: Literal["level", "zero"] = "level"
+    """The potential before the first fit: the DFA's progress level (w_s * level(q)), or 0."""
+    step_cost: float = 1.0
+    """The base reward: -step_cost a step until acceptance, and a rejecting sink counts as
+    never arriving; the learned potential is shaping on top of it."""
+    margin: float = 1.0
+    """Hinge margin on the endpoint returns of a strict pair."""
+    fit_iterations: int = 50
+    """Full-batch Adam steps per refit (the potential is warm-started)."""
+    fit_lr: float = 0.5
+    """Adam learning rate on the potential table."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "window": (1 <= self.window <= 10_000, "must be in [1, 10000]"),
+            "stride": (1 <= self.stride <= 10_000, "must be in [1, 10000]"),
+            "refit_steps": (1 <= self.refit_steps <= 10**12, "must be in [1, 10**12]"),
+            "pairs_per_window": (1 <= self.pairs_per_window <= 1000, "must be in [1, 1000]"),
+            "max_windows": (1 <= self.max_windows <= 10**7, "must be in [1, 10**7]"),
+            "prior": (self.prior in ("level", "zero"), "must be 'level' or 'zero'"),
+            "step_cost": (0 < self.step_cost <= 1e6, "must be in (0, 1e6]"),
+            "margin": (0 < self.margin <= 1e6, "must be in (0, 1e6]"),
+            "fit_iterations": (0 <= self.fit_iterations <= 100_000,
+                               "must be in [0, 100000]"),
+            "fit_lr": (0 < self.fit_lr <= 100, "must be in (0, 100]"),
+        })
+
+    def resolve(self, env_id: str) -> OnlineSettings:
+        return self
+
+
+def relabel_windows(product: TabularProduct, states: np.ndarray, start_q: np.ndarray
+                    ) -> np.ndarray:
+    """The DFA runs ``(N, T+1)`` of env-state windows ``states`` ``(N, T+1)`` from ``start_q``.
+
+    Row ``i`` starts in DFA state ``start_q[i]`` (having read the labels of
+    ``states[i, 0]``) and reads the labels of each later env state; a done
+    DFA state (accepting or a sink) is absorbing, as in the product episodes.
+    """
+    labels = product.label_ids[states]
+    q = np.empty(states.shape, dtype=np.int64)
+    q[:, 0] = start_q
+    done, delta = product.done, product.delta
+    for t in range(1, states.shape[1]):
+        prev = q[:, t - 1]
+        q[:, t] = np.where(done[prev], prev, delta[prev, labels[:, t]])
+    return q
+
+
+def _endpoint_scores(product: TabularProduct, states: np.ndarray, dfa: np.ndarray) -> np.ndarray:
+    """The subtask score ``w_s N_s - w_d d`` of each segment, from its DFA run and end state."""
+    tables = score_tables(product)
+    w = resolved_weights(product, ScoreWeights())
+    assert w.w_s is not None
+    progress = tables.level[dfa[:, -1]] - tables.level[dfa[:, 0]]
+    return w.w_s * progress - w.w_d * tables.subgoal_distance[dfa[:, -1], states[:, -1]]
+
+
+def fit_potential(phi: np.ndarray, start: np.ndarray, end: np.ndarray, bonus: np.ndarray,
+                  first: np.ndarray, second: np.ndarray, label: np.ndarray, discount: float,
+                  free: np.ndarray, settings: OnlineSettings) -> np.ndarray:
+    """Fit the potential table ``phi`` to ranked segments by the hinge loss (full-batch Adam).
+
+    Segment ``i`` runs from flat product state ``start[i]`` to ``end[i]``; its
+    shaped return is ``discount * phi[end] - phi[start] + bonus[i]``. Strict
+    pairs (``label`` 1 or 0) must be separated by ``settings.margin``; only
+    entries where ``free`` is true change. Returns the new table.
+    """
+    phi = phi.astype(np.float64).copy()
+    strict = label != 0.5
+    i, j = first[strict], second[strict]
+    sign = np.where(label[strict] == 1.0, 1.0, -1.0)  # +1: i preferred
+    if i.size == 0 or settings.fit_iterations == 0:
+        return phi
+    m, v = np.zeros_like(phi), np.zeros_like(phi)
+    b1, b2, eps = 0.9, 0.999, 1e-8
+    idx = np.concatenate([end[i], start[i], end[j], start[j]])
+    for k in range(1, settings.fit_iterations + 1):
+        ret = discount * phi[end] - phi[start] + bonus
+        active = sign * (ret[i] - ret[j]) < settings.margin
+        if not active.any():
+            break
+        g_pair = np.where(active, -sign, 0.0) / i.size  # dLoss / d(ret_i - ret_j)
+        grad = np.bincount(idx, np.concatenate([g_pair * discount, -g_pair,
+                                                -g_pair * discount, g_pair]),
+                           minlength=phi.size)
+        grad[~free] = 0.0
+        m = b1 * m + (1 - b1) * grad
+        v = b2 * v + (1 - b2) * grad * grad
+        step = settings.fit_lr * (m / (1 - b1 ** k)) / (np.sqrt(v / (1 - b2 ** k)) + eps)
+        phi -= np.where(free, step, 0.0)
+    return phi
+
+
+def shaped_table(product: TabularProduct, phi: np.ndarray, gamma: float,
+                 step_cost: float) -> RewardTable:
+    """``-step_cost`` a step, ``-step_cost / (1 - gamma)`` entering a rejecting sink (never
+    finishing), plus ``gamma phi(p') - phi(p)``; episodes end at done states.
+
+    The base reward ranks policies by their time to acceptance (a sink counts
+    as never arriving); with ``phi`` 0 on done product states the shaping
+    keeps its optimal policies.
+    """
+    nxt = product.flat_next
+    live = ~product.flat_done[:, None]
+    sink = (product.flat_done & ~product.flat_accepting)[nxt] & live
+    base = -step_cost - np.where(sink, step_cost * gamma / (1.0 - gamma), 0.0)
+    r = base + gamma * phi[nxt] - phi[:, None]
+    return RewardTable.ending(np.ascontiguousarray(np.where(live, r, 0.0), dtype=np.float64))
+
+
+@register_method
+class OnlineMethod(Method):
+    """RLAF, online: a potential learned from the agent's own relabelled windows."""
+
+    name = "online"
+    summary = ("RLAF: potential learned from windows of the agent's own experience, "
+               "relabelled for every DFA state; counterfactual Q-learning")
+    Settings = OnlineSettings
+    settings: OnlineSettings
+    counterfactual = True
+    learned = True
+
+    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
+                 seed: int) -> None:
+        super().__init__(product, settings, gamma=gamma, seed=seed)
+        s = self.settings
+        self.round_steps = s.refit_steps
+        self.observer = self._observe
+        n_q = product.n_dfa_states
+        self._free = ~product.flat_done
+        level = score_tables(product).level
+        w = resolved_weights(product, ScoreWeights())
+        assert w.w_s is not None
+        # Untried states look as far from their subgoal as any state can (the distance cap),
+        # so that what experience shows is never worse than what it has not shown.
+        cap = score_tables(product).cap
+        prior = (w.w_s * (level - level[product.accepting].max()) - w.w_d * cap
+                 if s.prior == "level" else np.zeros(n_q))
+        self.phi = self._bounded(np.where(self._free, np.tile(prior, product.n_env_states),
+                                          0.0))
+        self.windows = np.zeros((0, s.window + 1), dtype=np.int64)
+        self.window_q = np.zeros(0, dtype=np.int64)
+        self._hist: np.ndarray | None = None  # (B, T+1) env states of each copy's window
+        self._hist_q: np.ndarray | None = None  # (B, T+1) their DFA states
+        self._fill: np.ndarray | None = None  # (B,) steps in each copy's window so far
+        # Env state-actions the agent has taken: with counterfactual replay their Q-values
+        # have been updated for every live DFA state.
+        self.tried = np.zeros((product.n_env_states, product.n_actions), dtype=bool)
+        self.fits = 0
+        self.pairs = 0
+
+    # ---- experience
+    def _observe(self, p: np.ndarray, a: np.ndarray, p2: np.ndarray, end: np.ndarray) -> None:
+        n_q, t_max, stride = self.product.n_dfa_states, self.settings.window, self.settings.stride
+        if self._hist is None or self._hist.shape[0] != p.size:
+            self._hist = np.zeros((p.size, t_max + 1), dtype=np.int64)
+            self._hist_q = np.zeros((p.size, t_max + 1), dtype=np.int64)
+            self._fill = np.zeros(p.size, dtype=np.int64)
+        hist, fill, hist_q = self._hist, self._fill, self._hist_q
+        assert fill is not None and hist_q is not None
+        self.tried[p // n_q, a] = True
+        fresh = fill == 0  # a new episode: its first state
+        hist[fresh, -1] = p[fresh] // n_q
+        hist_q[fresh, -1] = p[fresh] % n_q
+        # Slide: the last window+1 env states of each copy's episode, newest last.
+        hist[:, :-1] = hist[:, 1:]
+        hist_q[:, :-1] = hist_q[:, 1:]
+        hist[:, -1] = p2 // n_q
+        hist_q[:, -1] = p2 % n_q
+        fill += 1
+        emit = (fill >= t_max) & ((fill - t_max) % stride == 0)
+        rows = [hist[emit]]
+        first_q = [hist_q[emit, 0]]
+        # An episode that ends before filling a window gives a shorter one, padded with its
+        # last state (absorbing, DESIGN 5.1).
+        for r in np.flatnonzero(end & (fill < t_max)):
+            k = int(fill[r])
+            padded = np.concatenate([hist[r, t_max - k:], np.full(t_max - k, hist[r, -1])])
+            rows.append(padded[None])
+            first_q.append(hist_q[r, t_max - k:t_max - k + 1])
+        fill[end] = 0
+        new = np.concatenate(rows)
+        if new.shape[0]:
+            keep = self.settings.max_windows
+            self.windows = np.concatenate([self.windows, new])[-keep:]
+            self.window_q = np.concatenate([self.window_q, *first_q])[-keep:]
+
+    # ---- the reward
+    def _bounded(self, phi: np.ndarray) -> np.ndarray:
+        """``phi`` scaled into ``(1 - gamma) |phi| <= step_cost / 2``.
+
+        Discounting makes standing still worth ``(1 - gamma) |phi|`` under a
+        negative potential; kept below the step cost, no step that makes no
+        progress looks like a gain.
+        """
+        bound = 0.5 * self.settings.step_cost / (1.0 - self.gamma)
+        top = float(np.abs(phi).max()) if phi.size else 0.0
+        return phi * (bound / top) if top > bound else phi
+
+    def _table(self) -> RewardTable:
+        return shaped_table(self.product, self.phi, self.gamma, self.settings.step_cost)
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return self._table()
+
+    def _segments(self) -> tuple[np.ndarray, np.ndarray]:
+        """Env states and DFA runs of the windows, relabelled from every live DFA state."""
+        p = self.product
+        if self.settings.relabel:
+            live = np.flatnonzero(~p.done)
+            states = np.repeat(self.windows, live.size, axis=0)
+            start_q = np.tile(live, self.windows.shape[0])
+        else:
+            states, start_q = self.windows, self.window_q
+        return states, relabel_windows(p, states, start_q)
+
+    def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
+        if self.windows.shape[0] < 2:
+            return None
+        t0 = time.perf_counter()
+        p, s = self.product, self.settings
+        states, dfa = self._segments()
+        scores = _endpoint_scores(p, states, dfa)
+        prefs = preferences(scores, s.pairs_per_window * states.shape[0], rng)
+        n_q = p.n_dfa_states
+        start, end = states[:, 0] * n_q + dfa[:, 0], states[:, -1] * n_q + dfa[:, -1]
+        # The base reward of each segment: -step_cost a step until done, never-arriving
+        # for a sink (its shaping part telescopes to the endpoints).
+        live = ~p.done[dfa[:, :-1]]
+        disc = self.gamma ** np.arange(s.window)
+        cost = -(live * disc).sum(axis=1) * s.step_cost
+        t_sink = np.argmax(p.sink[dfa], axis=1)
+        sunk = p.sink[dfa[:, -1]] & ~p.sink[dfa[:, 0]]
+        bonus = cost - np.where(sunk, s.step_cost * self.gamma ** t_sink / (1 - self.gamma), 0.0)
+        old = self.phi
+        self.phi = self._bounded(fit_potential(old, start, end, bonus, prefs.first,
+                                               prefs.second, prefs.label,
+                                               self.gamma ** s.window, self._free, s))
+        if s.correct_q:
+            shift = np.where(np.repeat(self.tried, p.n_dfa_states, axis=0)
+                             & self._free[:, None], (old - self.phi)[:, None], 0.0)
+            learner.q += shift
+        self.fits += 1
+        self.pairs = len(prefs)
+        self.reward_seconds += time.perf_counter() - t0
+        return self._table()
+
+    def info(self) -> dict[str, Any]:
+        return {"reward_fits": self.fits, "windows": int(self.windows.shape[0]),
+                "pairs": self.pairs}
+
+    # ---- checkpoints
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
+        js, arrays, tensors = super().state()
+        js.update(fits=self.fits, pairs=self.pairs)
+        arrays.update(phi=self.phi, windows=self.windows, window_q=self.window_q,
+                      tried=self.tried)
+        if self._hist is not None:
+            assert self._fill is not None and self._hist_q is not None
+            arrays.update(hist=self._hist, hist_q=self._hist_q, fill=self._fill)
+        return js, arrays, tensors
+
+    def load_state(self, js: dict[str, Any], arrays: dict[str, np.ndarray],
+                   tensors: dict[str, torch.Tensor]) -> None:
+        super().load_state(js, arrays, tensors)
+        self.fits, self.pairs = int(js["fits"]), int(js["pairs"])
+        self.phi = np.array(arrays["phi"], dtype=np.float64)
+        self.windows = np.array(arrays["windows"], dtype=np.int64)
+        self.window_q = np.array(arrays["window_q"], dtype=np.int64)
+        self.tried = np.array(arrays["tried"], dtype=bool)
+        if "hist" in arrays:
+            self._hist = np.array(arrays["hist"], dtype=np.int64)
+            self._hist_q = np.array(arrays["hist_q"], dtype=np.int64)
+            self._fill = np.array(arrays["fill"], dtype=np.int64)
