@@ -19,6 +19,12 @@ CLI, the comparison runner, the demo and the reproduction all call
 >>> summary["success_rate"], summary["mean_length"]
 (1.0, 23.0)
 
+Errors: a user's mistake (a setting, a spec, an env id, a run folder) raises an
+:class:`~rlaf_spec.errors.RlafError` whose message says where, what and how to
+fix it (the CLI prints it as one line, exit status 2); a library function
+called against its contract (arrays of the wrong shape, say) raises
+``ValueError`` or ``TypeError``, as Python code does.
+
 Importing this package registers the ``rlaf/`` gymnasium environments; it
 does not import torch (only learning a reward does).
 """

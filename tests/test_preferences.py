@@ -74,7 +74,7 @@ def test_sample_pairs_cover_all_ordered_pairs_and_repeat_by_seed() -> None:
     assert len(set(zip(first.tolist(), second.tolist(), strict=True))) == 20
     again = sample_pairs(5, 2000, np.random.default_rng(0))
     assert np.array_equal(first, again[0]) and np.array_equal(second, again[1])
-    with pytest.raises(RlafError, match="at least 2"):
+    with pytest.raises(ValueError, match="at least 2"):
         sample_pairs(1, 3, np.random.default_rng(0))
 
 

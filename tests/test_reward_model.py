@@ -131,7 +131,7 @@ def test_absorbing_states_in_the_export(iron: TabularProduct,
     assert fit.visited.shape == fit.table.shape and fit.visited.any()
     acc = iron.accepting
     assert (fit.table[:, acc] == fit.model.numpy_table()[fit.visited].max()).all()
-    with pytest.raises(RlafError, match="absorbing='none'.*bounds"):
+    with pytest.raises(ValueError, match="absorbing='none'.*bounds"):
         export_table(fit.model, iron, "none")
     raw = export_table(fit.model, iron, "learned")
     assert np.array_equal(raw, fit.model.numpy_table())
@@ -162,7 +162,7 @@ def test_continue_training_a_model(iron: TabularProduct) -> None:
     later = train_reward(iron, more, preferences(subtask_scores(iron, more), 2000, rng),
                          RewardConfig(epochs=3), model=first.model)
     assert not np.array_equal(later.table, first.table)
-    with pytest.raises(RlafError, match="made for this product"):
+    with pytest.raises(ValueError, match="made for this product"):
         train_reward(iron, seg, prefs, model=TableReward(2, 2, 2))
 
 

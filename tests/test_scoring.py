@@ -25,7 +25,6 @@ from rlaf_learn.feedback.scoring import (
 )
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 from rlaf_learn.tasks.product import TabularProduct
-from rlaf_spec.errors import RlafError
 
 SHIPPED = ("rlaf/IronSword-v0", "rlaf/DungeonQuest-v0", "rlaf/BuildingBridge-v0",
            "rlaf/BlindCraftsman-v0")
@@ -194,7 +193,7 @@ def test_transition_values_sum_q_dfa_over_the_steps(iron: TabularProduct) -> Non
     assert np.allclose(transition_value_scores(p.reward, seg), out_rewards)
     combined = combined_scores(p, seg, q_dfa, ScoreWeights(w_q=0.5))
     assert np.allclose(combined, subtask_scores(p, seg) + 0.5 * got)
-    with pytest.raises(RlafError, match="label_sets"):
+    with pytest.raises(ValueError, match="label_sets"):
         transition_value_scores(q_dfa[:, :-1], seg, p)
 
 

@@ -8,7 +8,6 @@ import pytest
 import rlaf_spec
 from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
 from rlaf_learn.tasks.product import TabularProduct
-from rlaf_spec.errors import RlafError
 
 
 def _check_dynamics(p: TabularProduct, seg: Segments) -> None:
@@ -78,7 +77,7 @@ def test_greedy_policy_and_epsilon(iron: TabularProduct) -> None:
 
 def test_bad_arguments(iron: TabularProduct) -> None:
     rng = np.random.default_rng(0)
-    with pytest.raises(RlafError, match="expected Q"):
+    with pytest.raises(ValueError, match="expected Q"):
         rollout_segments(iron, 3, 3, rng, policy=np.zeros((2, 2, 2)))
     with pytest.raises(ValueError, match="epsilon"):
         rollout_segments(iron, 3, 3, rng, epsilon=1.5)

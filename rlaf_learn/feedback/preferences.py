@@ -64,7 +64,7 @@ def sample_pairs(n_segments: int, n_pairs: int, rng: np.random.Generator
                  ) -> tuple[np.ndarray, np.ndarray]:
     """``n_pairs`` uniformly random ordered pairs of distinct segment indices."""
     if n_segments < 2:
-        raise RlafError(f"need at least 2 segments to make pairs, got {n_segments}")
+        raise ValueError(f"need at least 2 segments to make pairs, got {n_segments}")
     if n_pairs < 0:
         raise ValueError(f"n_pairs={n_pairs} must be >= 0")
     first = rng.integers(n_segments, size=n_pairs)

@@ -60,7 +60,6 @@ from rlaf_learn.feedback.reward_config import Absorbing, RewardConfig, RewardDiv
 from rlaf_learn.feedback.scoring import ScoreWeights, combined_scores, subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, rollout_segments
 from rlaf_learn.tasks.product import TabularProduct
-from rlaf_spec.errors import RlafError
 
 __all__ = [
     "RewardConfig", "RewardFit", "TableReward", "bt_loss", "export_table", "hinge_loss",
@@ -142,7 +141,7 @@ def export_table(model: TableReward, product: TabularProduct, absorbing: str = "
     if absorbing == "learned":
         return table
     if absorbing != "bounds":
-        raise RlafError(f"absorbing={absorbing!r}: expected one of {get_args(Absorbing)}")
+        raise ValueError(f"absorbing={absorbing!r}: expected one of {get_args(Absorbing)}")
     seen = table[visited] if visited is not None and visited.any() else table.ravel()
     table[:, product.accepting] = seen.max()
     table[:, product.sink] = seen.min()
@@ -254,11 +253,11 @@ def train_reward(
     if model is None:
         model = TableReward.for_product(product)
     elif model.table.numel() != n_sa:
-        raise RlafError(f"the model has {model.table.numel()} entries but this product has "
+        raise ValueError(f"the model has {model.table.numel()} entries but this product has "
                         f"{n_sa} state-actions; pass a model made for this product")
     if len(prefs) and (max(prefs.first.max(), prefs.second.max()) >= segments.n
                        or min(prefs.first.min(), prefs.second.min()) < 0):
-        raise RlafError(f"preferences index segments outside 0..{segments.n - 1}; "
+        raise ValueError(f"preferences index segments outside 0..{segments.n - 1}; "
                         "label the pairs of these segments")
     start = time.perf_counter()
     train, held = split(prefs, config.holdout, np.random.default_rng(seed))

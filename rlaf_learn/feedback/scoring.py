@@ -48,10 +48,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.feedback.trajectories import Segments
+from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.analysis import next_subgoals, progress_level
-from rlaf_spec.errors import RlafError
 
 __all__ = [
     "ScoreTables", "ScoreWeights", "combined_scores", "reindex_labels", "resolved_weights",
@@ -167,7 +166,7 @@ def transition_value_scores(q_dfa: np.ndarray, segments: Segments,
     if product is not None:
         want = (product.n_dfa_states, len(product.model.label_sets))
         if q_dfa.shape != want:
-            raise RlafError(f"q_dfa has shape {q_dfa.shape}; expected (DFA states, label sets) "
+            raise ValueError(f"q_dfa has shape {q_dfa.shape}; expected (DFA states, label sets) "
                             f"= {want}, columns in the order of product.model.label_sets")
     return q_dfa[segments.dfa_states[:, :-1], segments.label_ids[:, 1:]].sum(axis=1)
 

@@ -39,7 +39,6 @@ import numpy as np
 
 from rlaf_learn.agents.q_learning import greedy_actions
 from rlaf_learn.tasks.product import TabularProduct
-from rlaf_spec.errors import RlafError
 
 __all__ = ["Segments", "concat", "rollout_segments"]
 
@@ -158,7 +157,7 @@ def rollout_segments(
     if policy is not None:
         policy = np.asarray(policy)
         if policy.shape != shape:
-            raise RlafError(f"policy has shape {policy.shape}; expected Q[s, q, a] of shape "
+            raise ValueError(f"policy has shape {policy.shape}; expected Q[s, q, a] of shape "
                             f"{shape} for this product (env states, DFA states, actions)")
     states = np.empty((n, length + 1), dtype=np.int64)
     dfa_states = np.empty((n, length + 1), dtype=np.int64)
