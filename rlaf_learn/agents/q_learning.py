@@ -248,10 +248,11 @@ class QLearner:
     """
 
     def __init__(self, product: TabularProduct, config: QConfig, table: RewardTable) -> None:
-        self.max_episode_steps = config.max_episode_steps or product.max_episode_steps
-        if self.max_episode_steps is None:
+        limit = config.max_episode_steps or product.max_episode_steps
+        if limit is None:
             raise ValueError("no episode step limit: set QConfig.max_episode_steps, or build "
                              "the product from a registered env that has one")
+        self.max_episode_steps: int = limit
         self.product, self.config = product, config
         b = config.n_envs
         self._n_q, self._n_a = product.n_dfa_states, product.n_actions

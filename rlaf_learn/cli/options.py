@@ -55,16 +55,16 @@ def _walk(cls: type, path: tuple[str, ...], prefix: str, group: str,
           skip: Sequence[str] = ()) -> Iterable[Option]:
     hints = typing.get_type_hints(cls)
     docs = field_docs(cls)
-    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+    for f in dataclasses.fields(cls):
         if f.name in skip or not f.init:
             continue
         tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             yield from _walk(tp, (*path, f.name), prefix + f.metadata.get("prefix", ""),
                              group)
             continue
-        default = (f.default if f.default is not dataclasses.MISSING
-                   else f.default_factory())  # type: ignore[misc]
+        factory: Any = f.default_factory
+        default = f.default if f.default is not dataclasses.MISSING else factory()
         flag = "--" + prefix + flag_name(f).removeprefix("--")
         yield Option(flag, (*path, f.name), tp, default, docs.get(f.name, ""), group)
 

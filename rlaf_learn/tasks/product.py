@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Collection
 from functools import cached_property
-from typing import Any, NamedTuple, overload
+from typing import Any, Literal, NamedTuple, overload
 
 import gymnasium as gym
 import numpy as np
@@ -35,7 +35,8 @@ from rlaf_spec import DFA, Spec, load_spec
 from rlaf_spec.analysis import distances, rejecting_sinks
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Labeller", "ProductStep", "ProductWrapper", "TabularProduct", "resolve_dfa"]
+__all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "TabularProduct",
+           "resolve_dfa"]
 
 #: ``labeller(obs, info) -> the set of true propositions``.
 Labeller = Callable[[Any, dict[str, Any]], Collection[str]]
@@ -70,6 +71,10 @@ def resolve_dfa(spec: SpecLike, env: gym.Env[Any, Any] | str | None = None) -> D
     return load_spec(spec_path(env_id)).dfa
 
 
+#: How :class:`ProductWrapper` shows the DFA state beside the env observation.
+Observation = Literal["auto", "pair", "flat", "dict"]
+
+
 class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """``env x dfa``: observations carry the DFA state, episodes end on acceptance or a sink.
 
@@ -93,7 +98,7 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
         spec: SpecLike = None,
         labeller: Labeller | None = None,
         *,
-        observation: str = "auto",
+        observation: Observation = "auto",
         reward: str | Callable[[int, frozenset[str], int], float] = "known",
         weights: KnownReward | None = None,
     ) -> None:
