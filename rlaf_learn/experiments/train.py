@@ -15,6 +15,12 @@ folder (DESIGN 6):
 - ``learning_curve.png``: success and episode length against env steps,
 - ``checkpoint/``: the whole state (:mod:`rlaf_learn.experiments.checkpoint`);
   :func:`resume` continues from it and gives what an uninterrupted run gives.
+- ``.rlaf.lock``: held while a run trains or resumes, so a second one refuses.
+
+A folder is only ever used for one run: :func:`train` into a folder that
+holds the same run resumes it (or, finished, leaves it), and refuses another
+run, a damaged one or files it did not write unless ``overwrite``, which
+deletes rlaf's own files and nothing else (docs/training.md has the table).
 
 This is the only place that seeds: one ``numpy`` generator from
 ``config.seed`` for training, one for evaluation, so evaluating more or less
@@ -391,7 +397,7 @@ def _read_config(out: Path, fix: str) -> TrainConfig:
 
 def _read_summary(out: Path) -> dict[str, Any] | None:
     """``summary.json`` of a finished run, or None when it is missing or damaged (the
-    checkpoint of a finished run rewrites it exactly)."""
+    checkpoint of the finished run then gives it again)."""
     try:
         summary = read_json(out / SUMMARY_FILE, "run summary", "rewriting it from the checkpoint")
     except RlafError as exc:
@@ -510,11 +516,6 @@ def _continue(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         log.warning("%s holds an interrupted run of this configuration: resuming it at %d "
                     "env steps (pass --overwrite to start over instead)", out, run.env_steps)
     return _loop(run, out, progress, should_stop)
-
-
-def load_config(path: str | os.PathLike[str]) -> TrainConfig:
-    """The :class:`TrainConfig` saved in a ``config.json`` (every value checked)."""
-    return TrainConfig.from_json(read_json(path, "run configuration"), str(path))
 
 
 def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None] | None = None,
