@@ -213,6 +213,19 @@ def _rehash(d: Path, name: str) -> None:
     state_path.write_text(json.dumps(state))
 
 
+def _edit_arrays(d: Path, key: str, value: np.ndarray) -> None:
+    """Change one array of the checkpoint and record the new checksum, as a hand edit might."""
+    path = d / "checkpoint" / "arrays.npz"
+    with np.load(path) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    arrays[key] = value
+    np.savez(path, **arrays)  # type: ignore[arg-type]
+    state_path = d / "checkpoint" / "state.json"
+    state = json.loads(state_path.read_text())
+    state["checkpoint_files"]["arrays.npz"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    state_path.write_text(json.dumps(state))
+
+
 def _edit_state(d: Path, key: str, value: Any) -> None:
     path = d / "checkpoint" / "state.json"
     state = json.loads(path.read_text())
@@ -241,6 +254,15 @@ DAMAGES = {
         d / "checkpoint" / "arrays.npz").unlink()),
     "arrays.npz garbage, rehashed": ("checkpoint/arrays.npz", lambda d: _rehash(
         d, "arrays.npz")),
+    "arrays.npz: a position off the board": ("checkpoint", lambda d: _edit_arrays(
+        d, "learner.pos", np.full(16, 10**6))),
+    "arrays.npz: a NaN in the Q table": ("checkpoint", lambda d: _edit_arrays(
+        d, "learner.q", np.full_like(np.load(d / "checkpoint" / "arrays.npz")["learner.q"],
+                                     np.nan))),
+    "arrays.npz: log columns of different lengths": ("checkpoint", lambda d: _edit_arrays(
+        d, "log.length", np.zeros(1, np.int64))),
+    "arrays.npz: a Q table of another task": ("checkpoint", lambda d: _edit_arrays(
+        d, "learner.q", np.zeros((3, 4)))),
     "tensors.pt truncated": ("checkpoint/tensors.pt", lambda d: _truncate(
         d / "checkpoint" / "tensors.pt")),
     "tensors.pt garbage, rehashed": ("checkpoint/tensors.pt", lambda d: _rehash(

@@ -245,6 +245,20 @@ class TrainingInterrupted(Exception):
         self.out_dir, self.env_steps = out_dir, env_steps
 
 
+def _check_learner(learner: QLearner) -> None:
+    """A checkpoint whose checksums pass may still have been written by hand: the learner's
+    state must be one that Q-learning could have reached."""
+    n_states = learner.q.shape[0]
+    limit = learner.max_episode_steps or 0
+    ok = (np.isfinite(learner.q).all()
+          and learner.ep_length.shape == learner.ep_return.shape == learner.pos.shape
+          and ((learner.pos >= 0) & (learner.pos < n_states)).all()
+          and ((learner.ep_length >= 0) & (learner.ep_length <= limit)).all()
+          and np.isfinite(learner.ep_return).all() and learner.env_steps >= 0)
+    if not ok:
+        raise ValueError("the learner's arrays hold values Q-learning never reaches")
+
+
 class _Run:
     """The mutable state of one run, checkpointable as a whole."""
 
@@ -323,8 +337,11 @@ class _Run:
         table = RewardTable(a["table.reward"], a["table.terminal_value"])
         self.learner = QLearner(self.product, self.q_config, table)
         self.learner.load_arrays({k[8:]: v for k, v in a.items() if k.startswith("learner.")})
-        self.log = EpisodeLog.from_arrays({k[4:]: v for k, v in a.items()
-                                           if k.startswith("log.")})
+        _check_learner(self.learner)
+        log_arrays = {k[4:]: v for k, v in a.items() if k.startswith("log.")}
+        if len({np.shape(v) for v in log_arrays.values()}) > 1:
+            raise ValueError("the episode log's columns differ in length")
+        self.log = EpisodeLog.from_arrays(log_arrays)
         self.rng, self.eval_rng = restore_rng(s["rng"]), restore_rng(s["eval_rng"])
         self.evals = list(s["evals"])
         self.wall, self.q_seconds = float(s["wall"]), float(s["q_seconds"])
