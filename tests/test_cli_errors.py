@@ -4,7 +4,6 @@ status 2, never a traceback; the line says what is wrong (and the run folder is 
 from __future__ import annotations
 
 import json
-import os
 import re
 from pathlib import Path
 
@@ -57,8 +56,8 @@ CASES = [
      "(--epsilon-decay-steps) must be >= 0"),
     ([*KNOWN, "--steps", "100000000000000000000000", "--out", "{tmp}/r"], "(--steps) must be in"),
     ([*KNOWN, "--steps", "1e400", "--out", "{tmp}/r"], "--steps: invalid integer"),
-    ([*KNOWN, "--lr", "nan", "--out", "{tmp}/r"], "lr: expected a finite number, got nan"),
-    ([*KNOWN, "--lr", "inf", "--out", "{tmp}/r"], "lr: expected a finite number, got inf"),
+    ([*KNOWN, "--lr", "nan", "--out", "{tmp}/r"], "--lr nan: must be a finite number"),
+    ([*KNOWN, "--lr", "inf", "--out", "{tmp}/r"], "--lr inf: must be a finite number"),
     ([*KNOWN, "--envs", "abc", "--out", "{tmp}/r"], "argument --envs: invalid integer value"),
     ([*KNOWN, "--checkpoint-seconds", "0", "--out", "{tmp}/r"], "(--checkpoint-seconds)"),
     ([*KNOWN, "--method", "statc", "--out", "{tmp}/r"], "did you mean 'static'"),
@@ -116,17 +115,22 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Capture
     assert sorted(tmp_path.rglob("*")) == before  # nothing written, not even a lock file
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
-def test_an_unwritable_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_an_unwritable_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                              monkeypatch: pytest.MonkeyPatch) -> None:
+    # Root may write anywhere (CI runs as root), so the refusal is the OS's, simulated.
     locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        assert rlaf([*KNOWN, "--out", str(locked / "run")]) == 2
-    finally:
-        locked.chmod(0o700)
+    real_mkdir = Path.mkdir
+
+    def refuse(self: Path, *args: object, **kwargs: object) -> None:
+        if self == locked / "run":
+            raise PermissionError(13, "Permission denied", str(self))
+        real_mkdir(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Path, "mkdir", refuse)
+    assert rlaf([*KNOWN, "--out", str(locked / "run")]) == 2
     err = capsys.readouterr().err
-    assert "cannot create the run folder" in err and len(err.strip().splitlines()) == 1
+    assert "cannot create the run folder" in err and "Permission denied" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_help_still_works(capsys: pytest.CaptureFixture[str]) -> None:

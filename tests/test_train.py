@@ -121,7 +121,7 @@ def _spec(tmp_path: Path, props: str, formula: str) -> str:
     (["--env", "rlaf/IronSwordContinuous-v0"], "continuous"),
     (["--env", IRON, "--method", "static", "--steps", "5000"], "use --steps 90064 or more"),
     (["--env", IRON, "--method", "known", "--steps", "10"], "use --steps 64 or more"),
-    (["--env", IRON, "--envs", "0"], "n_envs=0 (--envs) must be at least 1"),
+    (["--env", IRON, "--envs", "0"], "n_envs=0 (--envs) must be in [1, 1000000]"),
     (["--env", IRON, "--method", "static", "--segments", "200", "--reward-lr", "1e38"],
      "smaller --reward-lr"),
     (["--env", IRON], "needs --out DIR"),

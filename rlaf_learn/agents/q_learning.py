@@ -42,6 +42,8 @@ from rlaf_learn.tasks.product import TabularProduct
 
 #: Upper bound of any step count a user may give (a budget of 10**23 is a typo).
 MAX_STEPS = 10**12
+#: Upper bound of the parallel copies (each costs a row of every batch array).
+MAX_COPIES = 1_000_000
 
 __all__ = [
     "EpisodeBatch", "EvalResult", "Observer", "QConfig", "QLearner", "RewardTable",
@@ -79,7 +81,7 @@ class QConfig:
 
     def __post_init__(self) -> None:
         require_fields(self, {
-            "n_envs": (self.n_envs >= 1, "must be at least 1"),
+            "n_envs": (1 <= self.n_envs <= MAX_COPIES, f"must be in [1, {MAX_COPIES}]"),
             "gamma": (0.0 < self.gamma < 1.0, "must be in (0, 1)"),
             "lr": (0.0 < self.lr <= 1.0, "must be in (0, 1]"),
             "epsilon_start": (0.0 <= self.epsilon_start <= 1.0, "must be in [0, 1]"),

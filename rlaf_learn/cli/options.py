@@ -194,5 +194,8 @@ def config_from_args(values: dict[Option, Any], env: str | None, method: str | N
             o = wrong[0]
             raise SettingError(f"{o.flag} is a setting of {', '.join(o.methods)}, not of "
                                f"--method {chosen}; drop it or choose one of those methods")
+    for o, value in values.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise SettingError(f"{o.flag} {value}: must be a finite number")
     data = _nest(values, data)
     return TrainConfig.from_json(data, where)
