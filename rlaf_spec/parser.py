@@ -25,9 +25,7 @@ hint: the `(` at line 1, column 4 is never closed
 
 from __future__ import annotations
 
-import difflib
 import functools
-import string
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -36,14 +34,15 @@ from pathlib import Path
 from typing import NamedTuple
 
 from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
-from lark.exceptions import (
-    UnexpectedCharacters,
-    UnexpectedInput,
-    UnexpectedToken,
-    VisitError,
-)
+from lark.exceptions import UnexpectedInput, VisitError
 from lark.tree import Meta
 
+from rlaf_spec.diagnose import (
+    Source,
+    did_you_mean,
+    keyword_error,
+    syntax_error,
+)
 from rlaf_spec.errors import SpecError, SpecNameError, SpecSyntaxError, SpecValueError
 from rlaf_spec.formula import (
     FALSE,
@@ -68,16 +67,19 @@ from rlaf_spec.formula import (
     WeakNext,
     WeakUntil,
     is_pattern,
-    is_propositional,
 )
 
-__all__ = ["MAX_REPEAT", "SpecSource", "grammar_text", "parse", "parse_spec"]
+__all__ = ["MAX_REPEAT", "MAX_TEXT", "SpecSource", "grammar_text", "parse", "parse_spec"]
 
-#: Largest count ``repeat(n, p)`` accepts; more copies than the compiler's
-#: default state limit can never compile.
-MAX_REPEAT = 100_000
+#: Largest count ``repeat(n, p)`` accepts. ``repeat(n, a)`` has a DFA of
+#: n + 1 states, so the count is bounded well below the compiler's default
+#: state limit, where compiling it still takes seconds, not minutes.
+MAX_REPEAT = 10_000
 
-STATEMENT_KEYWORDS = ("task", "props", "exclusive", "let", "formula")
+#: Longest text (in characters) that :func:`parse` and :func:`parse_spec` take;
+#: far above any spec a person writes, it bounds the parser's time and memory
+#: (about 3 s for a formula of this size).
+MAX_TEXT = 1_000_000
 
 
 # --------------------------------------------------------------------------
@@ -141,7 +143,8 @@ def parse(text: str, *, file: str | None = None) -> Formula:
 
     Raises :class:`SpecSyntaxError` for text that does not follow the grammar
     and :class:`SpecValueError` for a misused pattern (``repeat(0, a)``,
-    ``seq(F a)``).
+    ``seq(F a)``) or a text longer than :data:`MAX_TEXT`. Any depth of
+    nesting parses: nothing here recurses.
 
     >>> parse("G !a -> F b")
     Implies(left=Always(arg=Not(arg=Atom(name='a'))), right=Eventually(arg=Atom(name='b')))
@@ -149,9 +152,9 @@ def parse(text: str, *, file: str | None = None) -> Formula:
     ...     (Atom("wood"), AllOf((Atom("iron"), Atom("stone")))))
     True
     """
-    src = _Source(text, file)
-    tree = src.parse_tree(_formula_parser())
-    return src.build(tree, src.bare_atom)
+    src = Source(text, file)
+    tree = _parse_tree(src, _formula_parser())
+    return _build(src, tree, functools.partial(_bare_atom, src)).formula
 
 
 def parse_spec(text: str, *, file: str | None = None) -> SpecSource:
@@ -166,8 +169,8 @@ def parse_spec(text: str, *, file: str | None = None) -> SpecSource:
     >>> s.name, s.props, str(s.formula)
     ('t', ('a', 'b'), 'seq(a, b) & G !b')
     """
-    src = _Source(text, file)
-    tree = src.parse_tree(_spec_parser())
+    src = Source(text, file)
+    tree = _parse_tree(src, _spec_parser())
     return _SpecReader(src, tree).read()
 
 
@@ -175,85 +178,87 @@ def parse_spec(text: str, *, file: str | None = None) -> SpecSource:
 # Building the AST
 
 
+class _Node(NamedTuple):
+    """A built formula and whether it is propositional (an event), known bottom-up."""
+
+    formula: Formula
+    propositional: bool
+
+
 class _Item(NamedTuple):
     """A pattern item with where it starts and ends in the text."""
 
-    formula: Formula
+    node: _Node
     start: int
     end: int
 
 
-class _Builder(Transformer_NonRecursive):
-    """Parse tree -> Formula. Atoms go through ``resolve``, which may substitute or refuse them.
+def _unary(cls: Callable[[Formula], Formula], *, boolean: bool = False
+           ) -> Callable[[_Builder, list[_Node]], _Node]:
+    def build(self: _Builder, c: list[_Node]) -> _Node:
+        return _Node(cls(c[0].formula), boolean and c[0].propositional)
+    return build
 
-    Non-recursive, so that a long chain such as ``a & a & ... & a`` cannot
-    exhaust Python's recursion limit.
+
+def _binary(cls: Callable[[Formula, Formula], Formula], *, boolean: bool = False
+            ) -> Callable[[_Builder, list[_Node]], _Node]:
+    def build(self: _Builder, c: list[_Node]) -> _Node:
+        left, right = c
+        return _Node(cls(left.formula, right.formula),
+                     boolean and left.propositional and right.propositional)
+    return build
+
+
+class _Builder(Transformer_NonRecursive):
+    """Parse tree -> :class:`_Node`. Atoms go through ``resolve``, which may substitute or refuse.
+
+    Non-recursive, so that a formula nested 100,000 deep cannot exhaust
+    Python's recursion limit; whether a node is propositional is computed
+    bottom-up with the node, so that checking pattern items costs nothing.
     """
 
-    def __init__(self, src: _Source, resolve: Callable[[Token], Formula]) -> None:
+    def __init__(self, src: Source, resolve: Callable[[Token], _Node]) -> None:
         super().__init__()
         self._src = src
         self._resolve = resolve
 
-    def atom(self, c: list[Token]) -> Formula:
+    def atom(self, c: list[Token]) -> _Node:
         return self._resolve(c[0])
 
-    def true(self, _: list[object]) -> Formula:
-        return TRUE
+    def true(self, _: list[object]) -> _Node:
+        return _Node(TRUE, True)
 
-    def false(self, _: list[object]) -> Formula:
-        return FALSE
+    def false(self, _: list[object]) -> _Node:
+        return _Node(FALSE, True)
 
-    def last(self, _: list[object]) -> Formula:
-        return LAST
+    def last(self, _: list[object]) -> _Node:
+        # `last` talks about the position in the trace: not an event.
+        return _Node(LAST, False)
 
-    def not_(self, c: list[Formula]) -> Formula:
-        return Not(c[0])
-
-    def next(self, c: list[Formula]) -> Formula:
-        return Next(c[0])
-
-    def weak_next(self, c: list[Formula]) -> Formula:
-        return WeakNext(c[0])
-
-    def eventually(self, c: list[Formula]) -> Formula:
-        return Eventually(c[0])
-
-    def always(self, c: list[Formula]) -> Formula:
-        return Always(c[0])
-
-    def and_(self, c: list[Formula]) -> Formula:
-        return And(c[0], c[1])
-
-    def or_(self, c: list[Formula]) -> Formula:
-        return Or(c[0], c[1])
-
-    def implies(self, c: list[Formula]) -> Formula:
-        return Implies(c[0], c[1])
-
-    def iff(self, c: list[Formula]) -> Formula:
-        return Iff(c[0], c[1])
-
-    def until(self, c: list[Formula]) -> Formula:
-        return Until(c[0], c[1])
-
-    def release(self, c: list[Formula]) -> Formula:
-        return Release(c[0], c[1])
-
-    def weak_until(self, c: list[Formula]) -> Formula:
-        return WeakUntil(c[0], c[1])
+    not_ = _unary(Not, boolean=True)
+    next = _unary(Next)
+    weak_next = _unary(WeakNext)
+    eventually = _unary(Eventually)
+    always = _unary(Always)
+    and_ = _binary(And, boolean=True)
+    or_ = _binary(Or, boolean=True)
+    implies = _binary(Implies, boolean=True)
+    iff = _binary(Iff, boolean=True)
+    until = _binary(Until)
+    release = _binary(Release)
+    weak_until = _binary(WeakUntil)
 
     @v_args(meta=True)
-    def item(self, meta: Meta, c: list[Formula]) -> _Item:
+    def item(self, meta: Meta, c: list[_Node]) -> _Item:
         return _Item(c[0], meta.start_pos, meta.end_pos)
 
-    def seq(self, c: list[_Item]) -> Formula:
-        return Seq(self._items("seq", c))
+    def seq(self, c: list[_Item]) -> _Node:
+        return _Node(Seq(self._items("seq", c)), False)
 
-    def all(self, c: list[_Item]) -> Formula:
-        return AllOf(self._items("all", c))
+    def all(self, c: list[_Item]) -> _Node:
+        return _Node(AllOf(self._items("all", c)), False)
 
-    def repeat(self, c: list[Token | _Item]) -> Formula:
+    def repeat(self, c: list[Token | _Item]) -> _Node:
         count, item = c
         assert isinstance(count, Token) and isinstance(item, _Item)
         # Compare the digits before converting: int() refuses huge literals.
@@ -264,16 +269,19 @@ class _Builder(Transformer_NonRecursive):
                 hint="`repeat(n, p)` is `seq(p, ..., p)` with n >= 1 copies",
             )
         if len(digits) > len(str(MAX_REPEAT)) or int(digits) > MAX_REPEAT:
+            shown = digits if len(digits) <= 12 else digits[:9] + "..."
             raise self._src.error(
-                SpecValueError, "`repeat` count is too large", count.start_pos or 0,
-                hint=f"the count is at most {MAX_REPEAT}",
+                SpecValueError, f"`repeat` count {shown} is above the limit of {MAX_REPEAT}",
+                count.start_pos or 0,
+                hint=f"the count is at most {MAX_REPEAT}: `repeat(n, a)` has a DFA of "
+                "n + 1 states",
             )
         (f,) = self._items("repeat", [item])
-        return Repeat(int(digits), f)
+        return _Node(Repeat(int(digits), f), False)
 
     def _items(self, pattern: str, items: Sequence[_Item]) -> tuple[Formula, ...]:
         for it in items:
-            if not (is_propositional(it.formula) or is_pattern(it.formula)):
+            if not (it.node.propositional or is_pattern(it.node.formula)):
                 shown = self._src.text[it.start:it.end]
                 if len(shown) > 40:
                     shown = shown[:37] + "..."
@@ -285,74 +293,42 @@ class _Builder(Transformer_NonRecursive):
                     hint="an event is propositional (atoms, `true`, `false`, `!`, `&`, `|`, "
                     "`->`, `<->`); put temporal operators outside: `seq(a, b) & G !c`",
                 )
-        return tuple(it.formula for it in items)
+        return tuple(it.node.formula for it in items)
 
 
 # --------------------------------------------------------------------------
-# Source text, positions and errors
+# Source text to tree to AST
 
 
-@dataclass(frozen=True)
-class _Source:
-    text: str
-    file: str | None
-
-    def line_col(self, pos: int) -> tuple[int, int]:
-        pos = max(0, min(pos, len(self.text)))
-        line = self.text.count("\n", 0, pos) + 1
-        return line, pos - (self.text.rfind("\n", 0, pos) + 1) + 1
-
-    def error(
-        self, cls: type[SpecError], message: str, pos: int, *, hint: str | None = None
-    ) -> SpecError:
-        line, col = self.line_col(pos)
-        return cls(message, file=self.file, line=line, column=col, source=self.text, hint=hint)
-
-    def where(self, pos: int) -> str:
-        line, col = self.line_col(pos)
-        return f"line {line}, column {col}"
-
-    def parse_tree(self, lark: Lark) -> Tree:
-        try:
-            return lark.parse(self.text)
-        except UnexpectedInput as exc:
-            raise _syntax_error(self, lark, exc) from None
-
-    def build(self, tree: Tree, resolve: Callable[[Token], Formula]) -> Formula:
-        try:
-            result = _Builder(self, resolve).transform(tree)
-        except VisitError as exc:
-            if isinstance(exc.orig_exc, SpecError):
-                raise exc.orig_exc from None
-            if isinstance(exc.orig_exc, RecursionError):
-                # The builder is iterative, but the AST helpers it calls recurse.
-                raise self.error(
-                    SpecValueError, "formula is nested too deeply",
-                    getattr(tree.meta, "start_pos", 0),
-                    hint="split it into `let` definitions or simplify it",
-                ) from None
-            raise
-        assert isinstance(result, Formula)
-        return result
-
-    def bare_atom(self, tok: Token) -> Formula:
-        """Atom resolution for a bare formula: anything but a keyword."""
-        if tok in KEYWORDS:
-            raise _keyword_error(self, tok)
-        return Atom(str(tok))
+def _parse_tree(src: Source, lark: Lark) -> Tree:
+    if len(src.text) > MAX_TEXT:
+        raise SpecValueError(
+            f"the text is {len(src.text):,} characters long; the limit is {MAX_TEXT:,}",
+            file=src.file,
+            hint="split the task, or name repeated parts with `let`",
+        )
+    try:
+        return lark.parse(src.text)
+    except UnexpectedInput as exc:
+        raise syntax_error(src, lark, exc) from None
 
 
-def _keyword_error(src: _Source, tok: Token) -> SpecError:
-    return src.error(
-        SpecSyntaxError, f"`{tok}` is a keyword", tok.start_pos or 0,
-        hint="keywords (" + ", ".join(sorted(KEYWORDS)) + ") cannot name a proposition; "
-        f"rename it, e.g. `{tok}_`",
-    )
+def _build(src: Source, tree: Tree, resolve: Callable[[Token], _Node]) -> _Node:
+    try:
+        result = _Builder(src, resolve).transform(tree)
+    except VisitError as exc:
+        if isinstance(exc.orig_exc, SpecError):
+            raise exc.orig_exc from None
+        raise
+    assert isinstance(result, _Node)
+    return result
 
 
-def _did_you_mean(name: str, candidates: Sequence[str]) -> str | None:
-    close = difflib.get_close_matches(name, candidates, n=1, cutoff=0.6)
-    return f"did you mean `{close[0]}`?" if close else None
+def _bare_atom(src: Source, tok: Token) -> _Node:
+    """Atom resolution for a bare formula: anything but a keyword."""
+    if tok in KEYWORDS:
+        raise keyword_error(src, tok)
+    return _Node(Atom(str(tok)), True)
 
 
 # --------------------------------------------------------------------------
@@ -362,18 +338,19 @@ def _did_you_mean(name: str, candidates: Sequence[str]) -> str | None:
 class _SpecReader:
     """Walks the statements of a spec tree in file order; names must be declared before use."""
 
-    def __init__(self, src: _Source, tree: Tree) -> None:
+    def __init__(self, src: Source, tree: Tree) -> None:
         self.src = src
         self.statements: list[Tree] = [t for t in tree.children if isinstance(t, Tree)]
         self.props: dict[str, int] = {}  # name -> position of its declaration
-        self.lets: dict[str, tuple[Formula, int]] = {}
+        self.lets: dict[str, tuple[_Node, int]] = {}
+        self.defining: Token | None = None  # the `let` whose body is being read
         self.exclusive: list[tuple[str, ...]] = []
-        # Every name declared anywhere, for "declared later" hints.
-        self.declared_anywhere: dict[str, int] = {}
+        # Every name declared anywhere (and by which statement), for "declared later" hints.
+        self.declared_anywhere: dict[str, tuple[int, str]] = {}
         for st in self.statements:
             if st.data in ("props", "let"):
                 for tok in _names(st)[: None if st.data == "props" else 1]:
-                    self.declared_anywhere.setdefault(str(tok), tok.start_pos or 0)
+                    self.declared_anywhere.setdefault(str(tok), (tok.start_pos or 0, st.data))
 
     def read(self) -> SpecSource:
         name: Token | None = None
@@ -396,7 +373,16 @@ class _SpecReader:
             else:
                 if formula is not None:
                     raise self._duplicate("formula", at, formula[1])
-                formula = (self.src.build(st.children[-1], self._resolve), at)
+                body = st.children[-1]
+                assert isinstance(body, Tree)
+                formula = (_build(self.src, body, self._resolve).formula, at)
+        if not self.statements:
+            raise self.src.error(
+                SpecSyntaxError, "the spec is empty" if not self.src.text.strip()
+                else "the spec has only comments", 0,
+                hint="a spec has a `task NAME`, `props p1, p2, ...` and a `formula ...`; "
+                "see docs/spec-language.md",
+            )
         if name is None:
             raise self.src.error(
                 SpecSyntaxError, "missing `task` statement", 0,
@@ -411,7 +397,7 @@ class _SpecReader:
             name=str(name),
             props=tuple(self.props),
             exclusive=tuple(self.exclusive),
-            definitions=tuple((n, f) for n, (f, _) in self.lets.items()),
+            definitions=tuple((n, node.formula) for n, (node, _) in self.lets.items()),
             formula=formula[0],
             text=self.src.text,
             file=self.src.file,
@@ -470,29 +456,46 @@ class _SpecReader:
                 hint=f"first defined at {self.src.where(self.lets[name][1])}",
             )
         assert isinstance(body, Tree)
-        self.lets[name] = (self.src.build(body, self._resolve), at)
+        self.defining = tok
+        self.lets[name] = (_build(self.src, body, self._resolve), at)
+        self.defining = None
 
-    def _resolve(self, tok: Token) -> Formula:
+    def _resolve(self, tok: Token) -> _Node:
         name = str(tok)
         if name in self.lets:
             return self.lets[name][0]
         if name in self.props:
-            return Atom(name)
+            return _Node(Atom(name), True)
+        if self.defining is not None and name == str(self.defining):
+            raise self.src.error(
+                SpecNameError, f"`{name}` is used in its own definition", tok.start_pos or 0,
+                hint="a `let` is a name for a formula, not a recursive definition; "
+                "for repetition use `G`, `U`, `W` or `repeat(n, p)`",
+            )
         raise self._undeclared(tok, "", lets=True)
 
     def _undeclared(self, tok: Token, context: str, *, lets: bool) -> SpecError:
         name, at = str(tok), tok.start_pos or 0
         known = list(self.props) + (list(self.lets) if lets else [])
-        later = self.declared_anywhere.get(name)
+        later, by = self.declared_anywhere.get(name, (-1, ""))
         if not lets and name in self.lets:
             hint: str | None = f"`{name}` is a `let` name; groups list propositions"
-        elif later is not None and later > at:
-            hint = (
-                f"`{name}` is declared at {self.src.where(later)}, after its use; "
-                "declare names before using them"
+        elif later > at:
+            where = self.src.where(later)
+            if by == "let":
+                cycle = (" (and a `let` cannot use itself, so definitions are never cyclic)"
+                         if self.defining is not None else "")
+                return self.src.error(
+                    SpecNameError, f"`{name}` is used before its `let`", at,
+                    hint=f"`{name}` is defined at {where}; move that `let` above this use"
+                    + cycle,
+                )
+            return self.src.error(
+                SpecNameError, f"proposition `{name}` is used before its declaration", at,
+                hint=f"`{name}` is declared at {where}; move the `props` line above this use",
             )
         else:
-            hint = _capitalised_hint(self.src.text, tok, known) or _did_you_mean(name, known)
+            hint = _capitalised_hint(self.src.text, tok, known) or did_you_mean(name, known)
             if hint is None:
                 hint = f"declare it: `props {', '.join([*self.props, name])}`"
         message = f"undeclared proposition `{name}`" + (f" {context}" if context else "")
@@ -528,222 +531,3 @@ def _end_of_tokens(text: str) -> int:
     except UnexpectedInput:
         pass
     return end
-
-
-# --------------------------------------------------------------------------
-# Syntax errors: name the mistake from the tokens around it
-
-_BINARY = frozenset({"<->", "->", "|", "||", "&", "&&", "U", "R", "W"})
-_UNARY = frozenset({"!", "~", "X", "WX", "F", "G"})
-_PATTERNS = frozenset({"seq", "all", "repeat"})
-_CONSTANTS = frozenset({"true", "false", "last"})
-# Lark's names for the punctuation terminals, in the order errors list them.
-_PUNCTUATION = (("COMMA", ","), ("RPAR", ")"), ("EQUAL", "="))
-
-
-def _text(tok: Token) -> str:
-    """A token's role: its literal text, or NAME / INT."""
-    return tok.type if tok.type in ("NAME", "INT") else str(tok)
-
-
-def _starts_operand(t: str) -> bool:
-    return t in ("NAME", "(") or t in _UNARY or t in _PATTERNS or t in _CONSTANTS
-
-
-def _ends_operand(t: str) -> bool:
-    return t in ("NAME", ")") or t in _CONSTANTS
-
-
-def _describe_expected(expected: set[str]) -> str:
-    """Lark's expected terminals in words: "`)`, `,` or an operator"."""
-    parts: list[str] = []
-    if "LPAR" in expected:  # wherever a formula may start, so may `(`
-        parts.append("a formula")
-    elif "NAME" in expected:
-        parts.append("a name")
-    if expected & {"AMPERSAND", "VBAR", "_UNTIL"}:
-        parts.append("an operator")
-    parts += [f"`{text}`" for name, text in _PUNCTUATION if name in expected]
-    if "INT" in expected:
-        parts.append("a number")
-    if "TASK" in expected:
-        parts.append("a statement")
-    if "$END" in expected:
-        parts.append("end of input")
-    if not parts:
-        return "something else"
-    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " or " + parts[-1]
-
-
-def _tokens_before(lark: Lark, text: str, pos: int) -> list[Token]:
-    out: list[Token] = []
-    try:
-        for tok in lark.lex(text):
-            if (tok.start_pos or 0) >= pos:
-                break
-            out.append(tok)
-    except UnexpectedInput:
-        pass
-    return out
-
-
-def _syntax_error(src: _Source, lark: Lark, exc: UnexpectedInput) -> SpecError:
-    if isinstance(exc, UnexpectedCharacters):
-        return _bad_character(src, exc.pos_in_stream or 0)
-    if not isinstance(exc, UnexpectedToken):  # pragma: no cover - LALR raises only these two
-        return src.error(SpecSyntaxError, "syntax error", exc.pos_in_stream or 0)
-    # LALR reports the end of the text as a `$END` token placed on the last token.
-    tok = None if exc.token.type == "$END" else exc.token
-    pos = len(src.text) if tok is None else (tok.start_pos or 0)
-    # Lark's `expected` comes from LALR tables that merge contexts (it offers
-    # `)` at the top level); replaying the parser state gives the exact set.
-    interactive = exc.interactive_parser
-    expected = set(interactive.accepts()) if interactive is not None else set(exc.expected)
-    return _bad_token(src, _tokens_before(lark, src.text, pos), tok, expected)
-
-
-def _bad_token(
-    src: _Source, before: list[Token], tok: Token | None, expected: set[str]
-) -> SpecError:
-    """Name the mistake when ``tok`` (``None``: the end of the text) cannot come next.
-
-    ``before`` are the tokens up to ``tok``; ``expected`` are the terminals
-    the parser would have taken instead. The rules go from the most specific
-    reading of the mistake to the most general.
-    """
-
-    def err(message: str, at: Token | int, hint: str | None = None) -> SpecError:
-        pos = at if isinstance(at, int) else (at.start_pos or 0)
-        return src.error(SpecSyntaxError, message, pos, hint=hint)
-
-    opened: list[int] = []  # indices in `before` of the `(` not yet closed, innermost last
-    for i, b in enumerate(before):
-        if b == "(":
-            opened.append(i)
-        elif b == ")" and opened:
-            opened.pop()
-    in_pattern = bool(opened) and opened[-1] > 0 and _text(before[opened[-1] - 1]) in _PATTERNS
-    prev = before[-1] if before else None
-    p = _text(prev) if prev is not None else ""
-    t = _text(tok) if tok is not None else ""
-    end = (prev.end_pos or 0) if prev is not None else 0
-    here: Token | int = tok if tok is not None else end
-    found = f"`{tok}`" if tok is not None else "end of input"
-    unclosed = (
-        f"the `(` at {src.where(before[opened[-1]].start_pos or 0)} is never closed"
-        if opened
-        else None
-    )
-    wants_formula = "LPAR" in expected  # wherever a formula may start, so may `(`
-
-    if t == "INT":
-        return err(
-            f"unexpected number `{tok}`", here,
-            "numbers appear only as the count of `repeat(n, p)`",
-        )
-    if prev is not None and p in _BINARY:
-        hint = f"write a formula after `{prev}`, e.g. `a {prev} b`"
-        if t in STATEMENT_KEYWORDS:
-            hint += f"; `{tok}` starts a new statement"
-        return err(f"`{prev}` needs a right operand", prev, hint)
-    if prev is not None and p in _UNARY:
-        example = f"{prev}a" if p in ("!", "~") else f"{prev} a"
-        return err(
-            f"`{prev}` needs an operand", prev, f"write a formula after it, e.g. `{example}`"
-        )
-    if t == ")" and not opened:
-        return err("unmatched `)`", here, "remove it, or add the `(` it closes")
-    if prev is not None and p in _PATTERNS and t != "(":
-        usage = "repeat(n, p)" if p == "repeat" else f"{p}(p1, ..., pn)"
-        return err(
-            f"`{prev}` is a keyword", prev,
-            f"write `{usage}`; a proposition cannot be called `{prev}`",
-        )
-    if "TASK" in expected and not expected & {"LPAR", "AMPERSAND", "COMMA"}:
-        return _not_a_statement(src, tok, here)
-    if t in _BINARY and not _ends_operand(p):
-        return err(f"`{tok}` needs a left operand", here, f"write a formula before `{tok}`")
-    if p == "(" and len(before) >= 2 and _text(before[-2]) == "repeat":
-        return err(
-            "`repeat` needs a count first", here,
-            "write `repeat(n, p)` with n a positive integer",
-        )
-    if tok is None and opened:
-        return err("missing `)`", end, unclosed)
-    if wants_formula and not _starts_operand(t):
-        if p == "(" and t == ")" and len(before) >= 2 and _text(before[-2]) in ("seq", "all"):
-            return err(f"`{before[-2]}` needs at least one item", here)
-        after = f" after `{prev}`" if prev is not None else ""
-        hint = "remove the trailing `,`" if p == "," else "write an LTLf formula, e.g. `F a`"
-        return err(f"expected a formula{after}, found {found}", here, hint)
-    if tok is None:
-        return err(f"unexpected end of input, expected {_describe_expected(expected)}", end)
-    if t == "NAME" and "TASK" in expected and _close_keyword(str(tok)):
-        return _not_a_statement(src, tok, here)
-    if _ends_operand(p) and _starts_operand(t) and expected & {"AMPERSAND", "COMMA"}:
-        if "AMPERSAND" not in expected:  # a list of names, not a formula
-            return err(f"missing `,` before `{tok}`", tok)
-        if t == "WX":
-            return err("`WX` (weak next) takes one operand", tok, "weak until is `W`: `a W b`")
-        hint = "join them with an operator such as `&`, `|`, `->` or `U`"
-        if in_pattern:
-            hint += ", or separate pattern items with `,`"
-        return err(f"missing operator before `{tok}`", tok, hint)
-    if "NAME" in expected and (t in KEYWORDS or t in STATEMENT_KEYWORDS):
-        if t in STATEMENT_KEYWORDS and p in (",", *STATEMENT_KEYWORDS):
-            return err(f"expected a name after `{prev}`, found `{tok}`", tok)
-        return _keyword_error(src, tok)
-    if opened and "RPAR" in expected:
-        return err("missing `)`", tok, unclosed)
-    return err(
-        f"unexpected {found}, expected {_describe_expected(expected)}", tok,
-        "equivalence is `<->`" if t == "=" else None,
-    )
-
-
-def _close_keyword(word: str) -> str | None:
-    close = difflib.get_close_matches(word, STATEMENT_KEYWORDS, n=1, cutoff=0.6)
-    return close[0] if close else None
-
-
-def _not_a_statement(src: _Source, tok: Token | None, at: Token | int) -> SpecError:
-    found = f"`{tok}`" if tok is not None else "end of input"
-    close = _close_keyword(str(tok)) if tok is not None and tok.type == "NAME" else None
-    return src.error(
-        SpecSyntaxError, f"expected a statement, found {found}",
-        at if isinstance(at, int) else (at.start_pos or 0),
-        hint=f"did you mean `{close}`?" if close else
-        "statements start with `task`, `props`, `exclusive`, `let` or `formula`",
-    )
-
-
-_WORD_CHARS = string.ascii_letters + string.digits + "_"
-
-
-def _bad_character(src: _Source, pos: int) -> SpecError:
-    text = src.text
-    c = text[pos] if pos < len(text) else ""
-    shown = f"`{c}`" if c.isprintable() and not c.isspace() else f"U+{ord(c or ' '):04X}"
-    nxt = text[pos + 1 : pos + 2]
-    hint: str | None = None
-    if c.isascii() and c.isupper():
-        head, tail = text[:pos], text[pos:]
-        start, stop = len(head.rstrip(_WORD_CHARS)), len(tail) - len(tail.lstrip(_WORD_CHARS))
-        word = head[start:] + tail[:stop]
-        hint = f"atoms are lower case: write `{word.lower()}`"
-    elif c == "#":
-        hint = "comments (`#`) are allowed in `.ltl` files, not in a bare formula"
-    elif c == "-" or (c == "=" and nxt == ">"):
-        hint = "implication is `->`"
-    elif c in ("<", "="):
-        hint = "equivalence is `<->`" + ("; `=` appears only in `let NAME = formula`"
-                                          if c == "=" else "")
-    elif c in ("\"", "'"):
-        hint = "atoms are written without quotes"
-    elif c in ("[", "]", "{", "}"):
-        hint = "group with `(` and `)`"
-    elif c == ";":
-        hint = "statements need no `;`: each starts with its keyword"
-    elif c.isalpha():
-        hint = "atoms use the letters a-z, the digits 0-9 and `_`"
-    return src.error(SpecSyntaxError, f"unexpected character {shown}", pos, hint=hint)

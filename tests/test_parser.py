@@ -31,7 +31,7 @@ from rlaf_spec.formula import (
     WeakNext,
     WeakUntil,
 )
-from rlaf_spec.parser import MAX_REPEAT, SpecSource, parse, parse_spec
+from rlaf_spec.parser import MAX_REPEAT, MAX_TEXT, SpecSource, parse, parse_spec
 
 SPECS = Path(__file__).resolve().parent.parent / "specs"
 a, b, c, d = Atom("a"), Atom("b"), Atom("c"), Atom("d")
@@ -150,7 +150,7 @@ def test_repeat_count_bounds() -> None:
         assert info.value.column == 8
     assert parse(f"repeat({MAX_REPEAT}, a)") == Repeat(MAX_REPEAT, a)
     for count in (MAX_REPEAT + 1, "9" * 5000):  # the latter is past int()'s digit limit
-        with pytest.raises(SpecValueError, match="too large"):
+        with pytest.raises(SpecValueError, match=f"above the limit of {MAX_REPEAT}"):
             parse(f"repeat({count}, a)")
 
 
@@ -158,9 +158,50 @@ def test_long_chains_do_not_hit_the_recursion_limit() -> None:
     assert isinstance(parse(" & ".join(["a"] * 3000)), And)
     assert isinstance(parse("!" * 3000 + "a"), Not)
     assert parse("(" * 3000 + "a" + ")" * 3000) == a
-    # too deep for the AST helpers: a located error, not a RecursionError
-    with pytest.raises(SpecValueError, match="nested too deeply"):
-        parse("seq(" + "!" * 5000 + "a)")
+    # pattern items are checked bottom-up, not by walking each item again
+    assert isinstance(parse("seq(" + "!" * 5000 + "a)"), Seq)
+    assert isinstance(parse("seq(" * 3000 + "a" + ")" * 3000), Seq)
+    with pytest.raises(SpecValueError, match="cannot be an item"):
+        parse("seq(" * 3000 + "F a" + ")" * 3000)
+
+
+DEEP = 100_000
+
+
+@pytest.mark.parametrize("text", [
+    "!" * DEEP + "a",
+    "X " * (DEEP // 10) + "a",
+    "(" * DEEP + "a" + ")" * DEEP,
+    " & ".join(["a"] * DEEP),
+    # The right-associative chains take the same path (a deep LALR stack) at a
+    # fifth of the length, to keep the suite fast; parsing is linear.
+    " U ".join(["a"] * (DEEP // 5)),
+    " -> ".join(["a"] * (DEEP // 5)),
+], ids=["not", "next", "parens", "and-chain", "until-chain", "implies-chain"])
+def test_nested_100000_deep_parses(text: str) -> None:
+    f = parse(text)
+    depth = 0
+    while f.children():  # walk down the leftmost or only branch, without recursion
+        f = f.children()[-1] if isinstance(f, (Until, Implies)) else f.children()[0]
+        depth += 1
+    assert f == a and depth in (0, DEEP // 10, DEEP // 5 - 1, DEEP - 1, DEEP)
+
+
+def test_deep_errors_are_located() -> None:
+    with pytest.raises(SpecSyntaxError, match="missing `\\)`") as info:
+        parse("(" * DEEP + "a")
+    assert (info.value.line, info.value.column) == (1, DEEP + 2)
+    with pytest.raises(SpecSyntaxError, match="`!` needs an operand") as info:
+        parse("!" * DEEP)
+    assert info.value.column == DEEP
+
+
+def test_text_size_limit() -> None:
+    with pytest.raises(SpecValueError, match="the limit is 1,000,000") as info:
+        parse("a" + " " * MAX_TEXT)
+    assert info.value.line is None
+    with pytest.raises(SpecValueError, match="the limit"):
+        parse_spec("#" * (MAX_TEXT + 1))
 
 
 @given(formulas())
@@ -199,7 +240,33 @@ FORMULA_ERRORS = [
     ("a & Key", SpecSyntaxError, "unexpected character `K`", 1, 5,
      "atoms are lower case: write `key`"),
     ("woodPile", SpecSyntaxError, "unexpected character `P`", 1, 5, "write `woodpile`"),
-    ("a Until b", SpecSyntaxError, "unexpected character `U`", 1, 3, "atoms are lower case"),
+    ("a Until b", SpecSyntaxError, "`Until` is not an operator", 1, 3, "did you mean `U`?"),
+    ("a AND b", SpecSyntaxError, "`AND` is not an operator", 1, 3, "did you mean `&`?"),
+    ("NOT a", SpecSyntaxError, "`NOT` is not an operator", 1, 1, "did you mean `!`?"),
+    ("True", SpecSyntaxError, "unexpected character `T`", 1, 1, "constants are lower case"),
+    # words for operators
+    ("a until b", SpecSyntaxError, "`until` is not an operator", 1, 3, "`a U b`"),
+    ("seq(a, b) and c", SpecSyntaxError, "`and` is not an operator", 1, 11, "`a & b`"),
+    ("a or b", SpecSyntaxError, "`or` is not an operator", 1, 3, "`a | b`"),
+    ("a implies b", SpecSyntaxError, "`implies` is not an operator", 1, 3, "`a -> b`"),
+    ("a iff b", SpecSyntaxError, "`iff` is not an operator", 1, 3, "`a <-> b`"),
+    ("a release b", SpecSyntaxError, "`release` is not an operator", 1, 3, "`a R b`"),
+    ("a xor b", SpecSyntaxError, "`xor` is not an operator", 1, 3, "`!(a <-> b)`"),
+    ("not a", SpecSyntaxError, "`not` is not an operator", 1, 1, "`!a`"),
+    ("a & not(b)", SpecSyntaxError, "`not` is not an operator", 1, 5, "`!a`"),
+    ("eventually a", SpecSyntaxError, "`eventually` is not an operator", 1, 1, "`F a`"),
+    ("always(a)", SpecSyntaxError, "`always` is not an operator", 1, 1, "`G a`"),
+    ("next a", SpecSyntaxError, "`next` is not an operator", 1, 1, "`X a`"),
+    ("f a", SpecSyntaxError, "`f` is not an operator", 1, 1, "upper case: did you mean `F`?"),
+    ("a u b", SpecSyntaxError, "`u` is not an operator", 1, 3, "upper case: did you mean `U`?"),
+    # calls of functions that do not exist
+    ("sequence(a, b)", SpecSyntaxError,
+     "`sequence` is not a pattern: there is no function `sequence(...)`", 1, 1,
+     "did you mean `seq(...)`?"),
+    ("a & foo(b)", SpecSyntaxError, "`foo` is not a pattern: there is no function `foo(...)`",
+     1, 5, "`repeat(n, p)`"),
+    ("rpeat(2, a)", SpecSyntaxError, "`rpeat` is not a pattern: there is no function "
+     "`rpeat(...)`", 1, 1, "did you mean `repeat(...)`?"),
     ("a & task", SpecSyntaxError, "`task` is a keyword", 1, 5, "cannot name a proposition"),
     ("seq & a", SpecSyntaxError, "`seq` is a keyword", 1, 1, "seq(p1, ..., pn)"),
     ("a | repeat", SpecSyntaxError, "`repeat` is a keyword", 1, 5, "repeat(n, p)"),
@@ -215,12 +282,44 @@ FORMULA_ERRORS = [
     ("a WX b", SpecSyntaxError, "`WX` (weak next) takes one operand", 1, 3, "`a W b`"),
     ("a & 3", SpecSyntaxError, "unexpected number `3`", 1, 5, "repeat(n, p)"),
     ("a # note", SpecSyntaxError, "unexpected character `#`", 1, 3, "`.ltl` files"),
-    ("a => b", SpecSyntaxError, "unexpected character `=`", 1, 3, "implication is `->`"),
-    ("a - b", SpecSyntaxError, "unexpected character `-`", 1, 3, "implication is `->`"),
-    ("a = b", SpecSyntaxError, "unexpected character `=`", 1, 3, "equivalence is `<->`"),
+    # operators of other tools
+    ("G(a => F b)", SpecSyntaxError, "`=>` is not an operator", 1, 5, "did you mean `->`"),
+    ("a==>b", SpecSyntaxError, "`==>` is not an operator", 1, 2, "did you mean `->`"),
+    ("a --> b", SpecSyntaxError, "`-->` is not an operator", 1, 3, "did you mean `->`"),
+    ("a - b", SpecSyntaxError, "`-` is not an operator", 1, 3, "did you mean `->`"),
+    ("a = b", SpecSyntaxError, "`=` is not an operator", 1, 3, "did you mean `<->`"),
+    ("a == b", SpecSyntaxError, "`==` is not an operator", 1, 3, "did you mean `<->`"),
+    ("a <=> b", SpecSyntaxError, "`<=>` is not an operator", 1, 3, "did you mean `<->`"),
+    ("a <- b", SpecSyntaxError, "`<-` is not an operator", 1, 3, "`b -> a`"),
+    ("a != b", SpecSyntaxError, "`!=` is not an operator", 1, 3, "`!(a <-> b)`"),
+    ("a ^ b", SpecSyntaxError, "`^` is not an operator", 1, 3, "exclusive or"),
+    ("a &&& b", SpecSyntaxError, "`&&&` is not an operator", 1, 3, "did you mean `&`"),
+    ("a ||| b", SpecSyntaxError, "`|||` is not an operator", 1, 3, "did you mean `|`"),
+    ("a |& b", SpecSyntaxError, "`|&` is not an operator", 1, 3, None),
+    ("a < b", SpecSyntaxError, "`<` is not an operator", 1, 3, "the operators are"),
+    ("a ∧ b", SpecSyntaxError, "`∧` is not an operator", 1, 3, "did you mean `&`"),
+    ("□ a", SpecSyntaxError, "`□` is not an operator", 1, 1, "did you mean `G`"),
+    ("a & & b", SpecSyntaxError, "`&` needs a right operand", 1, 3, None),
+    ("my-prop", SpecSyntaxError, "`-` cannot appear in a name", 1, 3, "write `my_prop`"),
+    # repeat's shape
+    ("repeat(3)", SpecSyntaxError, "`repeat` needs an item after its count", 1, 9,
+     "`repeat(3, a)`"),
+    ("repeat(3, a, b)", SpecSyntaxError, "`repeat` takes one item after its count", 1, 12,
+     "repeat(n, seq(a, b))"),
+    ("repeat(-1, a)", SpecSyntaxError, "unexpected character `-` in the count of `repeat`",
+     1, 8, "at least 1"),
+    ("repeat(1.5, a)", SpecSyntaxError, "unexpected character `.` in the count of `repeat`",
+     1, 9, None),
+    ("a, b", SpecSyntaxError, "unexpected `,`, expected end of input", 1, 2, "join formulas"),
+    ("seq(a,,b)", SpecSyntaxError, "expected a formula after `,`, found `,`", 1, 7, "extra"),
     ("a & \"b\"", SpecSyntaxError, "unexpected character `\"`", 1, 5, "without quotes"),
-    ("a & é", SpecSyntaxError, "unexpected character `é`", 1, 5, "a-z"),
-    ("a\x00", SpecSyntaxError, "unexpected character U+0000", 1, 2, None),
+    ("a & é", SpecSyntaxError, "non-ASCII letter `é` in a name", 1, 5, "a-z"),
+    ("a & café", SpecSyntaxError, "non-ASCII letter `é` in a name", 1, 8, "write `cafe`"),
+    ("a\x00", SpecSyntaxError, "unexpected control character U+0000", 1, 2, "binary"),
+    ("\ufeffa", SpecSyntaxError, "byte-order mark (U+FEFF) at the start of the text", 1, 1,
+     "without a byte-order mark"),
+    ("a &\u00a0b", SpecSyntaxError, "invisible character U+00A0 (no-break space)", 1, 4,
+     "plain space"),
     ("repeat(0, a)", SpecValueError, "`repeat` needs a count of at least 1", 1, 8, None),
 ]
 
@@ -336,7 +435,8 @@ def test_spec_without_props_may_use_constants() -> None:
 H = "task t\nprops wood, iron\n"
 
 SPEC_ERRORS = [
-    ("", SpecSyntaxError, "missing `task` statement", 1, 1, "task dungeon_quest"),
+    ("", SpecSyntaxError, "the spec is empty", 1, 1, "`task NAME`"),
+    ("# only a comment\n\n", SpecSyntaxError, "the spec has only comments", 1, 1, None),
     ("props a\nformula a", SpecSyntaxError, "missing `task` statement", 1, 1, None),
     ("task t\nprops a  # no formula\n", SpecSyntaxError, "missing `formula` statement", 2, 8,
      "`formula`"),
@@ -350,8 +450,14 @@ SPEC_ERRORS = [
      "did you mean `iron`?"),
     (H + "formula stone", SpecNameError, "undeclared proposition `stone`", 3, 9,
      "props wood, iron, stone"),
-    (H + "formula x\nlet x = wood", SpecNameError, "undeclared proposition `x`", 3, 9,
-     "declared at line 4, column 5, after its use"),
+    (H + "formula x\nlet x = wood", SpecNameError, "`x` is used before its `let`", 3, 9,
+     "defined at line 4, column 5; move that `let` above"),
+    (H + "formula x\nprops x", SpecNameError, "proposition `x` is used before its declaration",
+     3, 9, "declared at line 4, column 7"),
+    (H + "let x = y\nlet y = x\nformula x", SpecNameError, "`y` is used before its `let`",
+     3, 9, "never cyclic"),
+    (H + "let x = x & wood\nformula x", SpecNameError, "`x` is used in its own definition",
+     3, 9, "not a recursive definition"),
     ("task t\nprops factory\nformula Factory", SpecNameError,
      "undeclared proposition `actory`", 3, 10, "atoms are lower case: did you mean `factory`?"),
     (H + "formula Wood", SpecSyntaxError, "unexpected character `W`", 3, 9,
@@ -386,6 +492,39 @@ SPEC_ERRORS = [
      "expected a formula after `=`, found `formula`", 4, 1, None),
     (H + "let x wood\nformula wood", SpecSyntaxError, "unexpected `wood`, expected `=`", 3, 7,
      None),
+    (H + "let = wood\nformula wood", SpecSyntaxError,
+     "expected a `let` name after `let`, found `=`", 3, 5, "let NAME = formula"),
+    (H + "let x := wood\nformula x", SpecSyntaxError, "`:=` is not how a name is defined",
+     3, 7, "let NAME = formula"),
+    (H + "formula: wood", SpecSyntaxError, "no `:` after `formula`", 3, 8, None),
+    (H + "formula = wood", SpecSyntaxError, "no `=` after `formula`", 3, 9, None),
+    ("task: t\nformula true", SpecSyntaxError, "no `:` after `task`", 1, 5, None),
+    ("task my-task\nformula true", SpecSyntaxError, "`-` cannot appear in a task name", 1, 8,
+     "task names are identifiers (a-z, 0-9 and `_`): write `my_task`"),
+    ("task my task\nformula true", SpecSyntaxError, "a task name is one identifier", 1, 9,
+     "`task my_task`"),
+    ("task dungeon quest\nformula true", SpecSyntaxError, "a task name is one identifier",
+     1, 14, "`task dungeon_quest`"),
+    ("task 3\nformula true", SpecSyntaxError, "expected a task name, found the number `3`",
+     1, 6, "`t3`"),
+    ("task \"t\"\nformula true", SpecSyntaxError, "unexpected character `\"`", 1, 6,
+     "without quotes"),
+    ("task Quest\nformula true", SpecSyntaxError, "unexpected character `Q`", 1, 6,
+     "task names are lower case: write `quest`"),
+    (H + "props my-prop\nformula wood", SpecSyntaxError,
+     "`-` cannot appear in a proposition name", 3, 9, "write `my_prop`"),
+    (H + "let my-x = wood\nformula wood", SpecSyntaxError, "`-` cannot appear in a `let` name",
+     3, 7, "write `my_x`"),
+    (H + "props café\nformula wood", SpecSyntaxError, "non-ASCII letter `é` in a name", 3, 10,
+     "write `cafe`"),
+    (H + "formula G(wood => F iron)", SpecSyntaxError, "`=>` is not an operator", 3, 16,
+     "did you mean `->`"),
+    (H + "formula wood until iron", SpecSyntaxError, "`until` is not an operator", 3, 14,
+     "`a U b`"),
+    (H + "formula seq(wood, iron) and G !wood", SpecSyntaxError, "`and` is not an operator",
+     3, 25, "`a & b`"),
+    ("task t\r\nprops a,\tb\r\nformula a U\r\n", SpecSyntaxError,
+     "`U` needs a right operand", 3, 11, None),
     ("tsk t\n", SpecSyntaxError, "expected a statement, found `tsk`", 1, 1,
      "did you mean `task`?"),
     (H + "lett x = wood", SpecSyntaxError, "expected a statement, found `lett`", 3, 1,
@@ -393,15 +532,14 @@ SPEC_ERRORS = [
     ("task seq\nformula true", SpecSyntaxError, "`seq` is a keyword", 1, 6, None),
     (H + "props all\nformula wood", SpecSyntaxError, "`all` is a keyword", 3, 7, None),
     ("task\nprops a\nformula a", SpecSyntaxError,
-     "expected a name after `task`, found `props`", 2, 1, None),
+     "expected a task name after `task`, found `props`", 2, 1, None),
     (H + "props a b\nformula a", SpecSyntaxError, "missing `,` before `b`", 3, 9, None),
-    (H + "props a,\nformula a", SpecSyntaxError, "expected a name after `,`, found `formula`",
-     4, 1, None),
+    (H + "props a,\nformula a", SpecSyntaxError,
+     "expected a proposition name after `,`, found `formula`", 4, 1, None),
     (H + "formula wood\n   iron", SpecSyntaxError, "missing operator before `iron`", 4, 4, None),
     (H + "formula wood ; iron", SpecSyntaxError, "unexpected character `;`", 3, 14, "no `;`"),
-    (H + "formula wood = iron", SpecSyntaxError,
-     "unexpected `=`, expected an operator, a statement or end of input", 3, 14,
-     "equivalence is `<->`"),
+    (H + "formula wood = iron", SpecSyntaxError, "`=` is not an operator", 3, 14,
+     "did you mean `<->` (equivalence)? `=` appears only in `let NAME = formula`"),
     (H + "formula seq(wood, F iron)", SpecValueError,
      "`F iron` cannot be an item of `seq`: pattern items are events or nested patterns", 3, 19,
      "seq(a, b) & G !c"),
