@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import networkx as nx
 
@@ -35,23 +36,37 @@ __all__ = [
 ]
 
 
-def to_graph(dfa: DFA) -> nx.DiGraph:
-    """The state graph: nodes are states (``accepting`` attribute), edges carry ``guard``."""
+def to_graph(dfa: DFA, guards: bool = True) -> nx.DiGraph:
+    """The state graph: nodes are states (``accepting`` attribute), edges carry ``guard``.
+
+    With ``guards=False`` the edges carry no guard, and building the graph
+    costs no guard printing (what the distances need).
+    """
     g = nx.DiGraph()
     for q in range(dfa.states):
         g.add_node(q, accepting=q in dfa.accepting, initial=q == dfa.initial)
-    for t in dfa.transitions():
-        g.add_edge(t.src, t.dst, guard=t.guard)
+    if guards:
+        for t in dfa.iter_transitions():
+            g.add_edge(t.src, t.dst, guard=t.guard)
+    else:
+        for q in range(dfa.states):
+            g.add_edges_from((q, d) for d in dfa.successor_states(q))
     return g
 
 
+@lru_cache(maxsize=16)
 def _graph(dfa: DFA) -> nx.DiGraph:
-    # Graphs are rebuilt from guards, which costs; keep one per DFA value.
-    cache = dfa._cache
-    if "graph" not in cache:
-        cache["graph"] = to_graph(dfa)
-    graph: nx.DiGraph = cache["graph"]
-    return graph
+    # Memoised by the function, keyed by the immutable DFA (never stored in it).
+    return to_graph(dfa, guards=False)
+
+
+@lru_cache(maxsize=16)
+def _distances(dfa: DFA) -> dict[int, float]:
+    rev = _graph(dfa).reverse(copy=False)
+    found: dict[int, int] = {}
+    if dfa.accepting:
+        found = nx.multi_source_dijkstra_path_length(rev, set(dfa.accepting), weight=None)
+    return {q: found.get(q, math.inf) for q in range(dfa.states)}
 
 
 def distances(dfa: DFA) -> dict[int, float]:
@@ -59,14 +74,7 @@ def distances(dfa: DFA) -> dict[int, float]:
 
     Accepting states are at distance 0.
     """
-    cache = dfa._cache
-    if "dist" not in cache:
-        rev = _graph(dfa).reverse(copy=False)
-        found: dict[int, int] = {}
-        if dfa.accepting:
-            found = nx.multi_source_dijkstra_path_length(rev, set(dfa.accepting), weight=None)
-        cache["dist"] = {q: found.get(q, math.inf) for q in range(dfa.states)}
-    return dict(cache["dist"])
+    return dict(_distances(dfa))
 
 
 def reachable(dfa: DFA) -> frozenset[int]:
@@ -76,17 +84,17 @@ def reachable(dfa: DFA) -> frozenset[int]:
 
 def coreachable(dfa: DFA) -> frozenset[int]:
     """States from which some accepting state can be reached."""
-    return frozenset(q for q, d in distances(dfa).items() if d < math.inf)
+    return frozenset(q for q, d in _distances(dfa).items() if d < math.inf)
 
 
 def rejecting_sinks(dfa: DFA) -> frozenset[int]:
     """States that can never accept, whatever comes next."""
-    return frozenset(q for q, d in distances(dfa).items() if d == math.inf)
+    return frozenset(q for q, d in _distances(dfa).items() if d == math.inf)
 
 
 def progress_edges(dfa: DFA, q: int) -> list[tuple[int, str]]:
     """Edges ``(dst, guard)`` out of ``q`` to a state strictly closer to acceptance."""
-    dist = distances(dfa)
+    dist = _distances(dfa)
     return [(d, g) for d, g in sorted(dfa.successors(q).items()) if dist[d] < dist[q]]
 
 
@@ -101,7 +109,7 @@ def next_subgoals(dfa: DFA, q: int) -> frozenset[str]:
 
 def progress_level(dfa: DFA, q: int) -> float:
     """``dist(initial) - dist(q)``: subgoals achieved; ``-inf`` for rejecting sinks."""
-    dist = distances(dfa)
+    dist = _distances(dfa)
     if dist[q] == math.inf:
         return -math.inf
     return dist[dfa.initial] - dist[q]
@@ -109,7 +117,7 @@ def progress_level(dfa: DFA, q: int) -> float:
 
 def potentials(dfa: DFA) -> dict[int, float]:
     """LPOPL-style potentials: minus the distance to acceptance."""
-    return {q: -d for q, d in distances(dfa).items()}
+    return {q: -d for q, d in _distances(dfa).items()}
 
 
 @dataclass(frozen=True)
@@ -128,7 +136,7 @@ def subgoal_order(dfa: DFA) -> list[SubgoalStep]:
     Rejecting sinks and accepting states are left out.
     """
     by_dist: dict[int, list[int]] = {}
-    for q, d in distances(dfa).items():
+    for q, d in _distances(dfa).items():
         if 0 < d < math.inf:
             by_dist.setdefault(int(d), []).append(q)
     return [SubgoalStep(d, tuple(sorted(qs)),

@@ -11,6 +11,11 @@ variables after them, so every BDD splits into a decision over letters on
 top and residual functions of obligations below: exactly a symbolic
 transition function.
 
+Every operation runs on an explicit stack, never on Python's call stack, so a
+BDD thousands of variables deep costs memory, not a ``RecursionError``; and
+a manager holds at most ``max_nodes`` nodes, past which it raises
+:class:`~rlaf_spec.errors.StateLimitError` instead of filling the memory.
+
 >>> m = BDD()
 >>> a, b = m.var(0), m.var(1)
 >>> m.and_(a, m.not_(b)) == m.not_(m.or_(m.not_(a), b))
@@ -21,20 +26,28 @@ True
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Generator, Iterable, Mapping, Sequence
+
+from rlaf_spec.errors import StateLimitError
+
+__all__ = ["BDD", "FALSE", "TRUE", "Cube", "DEFAULT_MAX_NODES", "exclusive_letters"]
 
 FALSE = 0
 TRUE = 1
-_TERMINAL_VAR = 1 << 60  # sorts below every real variable
+_TERMINAL_VAR = 1 << 62  # sorts below every real variable
 
+#: Default node budget of a manager: about 400 MB of tables at most.
+DEFAULT_MAX_NODES = 2_000_000
 
 Cube = tuple[tuple[int, bool], ...]
+_IsopResult = tuple[list[Cube], int]
 
 
 class BDD:
     """A manager owning the unique table and the operation caches."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_nodes: int = DEFAULT_MAX_NODES) -> None:
+        self.max_nodes = max_nodes
         self._var: list[int] = [_TERMINAL_VAR, _TERMINAL_VAR]
         self._lo: list[int] = [0, 1]
         self._hi: list[int] = [0, 1]
@@ -43,7 +56,7 @@ class BDD:
         self._or: dict[tuple[int, int], int] = {}
         self._not: dict[int, int] = {0: 1, 1: 0}
         self._ite: dict[tuple[int, int, int], int] = {}
-        self._isop: dict[tuple[int, int], tuple[list[Cube], int]] = {}
+        self._isop: dict[tuple[int, int], _IsopResult] = {}
 
     def __len__(self) -> int:
         return len(self._var)
@@ -57,11 +70,19 @@ class BDD:
         node = self._unique.get(key)
         if node is None:
             node = len(self._var)
+            if node >= self.max_nodes:
+                self._full()
             self._var.append(var)
             self._lo.append(lo)
             self._hi.append(hi)
             self._unique[key] = node
         return node
+
+    def _full(self) -> None:
+        raise StateLimitError(
+            f"the construction needs more than {self.max_nodes:,} decision-diagram nodes",
+            hint="the automaton blows up: raise max_states (the node budget grows with it), "
+                 "or split the task")
 
     def var(self, v: int) -> int:
         """The function that is true exactly when variable ``v`` is."""
@@ -79,95 +100,126 @@ class BDD:
 
     # -- boolean operations ----------------------------------------------
     def not_(self, u: int) -> int:
-        r = self._not.get(u)
-        if r is None:
-            r = self.mk(self._var[u], self.not_(self._lo[u]), self.not_(self._hi[u]))
-            self._not[u] = r
-            self._not[r] = u
-        return r
+        cache = self._not
+        r = cache.get(u)
+        if r is not None:
+            return r
+        var, lo, hi, mk = self._var, self._lo, self._hi, self.mk
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in cache:
+                stack.pop()
+                continue
+            a, b = lo[n], hi[n]
+            ra, rb = cache.get(a), cache.get(b)
+            if ra is None or rb is None:
+                if rb is None:
+                    stack.append(b)
+                if ra is None:
+                    stack.append(a)
+                continue
+            stack.pop()
+            r = mk(var[n], ra, rb)
+            cache[n] = r
+            cache[r] = n
+        return cache[u]
 
     def and_(self, u: int, v: int) -> int:
-        if u == v or v == TRUE:
-            return u
-        if u == FALSE or v == FALSE:
-            return FALSE
-        if u == TRUE:
-            return v
-        if u > v:
-            u, v = v, u
-        key = (u, v)
-        r = self._and.get(key)
-        if r is None:
-            vu, vv = self._var[u], self._var[v]
-            if vu == vv:
-                r = self.mk(vu, self.and_(self._lo[u], self._lo[v]),
-                            self.and_(self._hi[u], self._hi[v]))
-            elif vu < vv:
-                r = self.mk(vu, self.and_(self._lo[u], v), self.and_(self._hi[u], v))
-            else:
-                r = self.mk(vv, self.and_(u, self._lo[v]), self.and_(u, self._hi[v]))
-            self._and[key] = r
-        return r
+        return self._apply(u, v, True)
 
     def or_(self, u: int, v: int) -> int:
-        if u == v or v == FALSE:
-            return u
-        if u == TRUE or v == TRUE:
-            return TRUE
-        if u == FALSE:
-            return v
-        if u > v:
-            u, v = v, u
-        key = (u, v)
-        r = self._or.get(key)
-        if r is None:
-            vu, vv = self._var[u], self._var[v]
-            if vu == vv:
-                r = self.mk(vu, self.or_(self._lo[u], self._lo[v]),
-                            self.or_(self._hi[u], self._hi[v]))
-            elif vu < vv:
-                r = self.mk(vu, self.or_(self._lo[u], v), self.or_(self._hi[u], v))
+        return self._apply(u, v, False)
+
+    def _apply(self, u: int, v: int, conj: bool) -> int:
+        """``u & v`` (``conj``) or ``u | v``: Shannon expansion on an explicit stack."""
+        # The absorbing and neutral terminals of the operation.
+        zero, one = (FALSE, TRUE) if conj else (TRUE, FALSE)
+        cache = self._and if conj else self._or
+        var, lo, hi, mk = self._var, self._lo, self._hi, self.mk
+        results: list[int] = []
+        # Entries: (a, b) to expand, or [x, key] to combine the two results on top.
+        stack: list[tuple[int, int] | list[object]] = [(u, v)]
+        while stack:
+            item = stack.pop()
+            if type(item) is tuple:
+                a, b = item
+                if a == b or b == one:
+                    results.append(a)
+                    continue
+                if a == zero or b == zero:
+                    results.append(zero)
+                    continue
+                if a == one:
+                    results.append(b)
+                    continue
+                if a > b:
+                    a, b = b, a
+                key = (a, b)
+                r = cache.get(key)
+                if r is not None:
+                    results.append(r)
+                    continue
+                va, vb = var[a], var[b]
+                if va == vb:
+                    stack += ([va, key], (hi[a], hi[b]), (lo[a], lo[b]))
+                elif va < vb:
+                    stack += ([va, key], (hi[a], b), (lo[a], b))
+                else:
+                    stack += ([vb, key], (a, hi[b]), (a, lo[b]))
             else:
-                r = self.mk(vv, self.or_(u, self._lo[v]), self.or_(u, self._hi[v]))
-            self._or[key] = r
-        return r
+                x, key = item
+                h = results.pop()
+                r = mk(x, results.pop(), h)  # type: ignore[arg-type]
+                cache[key] = r  # type: ignore[index]
+                results.append(r)
+        return results[0]
 
     def iff(self, u: int, v: int) -> int:
         return self.ite(u, v, self.not_(v))
 
     def ite(self, f: int, g: int, h: int) -> int:
         """``if f then g else h``."""
-        if f == TRUE:
+        var, lo, hi, mk, cache = self._var, self._lo, self._hi, self.mk, self._ite
+        results: list[int] = []
+        stack: list[tuple[int, int, int] | list[object]] = [(f, g, h)]
+        while stack:
+            item = stack.pop()
+            if type(item) is not tuple:
+                x, key = item
+                r1 = results.pop()
+                r = mk(x, results.pop(), r1)  # type: ignore[arg-type]
+                cache[key] = r  # type: ignore[index]
+                results.append(r)
+                continue
+            f, g, h = item
+            r = self._ite_terminal(f, g, h)
+            if r is None:
+                r = cache.get(item)
+            if r is not None:
+                results.append(r)
+                continue
+            x = min(var[f], var[g], var[h])
+            f0, f1 = (lo[f], hi[f]) if var[f] == x else (f, f)
+            g0, g1 = (lo[g], hi[g]) if var[g] == x else (g, g)
+            h0, h1 = (lo[h], hi[h]) if var[h] == x else (h, h)
+            stack += ([x, item], (f1, g1, h1), (f0, g0, h0))
+        return results[0]
+
+    def _ite_terminal(self, f: int, g: int, h: int) -> int | None:
+        if f == TRUE or g == h:
             return g
         if f == FALSE:
             return h
-        if g == h:
-            return g
-        if g == TRUE and h == FALSE:
-            return f
         if g == TRUE:
-            return self.or_(f, h)
+            return f if h == FALSE else self.or_(f, h)
         if g == FALSE:
             return self.and_(self.not_(f), h)
         if h == FALSE:
             return self.and_(f, g)
         if h == TRUE:
             return self.or_(self.not_(f), g)
-        key = (f, g, h)
-        r = self._ite.get(key)
-        if r is None:
-            v = min(self._var[f], self._var[g], self._var[h])
-            f0, f1 = self._cofactors(f, v)
-            g0, g1 = self._cofactors(g, v)
-            h0, h1 = self._cofactors(h, v)
-            r = self.mk(v, self.ite(f0, g0, h0), self.ite(f1, g1, h1))
-            self._ite[key] = r
-        return r
-
-    def _cofactors(self, u: int, v: int) -> tuple[int, int]:
-        if self._var[u] == v:
-            return self._lo[u], self._hi[u]
-        return u, u
+        return None
 
     # -- composition and evaluation --------------------------------------
     def compose(self, u: int, sub: Mapping[int, int], cache: dict[int, int]) -> int:
@@ -176,15 +228,25 @@ class BDD:
         ``cache`` memoises results; the caller keeps one per substitution
         (the compiler's substitution never changes, so one cache serves all).
         """
-        if u <= TRUE:
-            return u
-        r = cache.get(u)
-        if r is None:
-            r = self.ite(sub[self._var[u]],
-                         self.compose(self._hi[u], sub, cache),
-                         self.compose(self._lo[u], sub, cache))
-            cache[u] = r
-        return r
+        cache[FALSE], cache[TRUE] = FALSE, TRUE
+        var, lo, hi = self._var, self._lo, self._hi
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in cache:
+                stack.pop()
+                continue
+            a, b = lo[n], hi[n]
+            ra, rb = cache.get(a), cache.get(b)
+            if ra is None or rb is None:
+                if rb is None:
+                    stack.append(b)
+                if ra is None:
+                    stack.append(a)
+                continue
+            stack.pop()
+            cache[n] = self.ite(sub[var[n]], rb, ra)
+        return cache[u]
 
     def evaluate(self, u: int, assignment: Mapping[int, bool]) -> bool:
         """The value of ``u`` under ``assignment`` (every variable on the path must be set)."""
@@ -215,40 +277,65 @@ class BDD:
         and none can be dropped.  With ``upper`` larger than ``lower`` the
         difference is a don't-care set (letters that cannot occur).
         """
-        return self._isop_rec(lower, upper)[0]
+        # The recursive algorithm, written as generators that yield their
+        # sub-problems to this driver: the call stack stays flat.
+        value = self._isop_leaf(lower, upper)
+        if value is not None:
+            return value[0]
+        stack = [self._isop_step(lower, upper)]
+        sent: _IsopResult | None = None
+        while stack:
+            try:
+                lo_f, up_f = stack[-1].send(sent)  # type: ignore[arg-type]
+            except StopIteration as done:
+                stack.pop()
+                sent = done.value
+                continue
+            sent = self._isop_leaf(lo_f, up_f)
+            if sent is None:
+                stack.append(self._isop_step(lo_f, up_f))
+        assert sent is not None
+        return sent[0]
 
-    def _isop_rec(self, lo_f: int, up_f: int) -> tuple[list[Cube], int]:
+    def _isop_leaf(self, lo_f: int, up_f: int) -> _IsopResult | None:
         if lo_f == FALSE:
             return [], FALSE
         if up_f == TRUE:
             return [()], TRUE
-        key = (lo_f, up_f)
-        hit = self._isop.get(key)
-        if hit is not None:
-            return hit
+        return self._isop.get((lo_f, up_f))
+
+    def _isop_step(self, lo_f: int, up_f: int
+                   ) -> Generator[tuple[int, int], _IsopResult, _IsopResult]:
         x = min(self._var[lo_f], self._var[up_f])
         l0, l1 = self._cofactors(lo_f, x)
         u0, u1 = self._cofactors(up_f, x)
-        c0, f0 = self._isop_rec(self.and_(l0, self.not_(u1)), u0)
-        c1, f1 = self._isop_rec(self.and_(l1, self.not_(u0)), u1)
+        c0, f0 = yield (self.and_(l0, self.not_(u1)), u0)
+        c1, f1 = yield (self.and_(l1, self.not_(u0)), u1)
         l_star = self.or_(self.and_(l0, self.not_(f0)), self.and_(l1, self.not_(f1)))
-        cs, fs = self._isop_rec(l_star, self.and_(u0, u1))
-        cubes = ([((x, False), *c) for c in c0] + [((x, True), *c) for c in c1] + cs)
+        cs, fs = yield (l_star, self.and_(u0, u1))
+        cubes = [((x, False), *c) for c in c0] + [((x, True), *c) for c in c1] + cs
         f = self.ite(self.var(x), self.or_(f1, fs), self.or_(f0, fs))
-        self._isop[key] = (cubes, f)
+        self._isop[(lo_f, up_f)] = (cubes, f)
         return cubes, f
+
+    def _cofactors(self, u: int, v: int) -> tuple[int, int]:
+        if self._var[u] == v:
+            return self._lo[u], self._hi[u]
+        return u, u
 
 
 def exclusive_letters(m: BDD, groups: Iterable[Iterable[str]], var: Mapping[str, int]) -> int:
     """The letters in which at most one proposition of each group holds.
 
     ``var`` maps each proposition to its BDD variable.  This is the alphabet
-    of a spec with ``exclusive`` groups (DESIGN 2.3).
+    of a spec with ``exclusive`` groups (DESIGN 2.3).  Built bottom-up, one
+    group at a time, in a number of nodes linear in the group's size.
     """
     allowed = TRUE
     for group in groups:
-        vs: Sequence[int] = [m.var(var[p]) for p in sorted(group)]
-        for i, u in enumerate(vs):
-            for v in vs[i + 1:]:
-                allowed = m.and_(allowed, m.not_(m.and_(u, v)))
+        vs: Sequence[int] = sorted({var[p] for p in group}, reverse=True)
+        none, one = TRUE, TRUE  # below: "none of these holds", "at most one holds"
+        for v in vs:
+            none, one = m.mk(v, none, FALSE), m.mk(v, one, none)
+        allowed = m.and_(allowed, one)
     return allowed

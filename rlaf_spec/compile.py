@@ -16,10 +16,23 @@ the progression of a state *is* a decision diagram over the letters whose
 leaves are the successor states, and its size follows the propositions the
 state actually reads, not ``2^|AP|``.
 
-The sequence sugar gets its own progression (a pattern is a small
-nondeterministic matcher whose residuals become ``S`` obligations), so
-``seq``/``all``/``repeat`` compile directly, without an exponential
-expansion into plain LTLf.
+The sequence sugar gets its own, *deterministic* matcher.  A pattern started
+at a position may complete at several later positions, but one that starts
+later completes at a subset of those times (DESIGN 2.2), and what follows a
+pattern inside ``seq`` is again a pattern.  So completing every item as
+early as possible loses nothing: a matcher state says which items are done
+(``all``) or which item is running (``seq``), and reading a letter moves it
+to exactly one next state.  ``all(p1, ..., pn)`` has one matcher state per
+set of pending items, and a state's move is the product of its items' moves,
+built once per distinct combination of sub-diagrams: work linear in the
+states and edges of the DFA, as in issue 9.
+
+Nothing here recurses on the formula or on a diagram: every pass keeps an
+explicit stack, so formulas nested 100,000 deep compile (or stop at a size
+limit) without touching Python's recursion limit.  Sizes are bounded:
+``max_states`` states before minimisation, ``max_states`` matcher states,
+and a node budget for the decision diagrams that grows with ``max_states``;
+each limit stops the construction with a :class:`StateLimitError`.
 """
 
 from __future__ import annotations
@@ -28,7 +41,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from rlaf_spec.bdd import BDD, FALSE, TRUE, exclusive_letters
-from rlaf_spec.dfa import DFA, DiagramBuilder
+from rlaf_spec.dfa import DEFAULT_MAX_STATES, DFA
+from rlaf_spec.diagram import INVALID, DiagramBuilder, leaf
 from rlaf_spec.errors import SpecNameError, SpecValueError, StateLimitError
 from rlaf_spec.formula import (
     AllOf,
@@ -55,109 +69,119 @@ from rlaf_spec.formula import (
     is_propositional,
 )
 from rlaf_spec.minimise import minimise
+from rlaf_spec.parser import parse
 
-__all__ = ["compile", "DEFAULT_MAX_STATES"]
-
-DEFAULT_MAX_STATES = 100_000
+__all__ = ["compile", "DEFAULT_MAX_STATES", "node_budget"]
 
 _STRONG, _WEAK = True, False
+# Obligation k is BDD variable _BASE - k: below every proposition, and each
+# new obligation closest to the propositions, so that adding one to a
+# function (F F F ... a) touches only the top of its BDD.
+_BASE = 1 << 48
+
+# Matcher states are interned as integers; _DONE is "the pattern completed".
+_DONE = 0
 
 
-# -- patterns -----------------------------------------------------------------
-# A pattern state says how far a seq/all/repeat match has got.  Plain tuples
-# keep them hashable and cheap:  ("ev", f) waits for the event f;
-# ("seq", items, k, cur) is at item k, whose own state is cur;
-# ("all", parts) holds each part's state, or None once that part completed.
-_DONE = ("done",)
-PatState = tuple
+def node_budget(max_states: int) -> int:
+    """The decision-diagram node budget of a compile under ``max_states``.
+
+    About 20 nodes per allowed state, at least 200,000 and at most
+    4,000,000: the tables then stay within a few hundred MB.
+    """
+    return min(4_000_000, max(200_000, 20 * max_states))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class _Pattern(Formula):
-    """Internal formula node: "the pattern in this state completes somewhere"."""
+    """Internal formula node: "the matcher in this state completes somewhere"."""
 
-    state: PatState
-
-
-def _initial_pattern(f: Formula) -> PatState:
-    if isinstance(f, Repeat):
-        if f.count < 1:
-            raise SpecValueError(f"`repeat` needs a count of at least 1, got {f.count}")
-        f = f.expanded
-    if isinstance(f, Seq):
-        if not f.items:
-            raise SpecValueError("`seq` needs at least one item")
-        return ("seq", f.items, 0, _initial_pattern(f.items[0]))
-    if isinstance(f, AllOf):
-        if not f.items:
-            raise SpecValueError("`all` needs at least one item")
-        return ("all", tuple(_initial_pattern(i) for i in f.items))
-    if not is_propositional(f):
-        raise SpecValueError(
-            f"a pattern item must be an event (a propositional formula) or a nested "
-            f"seq/all/repeat, got `{f}`")
-    return ("ev", f)
+    state: int
 
 
 class _Compiler:
-    def __init__(self, props: Sequence[str], exclusive: tuple[frozenset[str], ...]) -> None:
+    def __init__(self, props: Sequence[str], exclusive: tuple[frozenset[str], ...],
+                 max_states: int) -> None:
         self.props = tuple(props)
         self.exclusive_groups = exclusive
-        self.m = BDD()
+        self.max_states = max_states
+        self.budget = node_budget(max_states)
+        self.m = BDD(max_nodes=self.budget)
         self.prop_var = {p: i for i, p in enumerate(self.props)}
         self.n_props = len(self.props)
-        # Obligations: variable n_props + k is obligation k = (strength, formula).
+        # Obligations: variable _BASE - k is obligation k = (strength, formula).
         self.obligations: list[tuple[bool, Formula]] = []
+        self.strong: list[bool] = []
         self.obligation_var: dict[tuple[bool, Formula], int] = {}
         self.substitution: dict[int, int] = {}
         self.compose_cache: dict[int, int] = {}
         self.prog_cache: dict[Formula, int] = {}
-        self.deriv_cache: dict[PatState, list[tuple[int, PatState]]] = {}
-        self.event_cache: dict[Formula, int] = {}
+        # Matcher states: ("ev", event BDD), ("seq", node, k, item state),
+        # ("all", item states with _DONE for completed ones).
+        self.pstates: list[tuple[object, ...]] = [("done",)]
+        self.pstate_id: dict[tuple[object, ...], int] = {}
+        self.seq_nodes: list[tuple[tuple[Formula, ...], int]] = []  # (items, length)
+        self.seq_node_id: dict[Formula, int] = {}
+        self.init_cache: dict[Formula, int] = {}
+        self.move_cache: dict[int, int] = {}
+        self.var_pat: dict[int, int] = {}  # obligation variable -> matcher state
+        self.product_memo: dict[tuple[int, ...], int] = {}
         self.alphabet = exclusive_letters(self.m, exclusive, self.prop_var)
-
-    # -- letters --------------------------------------------------------------
 
     # -- obligations ------------------------------------------------------------
     def obligation(self, strong: bool, f: Formula) -> int:
         key = (strong, f)
         v = self.obligation_var.get(key)
         if v is None:
-            v = self.n_props + len(self.obligations)
+            v = _BASE - len(self.obligations)
             self.obligations.append(key)
+            self.strong.append(strong)
             self.obligation_var[key] = v
             # The substitution is filled lazily in successor(): progressing f
-            # here could recurse into this very obligation.
+            # here could need this very obligation.
         return self.m.var(v)
 
     def successor(self, state: int) -> int:
         """The transition function of ``state``: a BDD over props + obligations."""
-        todo = [v for v in self.m.support(state) if v not in self.substitution]
-        while todo:
-            v = todo.pop()
-            if v in self.substitution:
-                continue
-            _, f = self.obligations[v - self.n_props]
-            self.substitution[v] = self.prog(f)
+        for v in self.m.support(state):
+            if v not in self.substitution:
+                _, f = self.obligations[_BASE - v]
+                self.substitution[v] = self.prog(f)
         return self.m.compose(state, self.substitution, self.compose_cache)
 
     def accepts_at_end(self, state: int) -> bool:
-        """Does ``state`` hold of the empty rest of the trace?"""
-        assignment = {self.n_props + k: not strong
-                      for k, (strong, _) in enumerate(self.obligations)}
-        return self.m.evaluate(state, assignment)
+        """Does ``state`` hold of the empty rest of the trace (every S false, W true)?"""
+        m, strong = self.m, self.strong
+        u = state
+        while u > TRUE:
+            u = m.low(u) if strong[_BASE - m.top(u)] else m.high(u)
+        return u == TRUE
 
     # -- progression --------------------------------------------------------------
     def prog(self, f: Formula) -> int:
         """What ``f`` at the current position asks of the letter and of the rest."""
-        r = self.prog_cache.get(f)
-        if r is None:
-            r = self._prog(f)
-            self.prog_cache[f] = r
-        return r
+        cache = self.prog_cache
+        hit = cache.get(f)
+        if hit is not None:
+            return hit
+        stack = [f]
+        while stack:
+            g = stack[-1]
+            if g in cache:
+                stack.pop()
+                continue
+            if not isinstance(g, Seq | AllOf | Repeat | _Pattern):
+                pending = [c for c in g.children() if c not in cache]
+                if pending:
+                    stack += pending
+                    continue
+            stack.pop()
+            cache[g] = self._prog_node(g)
+        return cache[f]
 
-    def _prog(self, f: Formula) -> int:
-        m, p = self.m, self.prog
+    def _prog_node(self, f: Formula) -> int:
+        """``prog`` of one node whose children are already progressed."""
+        m, p = self.m, self.prog_cache.__getitem__
         match f:
             case Atom(name):
                 return m.var(self.prop_var[name])
@@ -192,71 +216,202 @@ class _Compiler:
             case WeakUntil(a, b):
                 return m.or_(p(b), m.and_(p(a), self.obligation(_WEAK, f)))
             case Seq() | AllOf() | Repeat():
-                return self.prog(_Pattern(_initial_pattern(f)))
+                return self.move(self.init(f))
             case _Pattern(state):
-                out = FALSE
-                for cond, nxt in self.derive(state):
-                    rest = TRUE if nxt is _DONE else self.obligation(_STRONG, _Pattern(nxt))
-                    out = m.or_(out, m.and_(cond, rest))
-                return out
+                return self.move(state)
         raise TypeError(f"not a formula: {f!r}")
 
-    def event(self, f: Formula) -> int:
-        r = self.event_cache.get(f)
-        if r is None:
-            r = self.prog(f)  # propositional: a BDD over props only
-            self.event_cache[f] = r
-        return r
+    # -- the pattern matcher ---------------------------------------------------------
+    def intern(self, key: tuple[object, ...]) -> int:
+        s = self.pstate_id.get(key)
+        if s is None:
+            s = len(self.pstates)
+            if s > self.max_states:
+                raise StateLimitError(
+                    f"the sequence patterns have more than max_states={self.max_states} "
+                    f"matcher states", hint="raise max_states, or split the task")
+            self.pstates.append(key)
+            self.pstate_id[key] = s
+        return s
 
-    def derive(self, s: PatState) -> list[tuple[int, PatState]]:
-        """The moves of a pattern on the current letter: (condition, next state).
+    def pattern_var(self, s: int) -> int:
+        """The BDD of the obligation "matcher state ``s`` completes, from the next position"."""
+        u = self.obligation(_STRONG, _Pattern(s))
+        self.var_pat[self.m.top(u)] = s
+        return u
 
-        ``_DONE`` as next state means the pattern completes at this position;
-        any other state is where the match stands at the next position.  Moves
-        are alternatives (the matcher is nondeterministic).
+    def init(self, f: Formula) -> int:
+        """The matcher state of pattern ``f`` just started (every item checked)."""
+        cache = self.init_cache
+        stack = [f]
+        while stack:
+            g = stack[-1]
+            if g in cache:
+                stack.pop()
+                continue
+            if isinstance(g, Repeat):
+                if g.count < 1:
+                    raise SpecValueError(f"`repeat` needs a count of at least 1, got {g.count}")
+                items: tuple[Formula, ...] = (g.item,)
+            elif isinstance(g, Seq | AllOf):
+                if not g.items:
+                    word = "seq" if isinstance(g, Seq) else "all"
+                    raise SpecValueError(f"`{word}` needs at least one item")
+                items = g.items
+            else:
+                if not is_propositional(g):
+                    raise SpecValueError(
+                        f"a pattern item must be an event (a propositional formula) or a "
+                        f"nested seq/all/repeat, got `{g}`")
+                stack.pop()
+                cache[g] = self.intern(("ev", self.prog(g)))
+                continue
+            pending = [c for c in items if c not in cache]
+            if pending:
+                stack += pending
+                continue
+            stack.pop()
+            if isinstance(g, AllOf):
+                cache[g] = self.intern(("all", tuple(cache[c] for c in items)))
+            else:
+                node = self.seq_node_id.get(g)
+                if node is None:
+                    node = len(self.seq_nodes)
+                    length = g.count if isinstance(g, Repeat) else len(items)
+                    self.seq_nodes.append((items, length))
+                    self.seq_node_id[g] = node
+                cache[g] = self.intern(("seq", node, 0, cache[items[0]]))
+        return cache[f]
+
+    def move(self, s: int) -> int:
+        """The move of matcher state ``s`` on the current letter, as a BDD.
+
+        Over the propositions (restricted to the alphabet) with, at the
+        leaves, ``TRUE`` (completed here) or the obligation of the next
+        matcher state.
         """
-        hit = self.deriv_cache.get(s)
-        if hit is not None:
-            return hit
+        cache = self.move_cache
+        stack = [s]
+        while stack:
+            t = stack[-1]
+            if t in cache:
+                stack.pop()
+                continue
+            key = self.pstates[t]
+            if key[0] == "seq":
+                deps: Sequence[int] = (key[3],)  # type: ignore[assignment]
+            elif key[0] == "all":
+                deps = key[1]  # type: ignore[assignment]
+            else:
+                deps = ()
+            pending = [d for d in deps if d != _DONE and d not in cache]
+            if pending:
+                stack += pending
+                continue
+            stack.pop()
+            cache[t] = self._move_node(t, key)
+        return cache[s]
+
+    def _move_node(self, s: int, key: tuple[object, ...]) -> int:
         m = self.m
-        moves: list[tuple[int, PatState]]
-        if s[0] == "ev":
-            # Complete here if the event holds, or keep waiting for a later one.
-            moves = [(self.event(s[1]), _DONE), (TRUE, s)]
-        elif s[0] == "seq":
-            _, items, k, cur = s
-            moves = []
-            for cond, nxt in self.derive(cur):
-                if nxt is not _DONE:
-                    moves.append((cond, ("seq", items, k, nxt)))
-                elif k + 1 < len(items):
-                    # The next item starts strictly later: at the next position.
-                    moves.append((cond, ("seq", items, k + 1, _initial_pattern(items[k + 1]))))
-                else:
-                    moves.append((cond, _DONE))
-        else:
-            parts: tuple[PatState | None, ...] = s[1]
-            combos: list[tuple[int, tuple[PatState | None, ...]]] = [(TRUE, ())]
-            for part in parts:
-                options = [(TRUE, None)] if part is None else [
-                    (c, None if n is _DONE else n) for c, n in self.derive(part)]
-                combos = [(m.and_(c0, c1), acc + (n,))
-                          for c0, acc in combos for c1, n in options
-                          if m.and_(c0, c1) != FALSE]
-            moves = [(c, _DONE if all(n is None for n in ns) else ("all", ns))
-                     for c, ns in combos]
-        self.deriv_cache[s] = moves
-        return moves
+        if key[0] == "ev":
+            # Complete here if the event holds, else keep waiting.
+            event = key[1]
+            assert isinstance(event, int)
+            return m.ite(event, self.alphabet, m.and_(self.alphabet, self.pattern_var(s)))
+        if key[0] == "seq":
+            _, node, k, cur = key
+            assert isinstance(node, int) and isinstance(k, int) and isinstance(cur, int)
+            items, length = self.seq_nodes[node]
+            if k + 1 < length:
+                nxt = self.init(items[min(k + 1, len(items) - 1)])
+                done = self.pattern_var(self.intern(("seq", node, k + 1, nxt)))
+            else:
+                done = TRUE
+            return self._remap(self.move_cache[cur], done,
+                               lambda t: self.pattern_var(self.intern(("seq", node, k, t))))
+        parts = key[1]
+        assert isinstance(parts, tuple)
+        ops = (self.alphabet, *(TRUE if p == _DONE else self.move_cache[p] for p in parts))
+        return self._product(ops)
+
+    def _remap(self, u: int, done: int, wait: object) -> int:
+        """The move ``u`` with leaf TRUE -> ``done`` and leaf "state t" -> ``wait(t)``."""
+        m, n_props, var_pat = self.m, self.n_props, self.var_pat
+        memo: dict[int, int] = {FALSE: FALSE, TRUE: done}
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            v = m.top(n)
+            if v >= n_props:
+                memo[n] = wait(var_pat[v])  # type: ignore[operator]
+                stack.pop()
+                continue
+            lo, hi = m.low(n), m.high(n)
+            pending = [c for c in (lo, hi) if c not in memo]
+            if pending:
+                stack += pending
+                continue
+            stack.pop()
+            memo[n] = m.mk(v, memo[lo], memo[hi])
+        return memo[u]
+
+    def _product(self, ops: tuple[int, ...]) -> int:
+        """The move of an ``all``: the parts' moves read in parallel.
+
+        ``ops[0]`` is the alphabet still allowed, ``ops[1:]`` the parts'
+        moves (``TRUE`` for completed parts).  Memoised on the tuple of
+        sub-diagrams, across states: states that agree on what is left of
+        each part share the work.
+        """
+        m, n_props, var_pat, memo = self.m, self.n_props, self.var_pat, self.product_memo
+        var, lo, hi, mk = m._var, m._lo, m._hi, m.mk
+        stack = [ops]
+        while stack:
+            key = stack[-1]
+            if key in memo:
+                stack.pop()
+                continue
+            if FALSE in key:
+                memo[key] = FALSE
+                stack.pop()
+                continue
+            x = min(var[o] for o in key)
+            if x >= n_props:
+                parts = tuple(_DONE if o == TRUE else var_pat[var[o]] for o in key[1:])
+                memo[key] = (TRUE if all(p == _DONE for p in parts)
+                             else self.pattern_var(self.intern(("all", parts))))
+                stack.pop()
+                continue
+            k0 = tuple(lo[o] if var[o] == x else o for o in key)
+            k1 = tuple(hi[o] if var[o] == x else o for o in key)
+            r0, r1 = memo.get(k0), memo.get(k1)
+            if r0 is None or r1 is None:
+                if r1 is None:
+                    stack.append(k1)
+                if r0 is None:
+                    stack.append(k0)
+                continue
+            stack.pop()
+            memo[key] = mk(x, r0, r1)
+            if len(memo) > self.budget:
+                self.m._full()
+        return memo[ops]
 
     # -- the automaton -----------------------------------------------------------
-    def build(self, formula: Formula, max_states: int) -> DFA:
+    def build(self, formula: Formula) -> DFA:
         m = self.m
-        n_props = self.n_props
+        n_props, max_states = self.n_props, self.max_states
+        var, lo, hi = m._var, m._lo, m._hi
         initial = self.obligation(_STRONG, formula)
         index: dict[int, int] = {initial: 0}
         order = [initial]
         builder = DiagramBuilder()
-        roots: list[int] = []
+        make = builder.node
+        memo: dict[tuple[int, int], int] = {}
 
         def state_id(u: int) -> int:
             q = index.get(u)
@@ -270,35 +425,52 @@ class _Compiler:
                 order.append(u)
             return q
 
-        def letters(t: int, allowed: int, memo: dict[tuple[int, int], int]) -> int:
-            """Diagram of the letter part of ``t`` restricted to ``allowed``."""
-            if allowed == FALSE:
-                return builder.INVALID
-            key = (t, allowed)
-            hit = memo.get(key)
-            if hit is not None:
-                return hit
-            vt = m.top(t)
-            if vt >= n_props and allowed == TRUE:
-                r = builder.leaf(state_id(t))
-            else:
-                v = min(vt, m.top(allowed))
-                t0, t1 = (m.low(t), m.high(t)) if vt == v else (t, t)
-                a0, a1 = ((m.low(allowed), m.high(allowed)) if m.top(allowed) == v
-                          else (allowed, allowed))
-                r = builder.node(v, letters(t0, a0, memo), letters(t1, a1, memo))
-            memo[key] = r
-            return r
+        def letters(t: int) -> int:
+            """Diagram of the letter part of ``t`` restricted to the alphabet."""
+            top = (t, self.alphabet)
+            stack = [top]
+            while stack:
+                key = stack[-1]
+                if key in memo:
+                    stack.pop()
+                    continue
+                t, a = key
+                if a == FALSE:
+                    memo[key] = INVALID
+                    stack.pop()
+                    continue
+                vt = var[t]
+                if vt >= n_props and a == TRUE:
+                    memo[key] = leaf(state_id(t))
+                    stack.pop()
+                    continue
+                va = var[a]
+                v = vt if vt < va else va
+                t0, t1 = (lo[t], hi[t]) if vt == v else (t, t)
+                a0, a1 = (lo[a], hi[a]) if va == v else (a, a)
+                k0, k1 = (t0, a0), (t1, a1)
+                r0, r1 = memo.get(k0), memo.get(k1)
+                if r0 is None or r1 is None:
+                    if r1 is None:
+                        stack.append(k1)
+                    if r0 is None:
+                        stack.append(k0)
+                    continue
+                stack.pop()
+                memo[key] = make(v, r0, r1)
+                if len(builder) > self.budget:
+                    m._full()
+            return memo[top]
 
-        memo: dict[tuple[int, int], int] = {}
+        roots: list[int] = []
         q = 0
         while q < len(order):
-            roots.append(letters(self.successor(order[q]), self.alphabet, memo))
+            roots.append(letters(self.successor(order[q])))
             q += 1
         accepting = frozenset(i for i, u in enumerate(order) if self.accepts_at_end(u))
         # The initial state is the obligation S(formula): never accepting.
-        return minimise(self.props, builder.nodes(), roots, accepting,
-                        exclusive=self.exclusive_groups)
+        nodes, new_roots, new_accepting = minimise(builder.nodes(), roots, accepting)
+        return DFA(self.props, new_accepting, nodes, new_roots, self.exclusive_groups)
 
 
 def compile(
@@ -315,18 +487,16 @@ def compile(
     contain every atom of the formula.  ``exclusive`` lists groups of
     propositions of which at most one holds in any letter; the alphabet
     shrinks accordingly.  Raises :class:`StateLimitError` rather than run out
-    of memory when the construction passes ``max_states`` states.
+    of memory when the construction passes ``max_states`` states (or the
+    node budget of :func:`node_budget`).
 
     >>> dfa = compile("F(a & X b)")
     >>> dfa.states, dfa.accepts([{"a"}, {"b"}]), dfa.accepts([{"b"}, {"a"}])
     (3, True, False)
+    >>> compile("all(a, b, c, d)").states
+    16
     """
-    if isinstance(text_or_formula, str):
-        from rlaf_spec.parser import parse
-
-        formula = parse(text_or_formula)
-    else:
-        formula = text_or_formula
+    formula = parse(text_or_formula) if isinstance(text_or_formula, str) else text_or_formula
     used = atoms(formula)
     alphabet = sorted(set(props) if props is not None else used)
     missing = sorted(used - set(alphabet))
@@ -343,5 +513,5 @@ def compile(
             raise SpecNameError(f"exclusive group names unknown propositions: {', '.join(unknown)}")
     if max_states < 1:
         raise SpecValueError(f"max_states must be at least 1, got {max_states}")
-    dfa = _Compiler(alphabet, groups).build(formula, max_states)
+    dfa = _Compiler(alphabet, groups, max_states).build(formula)
     return dfa.renamed(name) if name is not None else dfa

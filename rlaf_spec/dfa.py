@@ -1,10 +1,16 @@
 """The DFA value: a small immutable automaton with symbolic transitions.
 
 Each state's transition function is a decision diagram over the
-propositions (in ``props`` order) whose leaves are successor states, so a
-step costs one comparison per proposition the state actually reads, and the
-guards (propositional formulas) are read off the diagram as irredundant
-sums of products.  ``==`` is language equivalence.
+propositions (in ``props`` order) whose leaves are successor states; all
+states share one node table (:mod:`rlaf_spec.diagram`).  A step costs one
+comparison per proposition the state actually reads, and the guards
+(propositional formulas) are read off the diagrams as irredundant sums of
+products, each ``(src, dst)`` guard once, memoised per diagram node.
+
+``==`` and ``hash`` are structural (DESIGN 3.1): a minimal DFA is numbered
+canonically, so over one alphabet two minimal DFAs are ``==`` exactly when
+they accept the same language.  :meth:`DFA.equivalent` decides language
+equality for any two DFAs.
 
 Reading convention (DESIGN 3): the DFA starts in ``initial`` and reads the
 trace letter by letter; after a non-empty trace it is in an accepting state
@@ -18,59 +24,37 @@ iff the trace satisfies the formula.  ``initial`` is never accepting.
 {0: '!a', 1: 'a'}
 >>> compile("seq(a, b)") == compile("F(a & X F b)")
 True
+>>> compile("a").equivalent(compile("a", props=["a", "b"]))
+True
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Collection, Iterable, Sequence
-from dataclasses import dataclass, field, replace
+import math
+from collections.abc import Collection, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any, NamedTuple
 
-from rlaf_spec.bdd import BDD, FALSE, TRUE, exclusive_letters
+from rlaf_spec.bdd import BDD, FALSE, TRUE, Cube, exclusive_letters
+from rlaf_spec.diagram import (
+    INVALID,
+    DiagramBuilder,
+    Node,
+    leaf,
+    leaf_state,
+    leaves_in_order,
+)
 from rlaf_spec.errors import RlafError, SpecError
+from rlaf_spec.guards import ATOM, parse_guard, show_cover
+from rlaf_spec.minimise import minimise
 
-__all__ = ["DFA", "Transition", "DiagramBuilder", "INVALID"]
+__all__ = ["DFA", "Transition", "DiagramBuilder", "INVALID", "DEFAULT_MAX_STATES",
+           "equivalent"]
 
-#: Diagram leaf for letters outside the alphabet (two exclusive props at once).
-INVALID = -1
-Node = tuple[int, int, int]  # (prop index, lo, hi); refs < 0 are leaves
-
-
-def leaf(q: int) -> int:
-    """The diagram reference of the leaf "go to state q"."""
-    return -q - 2
-
-
-def leaf_state(ref: int) -> int:
-    """The state of a leaf reference (inverse of :func:`leaf`)."""
-    return -ref - 2
-
-
-class DiagramBuilder:
-    """Hash-consed decision-diagram nodes; equal functions share one reference."""
-
-    INVALID = INVALID
-
-    def __init__(self) -> None:
-        self._nodes: list[Node] = []
-        self._unique: dict[Node, int] = {}
-
-    leaf = staticmethod(leaf)
-
-    def node(self, var: int, lo: int, hi: int) -> int:
-        if lo == hi:
-            return lo
-        key = (var, lo, hi)
-        ref = self._unique.get(key)
-        if ref is None:
-            ref = len(self._nodes)
-            self._nodes.append(key)
-            self._unique[key] = ref
-        return ref
-
-    def nodes(self) -> tuple[Node, ...]:
-        return tuple(self._nodes)
+#: Default size limit of a DFA (DESIGN 3): compiling or loading more states is an error.
+DEFAULT_MAX_STATES = 100_000
 
 
 class Transition(NamedTuple):
@@ -86,7 +70,9 @@ class DFA:
     """A complete deterministic automaton over the letters of ``props``.
 
     Build one with :func:`rlaf_spec.compile` (minimal, canonically numbered:
-    breadth-first from ``initial`` = 0) or :meth:`from_json`.
+    breadth-first from ``initial`` = 0) or :meth:`from_json`.  ``nodes`` is
+    the shared diagram table (children before parents), ``roots[q]`` the
+    diagram of state ``q``.
     """
 
     props: tuple[str, ...]
@@ -96,7 +82,13 @@ class DFA:
     exclusive: tuple[frozenset[str], ...] = ()
     name: str | None = None
     initial: int = 0
-    _cache: dict[Any, Any] = field(default_factory=dict, repr=False)
+    _key: tuple[Any, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        # The automaton, not its name: what `==` and `hash` compare.
+        key = (self.props, self.initial, self.accepting, self.roots, self.nodes,
+               frozenset(self.exclusive))
+        object.__setattr__(self, "_key", (hash(key), key))
 
     # -- running -------------------------------------------------------------
     @property
@@ -145,87 +137,53 @@ class DFA:
         return f"letter {{{', '.join(sorted(letter))}}} is outside the alphabet"
 
     # -- transitions and guards -------------------------------------------------
+    def successor_states(self, q: int) -> list[int]:
+        """The states one letter leads to from ``q``, in diagram order (no guards)."""
+        return leaves_in_order(self.nodes, [self.roots[q]])
+
+    def edge_count(self) -> int:
+        """The number of ``(src, dst)`` edges, counted without printing a guard."""
+        return sum(len(self.successor_states(q)) for q in range(self.states))
+
     def successors(self, q: int) -> dict[int, str]:
         """``{dst: guard}`` for the edges out of ``q``, guards as minimised DNF."""
-        key = f"succ{q}"
-        if key not in self._cache:
-            self._cache[key] = {dst: _show_cover(self.props, cover)
-                                for dst, cover in sorted(self._covers(q).items())}
-        return dict(self._cache[key])
+        table = _guards(self)
+        return {dst: table.text(q, dst) for dst in sorted(table.covers(q))}
 
     def transitions(self) -> tuple[Transition, ...]:
         """Every edge, ordered by source then destination."""
-        return tuple(Transition(q, d, g) for q in range(self.states)
-                     for d, g in sorted(self.successors(q).items()))
+        return tuple(self.iter_transitions())
+
+    def iter_transitions(self) -> Iterator[Transition]:
+        """Every edge, ordered by source then destination, computed as it is consumed."""
+        table = _guards(self)
+        for q in range(self.states):
+            covers = table.covers(q)
+            for dst in sorted(covers):
+                yield Transition(q, dst, table.text(q, dst))
 
     def guard_letters(self, q: int, dst: int) -> list[dict[str, bool]]:
         """The guard of ``q -> dst`` as cubes: each a partial assignment of props."""
-        covers = self._covers(q)
+        covers = _guards(self).covers(q)
         return [{self.props[v]: val for v, val in cube} for cube in covers.get(dst, [])]
-
-    def _covers(self, q: int) -> dict[int, list[tuple[tuple[int, bool], ...]]]:
-        """Per successor of ``q``, its guard as an irredundant cover (cached)."""
-        key = ("cover", q)
-        if key not in self._cache:
-            self._cache[key] = self._compute_covers(q)
-        covers: dict[int, list[tuple[tuple[int, bool], ...]]] = self._cache[key]
-        return covers
-
-    def _compute_covers(self, q: int) -> dict[int, list[tuple[tuple[int, bool], ...]]]:
-        m, invalid = self._guard_bdds()
-        memo: dict[tuple[int, int], int] = {}
-
-        def reach(u: int, target: int) -> int:
-            """The BDD of the letters that lead from diagram node ``u`` to ``target``."""
-            if u < 0:
-                return TRUE if u == target else FALSE
-            k = (u, target)
-            r = memo.get(k)
-            if r is None:
-                var, lo, hi = self.nodes[u]
-                r = m.mk(var, reach(lo, target), reach(hi, target))
-                memo[k] = r
-            return r
-
-        root = self.roots[q]
-        per_target = {leaf_state(t): reach(root, t) for t in self._leaves(root) if t != INVALID}
-        # Letters off the alphabet are don't-cares: they let guards shrink.
-        return {d: m.isop(u, m.or_(u, invalid)) for d, u in sorted(per_target.items())}
-
-    def _guard_bdds(self) -> tuple[BDD, int]:
-        if "bdd" not in self._cache:
-            m = BDD()
-            var = {p: i for i, p in enumerate(self.props)}
-            invalid = m.not_(exclusive_letters(m, self.exclusive, var))
-            self._cache["bdd"] = (m, invalid)
-        return self._cache["bdd"]
-
-    def _leaves(self, root: int) -> set[int]:
-        out: set[int] = set()
-        stack, seen = [root], set()
-        while stack:
-            u = stack.pop()
-            if u < 0:
-                out.add(u)
-            elif u not in seen:
-                seen.add(u)
-                stack.extend(self.nodes[u][1:])
-        return out
 
     # -- identity ---------------------------------------------------------------------
     def renamed(self, name: str | None) -> DFA:
         """The same automaton under another name."""
-        return replace(self, name=name, _cache={})
+        return DFA(self.props, self.accepting, self.nodes, self.roots, self.exclusive,
+                   name, self.initial)
+
+    def equivalent(self, other: DFA) -> bool:
+        """Language equality (letters outside either alphabet lead nowhere)."""
+        return equivalent(self, other)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, DFA):
             return NotImplemented
-        return equivalent(self, other)
+        return self is other or self._key == other._key
 
     def __hash__(self) -> int:
-        # Equal languages have minimal DFAs of one shape; keep it coarse and
-        # consistent with language equivalence.
-        return hash(bool(self.accepting))
+        return self._key[0]  # type: ignore[no-any-return]
 
     def __repr__(self) -> str:
         named = f", name={self.name!r}" if self.name else ""
@@ -242,7 +200,7 @@ class DFA:
             "initial": self.initial,
             "accepting": sorted(self.accepting),
             "transitions": [{"src": t.src, "dst": t.dst, "guard": t.guard}
-                            for t in self.transitions()],
+                            for t in self.iter_transitions()],
         }
         if self.exclusive:
             out["exclusive"] = [sorted(g) for g in self.exclusive]
@@ -253,105 +211,83 @@ class DFA:
         return json.dumps(self.to_json(), indent=indent)
 
     @classmethod
-    def from_json(cls, data: dict[str, Any]) -> DFA:
+    def from_json(cls, data: Any, max_states: int = DEFAULT_MAX_STATES) -> DFA:
         """Rebuild (and re-minimise) a DFA from :meth:`to_json` output.
 
-        The guards of each state must partition the alphabet; anything else is
-        a :class:`SpecError` naming the state.
+        Untrusted input is checked field by field; anything that is not a
+        complete deterministic automaton in this form (the guards of each
+        state must partition the alphabet), or has more than ``max_states``
+        states, raises :class:`SpecError` saying what is wrong.  Time and
+        memory are linear in the input (guards are bounded by a node budget).
         """
-        from rlaf_spec.minimise import minimise
-        from rlaf_spec.parser import parse
-
-        try:
-            props = tuple(sorted(data["props"]))
-            n = int(data["states"])
-            initial = int(data.get("initial", 0))
-            accepting = {int(q) for q in data["accepting"]}
-            edges = [(int(t["src"]), int(t["dst"]), str(t["guard"])) for t in data["transitions"]]
-            exclusive = tuple(frozenset(g) for g in data.get("exclusive", ()))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise SpecError(f"not a DFA in rlaf's JSON form: {exc}") from None
-        m = BDD()
-        var = {p: i for i, p in enumerate(props)}
-        allowed = exclusive_letters(m, exclusive, var)
-        guards: list[dict[int, int]] = [{} for _ in range(n)]
-        for src, dst, text in edges:
-            if not (0 <= src < n and 0 <= dst < n):
-                raise SpecError(f"transition {src} -> {dst} names a state outside 0..{n - 1}")
-            u = m.and_(_guard_bdd(m, parse(text), var), allowed)
-            guards[src][dst] = m.or_(guards[src].get(dst, FALSE), u)
-        builder = DiagramBuilder()
-        roots = []
-        for q in range(n):
-            seen = FALSE
-            for u in guards[q].values():
-                if m.and_(seen, u) != FALSE:
-                    raise SpecError(f"the guards out of state {q} overlap: not deterministic")
-                seen = m.or_(seen, u)
-            if seen != allowed:
-                raise SpecError(f"the guards out of state {q} do not cover the alphabet")
-            roots.append(_diagram(m, guards[q], allowed, builder))
-        # Renumber so that `initial` is state 0, as everywhere else.
-        return minimise(props, builder.nodes(), roots, frozenset(accepting), exclusive=exclusive,
-                        initial=initial, name=data.get("name"))
+        return _from_json(data, max_states)
 
 
-def _guard_bdd(m: BDD, f: Any, var: dict[str, int]) -> int:
-    from rlaf_spec.formula import And, Atom, FalseF, Iff, Implies, Not, Or, TrueF
+# -- guards ---------------------------------------------------------------------------
 
-    match f:
-        case Atom(name):
-            if name not in var:
-                raise SpecError(f"guard uses `{name}`, which is not among the props")
-            return m.var(var[name])
-        case TrueF():
-            return TRUE
-        case FalseF():
-            return FALSE
-        case Not(g):
-            return m.not_(_guard_bdd(m, g, var))
-        case And(a, b):
-            return m.and_(_guard_bdd(m, a, var), _guard_bdd(m, b, var))
-        case Or(a, b):
-            return m.or_(_guard_bdd(m, a, var), _guard_bdd(m, b, var))
-        case Implies(a, b):
-            return m.or_(m.not_(_guard_bdd(m, a, var)), _guard_bdd(m, b, var))
-        case Iff(a, b):
-            return m.iff(_guard_bdd(m, a, var), _guard_bdd(m, b, var))
-    raise SpecError(f"a guard must be propositional, got `{f}`")
+class _GuardTable:
+    """Guards of one DFA: per diagram node, the letters leading to each leaf below it."""
+
+    def __init__(self, dfa: DFA) -> None:
+        self.dfa = dfa
+        self.m = BDD()
+        var = {p: i for i, p in enumerate(dfa.props)}
+        self.invalid = self.m.not_(exclusive_letters(self.m, dfa.exclusive, var))
+        self._reach: dict[int, dict[int, int]] = {}
+        self._covers: dict[int, dict[int, list[Cube]]] = {}
+        self._text: dict[tuple[int, int], str] = {}
+
+    def reach(self, u: int) -> dict[int, int]:
+        """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
+        if u < 0:
+            return {} if u == INVALID else {u: TRUE}
+        memo, nodes, mk = self._reach, self.dfa.nodes, self.m.mk
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            var, lo, hi = nodes[n]
+            pending = [c for c in (lo, hi) if c >= 0 and c not in memo]
+            if pending:
+                stack += pending
+                continue
+            stack.pop()
+            low = memo[lo] if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
+            high = memo[hi] if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
+            out = {t: mk(var, g, high.get(t, FALSE)) for t, g in low.items()}
+            for t, g in high.items():
+                if t not in low:
+                    out[t] = mk(var, FALSE, g)
+            memo[n] = out
+        return memo[u]
+
+    def covers(self, q: int) -> dict[int, list[Cube]]:
+        hit = self._covers.get(q)
+        if hit is None:
+            m, invalid = self.m, self.invalid
+            hit = {leaf_state(t): m.isop(u, m.or_(u, invalid))
+                   for t, u in self.reach(self.dfa.roots[q]).items()}
+            self._covers[q] = hit
+        return hit
+
+    def text(self, q: int, dst: int) -> str:
+        key = (q, dst)
+        hit = self._text.get(key)
+        if hit is None:
+            hit = show_cover(self.dfa.props, self.covers(q)[dst])
+            self._text[key] = hit
+        return hit
 
 
-def _diagram(m: BDD, guards: dict[int, int], allowed: int, builder: DiagramBuilder) -> int:
-    """Decision diagram choosing among disjoint guards (INVALID off the alphabet)."""
-    items = tuple(guards.items())
-
-    def go(gs: tuple[tuple[int, int], ...], a: int) -> int:
-        if a == FALSE:
-            return INVALID
-        live = [(d, u) for d, u in gs if u != FALSE]
-        if a == TRUE and len(live) == 1:  # the guards were checked to cover `allowed`
-            return leaf(live[0][0])
-        v = min([m.top(u) for _, u in live] + [m.top(a)])
-
-        def co(u: int, hi: bool) -> int:
-            return (m.high(u) if hi else m.low(u)) if m.top(u) == v else u
-
-        return builder.node(v, go(tuple((d, co(u, False)) for d, u in live), co(a, False)),
-                            go(tuple((d, co(u, True)) for d, u in live), co(a, True)))
-
-    return go(items, allowed)
+@lru_cache(maxsize=8)
+def _guards(dfa: DFA) -> _GuardTable:
+    # Memoised by the function, keyed by the (hashable, immutable) DFA.
+    return _GuardTable(dfa)
 
 
-def _show_cover(props: Sequence[str], cover: Sequence[tuple[tuple[int, bool], ...]]) -> str:
-    if not cover:
-        return "false"
-    terms = []
-    for cube in cover:
-        if not cube:
-            return "true"
-        terms.append(" & ".join(props[v] if val else f"!{props[v]}" for v, val in sorted(cube)))
-    return " | ".join(terms)
-
+# -- language equivalence -----------------------------------------------------------
 
 def equivalent(d1: DFA, d2: DFA) -> bool:
     """Language equivalence, by a breadth-first walk of the product.
@@ -408,3 +344,178 @@ def _joint_leaves(d1: DFA, u1: int, d2: DFA, u2: int) -> set[tuple[int, int]]:
             _, lo2, hi2 = d2.nodes[b]
             stack += [(lo1, lo2), (hi1, hi2)]
     return out
+
+
+# -- reading JSON ---------------------------------------------------------------------
+
+def _bad(message: str) -> SpecError:
+    return SpecError(f"not a DFA in rlaf's JSON form: {message}")
+
+
+def _int(value: Any, what: str, lo: int, hi: int) -> int:
+    """An integer in ``lo..hi`` (bools, floats and strings are refused)."""
+    if type(value) is not int:
+        raise _bad(f"{what} must be an integer, got {_short(value)}")
+    if not lo <= value <= hi:
+        raise _bad(f"{what} must be in {lo}..{hi}, got {value}")
+    return value
+
+
+def _list(value: Any, what: str) -> list[Any]:
+    if type(value) is not list:
+        raise _bad(f"{what} must be a list, got {_short(value)}")
+    return value
+
+
+def _short(value: Any) -> str:
+    text = repr(value) if not isinstance(value, str) else json.dumps(value)
+    return f"{type(value).__name__} {text[:40]}"
+
+
+def _from_json(data: Any, max_states: int) -> DFA:
+    if not isinstance(data, dict):
+        raise _bad(f"expected an object, got {_short(data)}")
+    for key in ("props", "states", "accepting", "transitions"):
+        if key not in data:
+            raise _bad(f"the field `{key}` is missing")
+    name = data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise _bad(f"`name` must be a string or null, got {_short(name)}")
+    raw_props = _list(data["props"], "`props`")
+    for p in raw_props:
+        if not isinstance(p, str) or not ATOM.match(p) or p in ("true", "false"):
+            raise _bad(f"each prop must be a lower-case name, got {_short(p)}")
+    props = tuple(sorted(raw_props))
+    if len(set(props)) != len(props):
+        raise _bad("`props` names a proposition twice")
+    if not isinstance(max_states, int) or max_states < 1:
+        raise SpecError(f"max_states must be a positive integer, got {max_states!r}")
+    n = _int(data["states"], "`states`", 1, max_states)
+    initial = _int(data.get("initial", 0), "`initial`", 0, n - 1)
+    accepting = frozenset(_int(q, "an accepting state", 0, n - 1)
+                          for q in _list(data["accepting"], "`accepting`"))
+    groups = []
+    for g in _list(data.get("exclusive", []), "`exclusive`"):
+        members = _list(g, "an exclusive group")
+        for p in members:
+            if not isinstance(p, str) or p not in props:
+                raise _bad(f"exclusive group names {_short(p)}, which is not among the props")
+        groups.append(frozenset(members))
+    exclusive = tuple(groups)
+    m = BDD()
+    var = {p: i for i, p in enumerate(props)}
+    allowed = exclusive_letters(m, exclusive, var)
+    guards: list[dict[int, int]] = [{} for _ in range(n)]
+    for t in _list(data["transitions"], "`transitions`"):
+        if not isinstance(t, dict) or not {"src", "dst", "guard"} <= t.keys():
+            raise _bad(f"a transition must have `src`, `dst` and `guard`, got {_short(t)}")
+        src = _int(t["src"], "a transition's `src`", 0, n - 1)
+        dst = _int(t["dst"], "a transition's `dst`", 0, n - 1)
+        if not isinstance(t["guard"], str):
+            raise _bad(f"a guard must be a string, got {_short(t['guard'])}")
+        u = m.and_(parse_guard(m, t["guard"], var), allowed)
+        out = guards[src]
+        out[dst] = m.or_(out.get(dst, FALSE), u)
+    builder = DiagramBuilder()
+    roots = [_diagram(m, q, guards[q], allowed, builder) for q in range(n)]
+    nodes, new_roots, new_accepting = minimise(builder.nodes(), roots, accepting, initial)
+    return DFA(props, new_accepting, nodes, new_roots, exclusive, name)
+
+
+def _diagram(m: BDD, q: int, guards: dict[int, int], allowed: int,
+             builder: DiagramBuilder) -> int:
+    """Decision diagram choosing among the guards out of ``q`` (INVALID off the alphabet).
+
+    Each guard becomes a partial diagram (INVALID where it is false); the
+    partial diagrams are merged pairwise, balanced, so the work is about the
+    size of the result times the log of the number of edges.  Two guards
+    true on one letter are an overlap; a letter of the alphabet that no
+    guard takes is a gap.
+    """
+    parts = [_partial(m, u, leaf(d), builder) for d, u in guards.items() if u != FALSE]
+    if not parts:
+        raise SpecError(f"not a DFA: state {q} has no transition (the guards out of a "
+                        "state must cover the alphabet)")
+    while len(parts) > 1:
+        parts = [_merge(q, parts[i], parts[i + 1], builder) if i + 1 < len(parts)
+                 else parts[i] for i in range(0, len(parts), 2)]
+    root = parts[0]
+    _check_cover(m, q, root, allowed, builder)
+    return root
+
+
+def _partial(m: BDD, u: int, target: int, builder: DiagramBuilder) -> int:
+    memo = {FALSE: INVALID, TRUE: target}
+    stack = [u]
+    while stack:
+        n = stack[-1]
+        if n in memo:
+            stack.pop()
+            continue
+        lo, hi = m.low(n), m.high(n)
+        pending = [c for c in (lo, hi) if c not in memo]
+        if pending:
+            stack += pending
+            continue
+        stack.pop()
+        memo[n] = builder.node(m.top(n), memo[lo], memo[hi])
+    return memo[u]
+
+
+def _merge(q: int, a: int, b: int, builder: DiagramBuilder) -> int:
+    """The union of two partial diagrams with disjoint domains."""
+    nodes = builder._nodes
+    memo: dict[tuple[int, int], int] = {}
+    stack = [(a, b)]
+    while stack:
+        key = stack[-1]
+        if key in memo:
+            stack.pop()
+            continue
+        x, y = key
+        if x == INVALID or y == INVALID:
+            memo[key] = y if x == INVALID else x
+            stack.pop()
+            continue
+        if x < 0 and y < 0:
+            raise SpecError(f"not a DFA: the guards out of state {q} overlap (to states "
+                            f"{leaf_state(x)} and {leaf_state(y)} on a common letter)")
+        vx = nodes[x][0] if x >= 0 else math.inf
+        vy = nodes[y][0] if y >= 0 else math.inf
+        v = min(vx, vy)
+        x0, x1 = (nodes[x][1], nodes[x][2]) if vx == v else (x, x)
+        y0, y1 = (nodes[y][1], nodes[y][2]) if vy == v else (y, y)
+        r0, r1 = memo.get((x0, y0)), memo.get((x1, y1))
+        if r0 is None or r1 is None:
+            stack += [k for k, r in (((x1, y1), r1), ((x0, y0), r0)) if r is None]
+            continue
+        stack.pop()
+        memo[key] = builder.node(int(v), r0, r1)
+    return memo[(a, b)]
+
+
+def _check_cover(m: BDD, q: int, root: int, allowed: int, builder: DiagramBuilder) -> None:
+    """Every letter of the alphabet (``allowed``) reaches a state from ``root``."""
+    nodes = builder._nodes
+    seen: set[tuple[int, int]] = set()
+    stack = [(root, allowed)]
+    while stack:
+        key = stack.pop()
+        if key in seen:
+            continue
+        seen.add(key)
+        u, a = key
+        if a == FALSE:
+            continue
+        if u == INVALID:
+            raise SpecError(f"not a DFA: the guards out of state {q} do not cover the "
+                            "alphabet (some letter has no transition)")
+        if u < 0:
+            continue
+        var, lo, hi = nodes[u]
+        va = m.top(a)
+        if va < var:
+            stack += [(u, m.low(a)), (u, m.high(a))]
+        else:
+            a0, a1 = (m.low(a), m.high(a)) if va == var else (a, a)
+            stack += [(lo, a0), (hi, a1)]

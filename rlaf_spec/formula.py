@@ -39,16 +39,61 @@ _IFF, _IMPLIES, _OR, _AND, _UNTIL, _UNARY, _ATOM = range(1, 8)
 
 
 class Formula:
-    """Base class of all formula nodes."""
+    """Base class of all formula nodes.
 
+    Hashing and equality are structural but never recursive: each node
+    computes its hash once, from its children's, when it is built, and
+    ``==`` walks both trees with an explicit stack.  So formulas nested
+    100,000 deep hash, compare and print without touching Python's
+    recursion limit.
+    """
+
+    __slots__ = ("_hash",)
     _prec: ClassVar[int] = _ATOM
+
+    def __post_init__(self) -> None:
+        h = hash((type(self).__name__, *(
+            c._hash if isinstance(c, Formula) else
+            tuple(i._hash for i in c) if isinstance(c, tuple) else c
+            for c in self._fields())))
+        object.__setattr__(self, "_hash", h)
+
+    def _fields(self) -> tuple[object, ...]:
+        return tuple(getattr(self, f) for f in self.__match_args__)  # type: ignore[attr-defined]
 
     def children(self) -> tuple[Formula, ...]:
         """The direct sub-formulas, left to right."""
         return ()
 
+    def __hash__(self) -> int:
+        return self._hash  # type: ignore[no-any-return]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Formula):
+            return NotImplemented
+        stack = [(self, other)]
+        while stack:
+            f, g = stack.pop()
+            if f is g:
+                continue
+            if type(f) is not type(g) or f._hash != g._hash:
+                return False
+            for a, b in zip(f._fields(), g._fields(), strict=True):
+                if isinstance(a, Formula):
+                    stack.append((a, b))  # type: ignore[arg-type]
+                elif isinstance(a, tuple):
+                    if not isinstance(b, tuple) or len(a) != len(b):
+                        return False
+                    stack.extend(zip(a, b, strict=True))
+                elif a != b:
+                    return False
+        return True
+
     def __str__(self) -> str:
         return _show(self)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}<{_show(self)}>"
 
     # Operators for building formulas from Python.
     def __and__(self, other: Formula) -> Formula:
@@ -61,24 +106,24 @@ class Formula:
         return Not(self)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Atom(Formula):
     """A proposition, e.g. ``wood``."""
 
     name: str
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class TrueF(Formula):
     """The constant ``true``."""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class FalseF(Formula):
     """The constant ``false``."""
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Last(Formula):
     """``last``: holds exactly at the final position of the trace."""
 
@@ -86,7 +131,7 @@ class Last(Formula):
 TRUE, FALSE, LAST = TrueF(), FalseF(), Last()
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class _Unary(Formula):
     arg: Formula
     _prec: ClassVar[int] = _UNARY
@@ -96,42 +141,42 @@ class _Unary(Formula):
         return (self.arg,)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Not(_Unary):
     """``!f``."""
 
     symbol: ClassVar[str] = "!"
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Next(_Unary):
     """``X f`` (strong next: false at the last position)."""
 
     symbol: ClassVar[str] = "X"
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class WeakNext(_Unary):
     """``WX f`` (weak next: true at the last position)."""
 
     symbol: ClassVar[str] = "WX"
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Eventually(_Unary):
     """``F f``."""
 
     symbol: ClassVar[str] = "F"
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Always(_Unary):
     """``G f``."""
 
     symbol: ClassVar[str] = "G"
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class _Binary(Formula):
     left: Formula
     right: Formula
@@ -142,7 +187,7 @@ class _Binary(Formula):
         return (self.left, self.right)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class And(_Binary):
     """``f & g``."""
 
@@ -150,7 +195,7 @@ class And(_Binary):
     _prec: ClassVar[int] = _AND
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Or(_Binary):
     """``f | g``."""
 
@@ -158,7 +203,7 @@ class Or(_Binary):
     _prec: ClassVar[int] = _OR
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Implies(_Binary):
     """``f -> g`` (right-associative)."""
 
@@ -167,7 +212,7 @@ class Implies(_Binary):
     right_assoc: ClassVar[bool] = True
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Iff(_Binary):
     """``f <-> g``."""
 
@@ -175,7 +220,7 @@ class Iff(_Binary):
     _prec: ClassVar[int] = _IFF
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Until(_Binary):
     """``f U g`` (strong until)."""
 
@@ -184,7 +229,7 @@ class Until(_Binary):
     right_assoc: ClassVar[bool] = True
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Release(_Binary):
     """``f R g`` (release, the dual of until)."""
 
@@ -193,7 +238,7 @@ class Release(_Binary):
     right_assoc: ClassVar[bool] = True
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class WeakUntil(_Binary):
     """``f W g == (f U g) | G f``."""
 
@@ -202,7 +247,7 @@ class WeakUntil(_Binary):
     right_assoc: ClassVar[bool] = True
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Seq(Formula):
     """``seq(p1, ..., pn)``: p1 completes, then strictly later p2, and so on."""
 
@@ -212,7 +257,7 @@ class Seq(Formula):
         return self.items
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class AllOf(Formula):
     """``all(p1, ..., pn)``: every pi completes, in any order."""
 
@@ -222,7 +267,7 @@ class AllOf(Formula):
         return self.items
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False, repr=False)
 class Repeat(Formula):
     """``repeat(n, p) == seq(p, ..., p)`` with n copies."""
 
@@ -242,51 +287,69 @@ _PATTERNS = (Seq, AllOf, Repeat)
 
 
 def _show(f: Formula) -> str:
-    if isinstance(f, Atom):
-        return f.name
-    if isinstance(f, TrueF):
-        return "true"
-    if isinstance(f, FalseF):
-        return "false"
-    if isinstance(f, Last):
-        return "last"
-    if isinstance(f, _Unary):
-        inner = _wrap(f.arg, _UNARY)
-        # `!a` reads best tight; word operators need a space.
-        sep = "" if f.symbol == "!" else " "
-        return f"{f.symbol}{sep}{inner}"
-    if isinstance(f, _Binary):
-        p = f._prec
-        # The side that cannot take an operand of the same level gets parens.
-        left_min = p + 1 if f.right_assoc else p
-        right_min = p if f.right_assoc else p + 1
-        return f"{_wrap(f.left, left_min)} {f.symbol} {_wrap(f.right, right_min)}"
-    if isinstance(f, Seq):
-        return "seq(" + ", ".join(_show(i) for i in f.items) + ")"
-    if isinstance(f, AllOf):
-        return "all(" + ", ".join(_show(i) for i in f.items) + ")"
-    if isinstance(f, Repeat):
-        return f"repeat({f.count}, {_show(f.item)})"
-    raise TypeError(f"not a formula: {f!r}")
-
-
-def _wrap(f: Formula, min_prec: int) -> str:
-    s = _show(f)
-    return s if f._prec >= min_prec else f"({s})"
+    # An explicit stack of pending pieces (strings, or formulas still to
+    # print at a minimum precedence) so that deep nesting neither recurses
+    # nor re-copies partial strings.
+    out: list[str] = []
+    stack: list[str | tuple[Formula, int]] = [(f, 0)]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            out.append(item)
+            continue
+        g, min_prec = item
+        if g._prec < min_prec:
+            stack += [")", (g, 0)]
+            out.append("(")
+            continue
+        if isinstance(g, Atom):
+            out.append(g.name)
+        elif isinstance(g, TrueF):
+            out.append("true")
+        elif isinstance(g, FalseF):
+            out.append("false")
+        elif isinstance(g, Last):
+            out.append("last")
+        elif isinstance(g, _Unary):
+            # `!a` reads best tight; word operators need a space.
+            out.append(g.symbol if g.symbol == "!" else g.symbol + " ")
+            stack.append((g.arg, _UNARY))
+        elif isinstance(g, _Binary):
+            p = g._prec
+            # The side that cannot take an operand of the same level gets parens.
+            left_min = p + 1 if g.right_assoc else p
+            right_min = p if g.right_assoc else p + 1
+            stack += [(g.right, right_min), f" {g.symbol} ", (g.left, left_min)]
+        elif isinstance(g, Seq | AllOf):
+            out.append("seq(" if isinstance(g, Seq) else "all(")
+            stack.append(")")
+            for k in range(len(g.items) - 1, -1, -1):
+                stack.append((g.items[k], 0))
+                if k:
+                    stack.append(", ")
+        elif isinstance(g, Repeat):
+            out.append(f"repeat({g.count}, ")
+            stack += [")", (g.item, 0)]
+        else:
+            raise TypeError(f"not a formula: {g!r}")
+    return "".join(out)
 
 
 def subformulas(f: Formula) -> list[Formula]:
     """All sub-formulas of ``f`` (``f`` included), each once, children first."""
     seen: dict[Formula, None] = {}
-
-    def visit(g: Formula) -> None:
+    entered: set[Formula] = set()
+    stack = [f]
+    while stack:
+        g = stack[-1]
         if g in seen:
-            return
-        for c in g.children():
-            visit(c)
-        seen[g] = None
-
-    visit(f)
+            stack.pop()
+        elif g in entered:
+            seen[g] = None
+            stack.pop()
+        else:
+            entered.add(g)
+            stack.extend(c for c in reversed(g.children()) if c not in seen)
     return list(seen)
 
 

@@ -2,90 +2,67 @@
 
 Moore's partition refinement on symbolic transitions: a state's signature is
 its block and its decision diagram with every leaf replaced by the leaf's
-block.  Diagrams are hash-consed, so equal signatures are equal integers and
-a round costs one pass over the diagram nodes, whatever the alphabet size.
+block.  Diagrams are hash-consed and states share nodes, so a round is one
+pass over the node table in table order (children first), whatever the
+alphabet size and without recursion.
 
 The result is numbered breadth-first from the initial state (successors in
-diagram order), so equal languages give identical DFAs.
+diagram order, low branch first), and its node table is built in that order
+too, so equal languages give identical automata: the same ``nodes``,
+``roots`` and ``accepting``.
+
+>>> from rlaf_spec.diagram import DiagramBuilder, leaf
+>>> b = DiagramBuilder()
+>>> # Three states over one proposition; states 1 and 2 both accept forever.
+>>> roots = [b.node(0, leaf(0), leaf(1)), leaf(2), leaf(1)]
+>>> minimise(b.nodes(), roots, frozenset({1, 2}))
+(((0, -2, -3),), (0, -3), frozenset({1}))
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Sequence
 
-from rlaf_spec.dfa import DFA, INVALID, DiagramBuilder, Node, leaf, leaf_state
+from rlaf_spec.diagram import INVALID, DiagramBuilder, Node, leaves_in_order
 
-__all__ = ["minimise"]
+__all__ = ["minimise", "Minimal"]
 
-
-def _relabel(nodes: Sequence[Node], mapping: Mapping[int, int], builder: DiagramBuilder,
-             memo: dict[int, int], u: int) -> int:
-    """``u`` with each leaf state q replaced by ``mapping[q]``, rebuilt in ``builder``."""
-    if u < 0:
-        return u if u == INVALID else leaf(mapping[leaf_state(u)])
-    r = memo.get(u)
-    if r is None:
-        var, lo, hi = nodes[u]
-        r = builder.node(var, _relabel(nodes, mapping, builder, memo, lo),
-                         _relabel(nodes, mapping, builder, memo, hi))
-        memo[u] = r
-    return r
+Minimal = tuple[tuple[Node, ...], tuple[int, ...], frozenset[int]]
 
 
-def _leaves_in_order(nodes: Sequence[Node], root: int) -> list[int]:
-    """Leaf states of a diagram, depth-first, low branch first, each once."""
-    out: list[int] = []
-    seen: set[int] = set()
-    stack = [root]
-    while stack:
-        u = stack.pop()
-        if u in seen:
-            continue
-        seen.add(u)
-        if u < 0:
-            if u != INVALID:
-                out.append(leaf_state(u))
-        else:
-            _, lo, hi = nodes[u]
-            stack.append(hi)
-            stack.append(lo)
-    return out
+def minimise(nodes: Sequence[Node], roots: Sequence[int], accepting: frozenset[int],
+             initial: int = 0) -> Minimal:
+    """The minimal automaton of ``roots`` over ``nodes``: ``(nodes, roots, accepting)``.
 
-
-def minimise(
-    props: Sequence[str],
-    nodes: Sequence[Node],
-    roots: Sequence[int],
-    accepting: frozenset[int],
-    *,
-    exclusive: Iterable[frozenset[str]] = (),
-    initial: int = 0,
-    name: str | None = None,
-) -> DFA:
-    """The minimal DFA of the automaton given by ``roots`` over ``nodes``.
-
-    Only the states reachable from ``initial`` are kept.
+    Only the states reachable from ``initial`` are kept; the result's initial
+    state is 0.  ``nodes`` must list children before parents (as a
+    :class:`~rlaf_spec.diagram.DiagramBuilder` does).
     """
-    # Reachable states, breadth-first.
+    n = len(roots)
+    # Reachable states, breadth-first (nodes shared by states walked once).
     order = [initial]
-    pos = {initial: 0}
+    found = {initial}
+    seen: set[int] = set()
     i = 0
     while i < len(order):
-        for q in _leaves_in_order(nodes, roots[order[i]]):
-            if q not in pos:
-                pos[q] = len(order)
+        for q in leaves_in_order(nodes, [roots[order[i]]], seen):
+            if q not in found:
+                found.add(q)
                 order.append(q)
         i += 1
-    block = {q: int(q in accepting) for q in order}
-    count = len(set(block.values()))
+    unreachable = n + 1  # a block of its own for leaves nobody reaches
+    block = [unreachable] * n
+    for q in order:
+        block[q] = int(q in accepting)
+    count = len({block[q] for q in order})
     while True:
-        builder = DiagramBuilder()
-        memo: dict[int, int] = {}
-        mapping = block
+        sig_of = _relabel_all(nodes, block)
         signatures: dict[tuple[int, int], int] = {}
-        new = {q: signatures.setdefault(
-            (block[q], _relabel(nodes, mapping, builder, memo, roots[q])), len(signatures))
-            for q in order}
+        new = [unreachable] * n
+        for q in order:
+            r = roots[q]
+            key = (block[q], sig_of[r] if r >= 0 else _leaf(r, block))
+            new[q] = signatures.setdefault(key, len(signatures))
         block = new
         if len(signatures) == count:
             break
@@ -96,18 +73,62 @@ def minimise(
         rep.setdefault(block[q], q)
     number = {block[initial]: 0}
     queue = [block[initial]]
+    seen = set()
     i = 0
     while i < len(queue):
-        for q in _leaves_in_order(nodes, roots[rep[queue[i]]]):
+        for q in leaves_in_order(nodes, [roots[rep[queue[i]]]], seen):
             b = block[q]
             if b not in number:
                 number[b] = len(queue)
                 queue.append(b)
         i += 1
+    mapping = [number.get(b, 0) for b in block]
     final = DiagramBuilder()
-    memo = {}
-    mapping = {q: number[block[q]] for q in order}
-    new_roots = tuple(_relabel(nodes, mapping, final, memo, roots[rep[b]]) for b in queue)
+    memo: dict[int, int] = {}
+    new_roots = tuple(_rebuild(nodes, roots[rep[b]], mapping, final, memo) for b in queue)
     new_accepting = frozenset(number[block[q]] for q in order if q in accepting)
-    return DFA(props=tuple(props), accepting=new_accepting, nodes=final.nodes(),
-               roots=new_roots, exclusive=tuple(exclusive), name=name)
+    return final.nodes(), new_roots, new_accepting
+
+
+def _leaf(ref: int, block: Sequence[int]) -> int:
+    return ref if ref == INVALID else -block[-ref - 2] - 2
+
+
+def _relabel_all(nodes: Sequence[Node], block: Sequence[int]) -> list[int]:
+    """Every node with leaf q replaced by leaf ``block[q]``, in one pass (children first)."""
+    builder = DiagramBuilder()
+    make = builder.node
+    out = [0] * len(nodes)
+    for u, (var, lo, hi) in enumerate(nodes):
+        a = out[lo] if lo >= 0 else (lo if lo == INVALID else -block[-lo - 2] - 2)
+        b = out[hi] if hi >= 0 else (hi if hi == INVALID else -block[-hi - 2] - 2)
+        out[u] = make(var, a, b)
+    return out
+
+
+def _rebuild(nodes: Sequence[Node], root: int, mapping: Sequence[int],
+             builder: DiagramBuilder, memo: dict[int, int]) -> int:
+    """``root`` with each leaf q replaced by ``mapping[q]``, built post-order, low first."""
+    def ref(u: int) -> int:
+        if u >= 0:
+            return memo[u]
+        return u if u == INVALID else -mapping[-u - 2] - 2
+
+    if root < 0:
+        return ref(root)
+    stack = [root]
+    while stack:
+        u = stack[-1]
+        if u in memo:
+            stack.pop()
+            continue
+        var, lo, hi = nodes[u]
+        if lo >= 0 and lo not in memo:
+            stack.append(lo)
+            continue
+        if hi >= 0 and hi not in memo:
+            stack.append(hi)
+            continue
+        stack.pop()
+        memo[u] = builder.node(var, ref(lo), ref(hi))
+    return memo[root]

@@ -59,7 +59,7 @@ def test_edge_cases_on_all_short_traces(text):
 # -- structure ---------------------------------------------------------------
 
 def residual(dfa: DFA, q: int) -> DFA:
-    return dataclasses.replace(dfa, initial=q, _cache={})
+    return dataclasses.replace(dfa, initial=q)
 
 
 @FAST
@@ -130,7 +130,9 @@ def test_equivalences(left, right):
 def test_inequivalence_is_detected():
     assert compile("seq(a, b)") != compile("seq(b, a)")
     assert compile("X a") != compile("WX a")
-    assert compile("a") == compile("a", props=["a", "b"])
+    # Other alphabets: equal languages, different automata.
+    assert compile("a").equivalent(compile("a", props=["a", "b"]))
+    assert compile("a") != compile("a", props=["a", "b"])
 
 
 def test_exclusive_groups_shrink_the_alphabet():
