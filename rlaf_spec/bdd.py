@@ -55,6 +55,7 @@ class BDD:
         self._and: dict[tuple[int, int], int] = {}
         self._or: dict[tuple[int, int], int] = {}
         self._not: dict[int, int] = {0: 1, 1: 0}
+        self._diff: dict[tuple[int, int], int] = {}
         self._ite: dict[tuple[int, int, int], int] = {}
         self._isop: dict[tuple[int, int], _IsopResult] = {}
 
@@ -100,10 +101,10 @@ class BDD:
 
     # -- boolean operations ----------------------------------------------
     def not_(self, u: int) -> int:
-        cache = self._not
-        r = cache.get(u)
+        r = self._not.get(u)
         if r is not None:
             return r
+        cache = self._not
         var, lo, hi, mk = self._var, self._lo, self._hi, self.mk
         stack = [u]
         while stack:
@@ -126,10 +127,25 @@ class BDD:
         return cache[u]
 
     def and_(self, u: int, v: int) -> int:
-        return self._apply(u, v, True)
+        # Terminal cases and cache hits first: most calls end here.
+        if u == v or v == TRUE:
+            return u
+        if u == FALSE or v == FALSE:
+            return FALSE
+        if u == TRUE:
+            return v
+        r = self._and.get((u, v) if u < v else (v, u))
+        return r if r is not None else self._apply(u, v, True)
 
     def or_(self, u: int, v: int) -> int:
-        return self._apply(u, v, False)
+        if u == v or v == FALSE:
+            return u
+        if u == TRUE or v == TRUE:
+            return TRUE
+        if u == FALSE:
+            return v
+        r = self._or.get((u, v) if u < v else (v, u))
+        return r if r is not None else self._apply(u, v, False)
 
     def _apply(self, u: int, v: int, conj: bool) -> int:
         """``u & v`` (``conj``) or ``u | v``: Shannon expansion on an explicit stack."""
@@ -172,6 +188,54 @@ class BDD:
                 h = results.pop()
                 r = mk(x, results.pop(), h)  # type: ignore[arg-type]
                 cache[key] = r  # type: ignore[index]
+                results.append(r)
+        return results[0]
+
+    def diff(self, u: int, v: int) -> int:
+        """``u & !v``, without building ``!v``."""
+        if v == TRUE or u == FALSE or u == v:
+            return FALSE
+        if v == FALSE:
+            return u
+        if u == TRUE:
+            return self.not_(v)
+        cache = self._diff
+        key = (u, v)
+        r = cache.get(key)
+        if r is not None:
+            return r
+        var, lo, hi, mk = self._var, self._lo, self._hi, self.mk
+        results: list[int] = []
+        stack: list[tuple[int, int] | list[object]] = [key]
+        while stack:
+            item = stack.pop()
+            if type(item) is tuple:
+                a, b = item
+                if b == TRUE or a == FALSE or a == b:
+                    results.append(FALSE)
+                    continue
+                if b == FALSE:
+                    results.append(a)
+                    continue
+                if a == TRUE:
+                    results.append(self.not_(b))
+                    continue
+                r = cache.get(item)
+                if r is not None:
+                    results.append(r)
+                    continue
+                va, vb = var[a], var[b]
+                if va == vb:
+                    stack += ([va, item], (hi[a], hi[b]), (lo[a], lo[b]))
+                elif va < vb:
+                    stack += ([va, item], (hi[a], b), (lo[a], b))
+                else:
+                    stack += ([vb, item], (a, hi[b]), (a, lo[b]))
+            else:
+                x, k = item
+                h = results.pop()
+                r = mk(x, results.pop(), h)  # type: ignore[arg-type]
+                cache[k] = r  # type: ignore[index]
                 results.append(r)
         return results[0]
 
@@ -309,12 +373,14 @@ class BDD:
         x = min(self._var[lo_f], self._var[up_f])
         l0, l1 = self._cofactors(lo_f, x)
         u0, u1 = self._cofactors(up_f, x)
-        c0, f0 = yield (self.and_(l0, self.not_(u1)), u0)
-        c1, f1 = yield (self.and_(l1, self.not_(u0)), u1)
-        l_star = self.or_(self.and_(l0, self.not_(f0)), self.and_(l1, self.not_(f1)))
+        c0, f0 = yield (self.diff(l0, u1), u0)
+        c1, f1 = yield (self.diff(l1, u0), u1)
+        l_star = self.or_(self.diff(l0, f0), self.diff(l1, f1))
         cs, fs = yield (l_star, self.and_(u0, u1))
-        cubes = [((x, False), *c) for c in c0] + [((x, True), *c) for c in c1] + cs
-        f = self.ite(self.var(x), self.or_(f1, fs), self.or_(f0, fs))
+        neg, pos = ((x, False),), ((x, True),)
+        cubes = [neg + c for c in c0] + [pos + c for c in c1] + cs
+        # f0, f1, fs do not depend on x nor on anything above it.
+        f = self.mk(x, self.or_(f0, fs), self.or_(f1, fs))
         self._isop[(lo_f, up_f)] = (cubes, f)
         return cubes, f
 

@@ -47,7 +47,7 @@ from rlaf_spec.diagram import (
     leaves_in_order,
 )
 from rlaf_spec.errors import RlafError, SpecError
-from rlaf_spec.guards import ATOM, parse_guard, show_cover
+from rlaf_spec.guards import ATOM, literals, parse_guard, show_cover
 from rlaf_spec.minimise import minimise
 
 __all__ = ["DFA", "Transition", "DiagramBuilder", "INVALID", "DEFAULT_MAX_STATES",
@@ -235,7 +235,9 @@ class _GuardTable:
         self.invalid = self.m.not_(exclusive_letters(self.m, dfa.exclusive, var))
         self._reach: dict[int, dict[int, int]] = {}
         self._covers: dict[int, dict[int, list[Cube]]] = {}
+        self._node_covers: dict[int, dict[int, list[Cube]]] = {}
         self._text: dict[tuple[int, int], str] = {}
+        self._lits = literals(dfa.props)
 
     def reach(self, u: int) -> dict[int, int]:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
@@ -266,17 +268,60 @@ class _GuardTable:
     def covers(self, q: int) -> dict[int, list[Cube]]:
         hit = self._covers.get(q)
         if hit is None:
-            m, invalid = self.m, self.invalid
-            hit = {leaf_state(t): m.isop(u, m.or_(u, invalid))
-                   for t, u in self.reach(self.dfa.roots[q]).items()}
+            root = self.dfa.roots[q]
+            if self.invalid == FALSE:
+                hit = {leaf_state(t): c for t, c in self.node_covers(root).items()}
+            else:
+                m, invalid = self.m, self.invalid
+                hit = {leaf_state(t): m.isop(u, m.or_(u, invalid))
+                       for t, u in self.reach(root).items()}
             self._covers[q] = hit
         return hit
+
+    def node_covers(self, u: int) -> dict[int, list[Cube]]:
+        """``{leaf ref: irredundant cover of the letters from ref u to it}`` (no don't-cares).
+
+        Memoised per diagram node.  Where a target lies below one branch
+        only, Minato-Morreale's cover is that branch's cover with one more
+        literal, so only targets reached through both branches run the
+        full algorithm (on their BDD, memoised in the manager).
+        """
+        if u < 0:
+            return {} if u == INVALID else {u: [()]}
+        memo, nodes = self._node_covers, self.dfa.nodes
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            var, lo, hi = nodes[n]
+            pending = [c for c in (lo, hi) if c >= 0 and c not in memo]
+            if pending:
+                stack += pending
+                continue
+            stack.pop()
+            low = memo[lo] if lo >= 0 else ({} if lo == INVALID else {lo: [()]})
+            high = memo[hi] if hi >= 0 else ({} if hi == INVALID else {hi: [()]})
+            out: dict[int, list[Cube]] = {}
+            neg, pos = ((var, False),), ((var, True),)
+            for t, c in low.items():
+                if t in high:
+                    g = self.reach(n)[t]
+                    out[t] = self.m.isop(g, g)
+                else:
+                    out[t] = [neg + cube for cube in c]
+            for t, c in high.items():
+                if t not in low:
+                    out[t] = [pos + cube for cube in c]
+            memo[n] = out
+        return memo[u]
 
     def text(self, q: int, dst: int) -> str:
         key = (q, dst)
         hit = self._text.get(key)
         if hit is None:
-            hit = show_cover(self.dfa.props, self.covers(q)[dst])
+            hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
             self._text[key] = hit
         return hit
 

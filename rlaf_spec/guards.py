@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from rlaf_spec.bdd import BDD, FALSE, TRUE, Cube
 from rlaf_spec.errors import SpecError
 
-__all__ = ["parse_guard", "show_cover", "ATOM"]
+__all__ = ["parse_guard", "show_cover", "literals", "ATOM"]
 
 #: What a proposition's name looks like (as in the formula syntax).
 ATOM = re.compile(r"[a-z_][a-z0-9_]*\Z")
@@ -121,13 +121,20 @@ def parse_guard(m: BDD, text: str, var: Mapping[str, int]) -> int:
     return operands[0]
 
 
-def show_cover(props: Sequence[str], cover: Sequence[Cube]) -> str:
+def literals(props: Sequence[str]) -> tuple[Sequence[str], Sequence[str]]:
+    """``(negative, positive)`` literal texts per proposition index, for :func:`show_cover`."""
+    return ["!" + p for p in props], props
+
+
+def show_cover(props: Sequence[str], cover: Sequence[Cube],
+               lits: tuple[Sequence[str], Sequence[str]] | None = None) -> str:
     """A cover (cubes of ``(prop index, value)``) as guard text, e.g. ``a & !b | c``."""
     if not cover:
         return "false"
+    lits = lits or literals(props)
     terms = []
     for cube in cover:
         if not cube:
             return "true"
-        terms.append(" & ".join(props[v] if val else "!" + props[v] for v, val in sorted(cube)))
+        terms.append(" & ".join([lits[val][v] for v, val in sorted(cube)]))
     return " | ".join(terms)
