@@ -1,7 +1,10 @@
 """Rendering a DFA as DOT and SVG (graphviz).
 
 Accepting states are double circles, rejecting sinks grey, the initial state
-has an incoming arrow, and edges carry their guards as minimised DNF.
+has an incoming arrow, and edges carry their guards as minimised DNF.  DOT
+text is written in one pass over the edges; ``dot`` itself lays out large
+graphs in far more than linear time, so :func:`to_svg` refuses a DFA with
+more than ``MAX_SVG_EDGES`` edges and says to use JSON or DOT instead.
 """
 
 from __future__ import annotations
@@ -12,7 +15,10 @@ from rlaf_spec.analysis import rejecting_sinks
 from rlaf_spec.dfa import DFA
 from rlaf_spec.errors import RlafError
 
-__all__ = ["to_dot", "to_svg"]
+__all__ = ["to_dot", "to_svg", "MAX_SVG_EDGES"]
+
+#: Past this many edges a picture is unreadable and `dot` takes minutes.
+MAX_SVG_EDGES = 500
 
 
 def _quote(s: str) -> str:
@@ -53,14 +59,22 @@ def to_dot(dfa: DFA, title: str | None = None) -> str:
         if q in sinks:
             attrs.append('style=filled, fillcolor="#cccccc", color="#888888"')
         lines.append(f"  {q} [{', '.join(attrs)}];")
-    for t in dfa.transitions():
-        lines.append(f"  {t.src} -> {t.dst} [label={_quote(t.guard)}];")
+    lines += [f"  {t.src} -> {t.dst} [label={_quote(t.guard)}];" for t in dfa.iter_transitions()]
     lines.append("}")
     return "\n".join(lines) + "\n"
 
 
-def to_svg(dfa: DFA, title: str | None = None) -> str:
-    """The SVG picture of ``dfa``; needs graphviz's ``dot`` program."""
+def to_svg(dfa: DFA, title: str | None = None, max_edges: int = MAX_SVG_EDGES) -> str:
+    """The SVG picture of ``dfa``; needs graphviz's ``dot`` program.
+
+    Raises :class:`RlafError` for a DFA with more than ``max_edges`` edges.
+    """
+    edges = dfa.edge_count()
+    if edges > max_edges:
+        raise RlafError(
+            f"the DFA has {dfa.states:,} states and {edges:,} edges: too many to draw "
+            f"(the limit is {max_edges:,} edges, and `dot` would take very long); "
+            "use `--format json` (or `--format dot`) instead")
     try:
         svg: str = graphviz.Source(to_dot(dfa, title)).pipe(format="svg", encoding="utf-8")
     except graphviz.ExecutableNotFound:
