@@ -72,9 +72,10 @@ from rlaf_spec.formula import (
 __all__ = ["MAX_REPEAT", "MAX_TEXT", "SpecSource", "grammar_text", "parse", "parse_spec"]
 
 #: Largest count ``repeat(n, p)`` accepts. ``repeat(n, a)`` has a DFA of
-#: n + 1 states, so the count is bounded well below the compiler's default
-#: state limit, where compiling it still takes seconds, not minutes.
-MAX_REPEAT = 10_000
+#: n + 1 states and its compile time grows faster than n (about 1.4 s at
+#: 1,000, 14 s at 4,000 on the reference machine), so the bound is where a
+#: compile still takes about a second; no task needs more copies.
+MAX_REPEAT = 1_000
 
 #: Longest text (in characters) that :func:`parse` and :func:`parse_spec` take;
 #: far above any spec a person writes, it bounds the parser's time and memory

@@ -74,7 +74,8 @@ def test_compile_dot_and_render(tmp_path):
 def test_spec_errors_are_located_with_caret_and_exit_2(tmp_path, text, where, message):
     path = tmp_path / "bad.ltl"
     path.write_text(text)
-    proc = subprocess.run([sys.executable, "-m", "rlaf_learn.cli", "check", str(path)],
+    proc = subprocess.run([sys.executable, "-c", "import sys; from rlaf_learn.cli import main; "
+                           "sys.exit(main())", "check", str(path)],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
