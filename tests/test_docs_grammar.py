@@ -80,3 +80,19 @@ def test_worked_examples(row: list[str]) -> None:
     letters = [{p.strip() for p in part.split(",") if p.strip()}
                for part in re.findall(r"\{([^}]*)\}", _code(trace))]
     assert rlaf_spec.compile(_code(pattern)).accepts(letters) == (verdict.strip() == "yes")
+
+
+def _printed_examples() -> list[str]:
+    section = _section("## Errors")
+    block = section[section.index("More of them as printed:"):]
+    text = re.search(r"```text\n(.*?)```", block, flags=re.S)
+    assert text
+    return [e for e in text.group(1).strip().split("\n\n") if e.startswith("<formula>")]
+
+
+@pytest.mark.parametrize("example", _printed_examples(), ids=lambda e: e.split("\n")[1].strip())
+def test_printed_errors_are_what_the_parser_prints(example: str) -> None:
+    source = example.split("\n")[1][2:]
+    with pytest.raises(rlaf_spec.SpecError) as info:
+        rlaf_spec.parse(source)
+    assert info.value.format() == example

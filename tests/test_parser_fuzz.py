@@ -6,13 +6,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from strategies import formulas
 
 from rlaf_spec.errors import SpecError
 from rlaf_spec.formula import Formula, atoms
-from rlaf_spec.parser import SpecSource, parse, parse_spec
+from rlaf_spec.parser import MAX_REPEAT, SpecSource, parse, parse_spec
+from rlaf_spec.spec import load_spec
 
 SPEC_TEXTS = [p.read_text(encoding="utf-8")
               for p in sorted((Path(__file__).resolve().parent.parent / "specs").glob("*.ltl"))]
@@ -109,3 +110,69 @@ def test_spec_with_a_soup_formula(spec: str, tail: str) -> None:
     # Keep the declarations, replace the formula with noise.
     head = spec[: spec.index("formula")]
     _check_spec(head + "formula " + tail)
+
+
+# --------------------------------------------------------------------------
+# Hostile inputs: deep nesting, huge counts, random bytes
+
+_OPENERS = {"!": "", "~": "", "X ": "", "WX ": "", "F ": "", "G ": "", "(": ")",
+            "seq(": ")", "all(": ")", "repeat(2, ": ")", "a & ": "", "a U ": "", "a -> ": ""}
+
+
+@st.composite
+def deep(draw: st.DrawFn) -> str:
+    """A formula nested up to 20,000 deep, sometimes broken at one place."""
+    layers = draw(st.lists(st.sampled_from(sorted(_OPENERS)), min_size=1, max_size=4))
+    depth = draw(st.integers(1, 20_000))
+    core = draw(st.sampled_from(["a", "a | b", "F a", "true", "last", ""]))
+    text = "".join(layers) * depth + core + "".join(_OPENERS[x] for x in reversed(layers)) * depth
+    if draw(st.booleans()):
+        i = draw(st.integers(0, len(text)))
+        text = text[:i] + draw(st.sampled_from(["", ")", "(", "&", "=>", "\x00", "é"])) + text[
+            i + draw(st.integers(0, 2)):]
+    return text
+
+
+@settings(max_examples=30, deadline=None)
+@given(deep())
+def test_deep_nesting_never_escapes(text: str) -> None:
+    _check(parse, text)  # no RecursionError: a Formula or a located SpecError
+
+
+counts = st.one_of(st.integers(0, 10**40).map(str), st.text("0123456789", min_size=1,
+                                                             max_size=6000))
+
+
+@settings(max_examples=100, deadline=None)
+@given(counts, st.sampled_from(["a", "seq(a, b)", "F a", ""]))
+def test_huge_repeat_counts(count: str, item: str) -> None:
+    text = f"repeat({count}, {item})"
+    f = _check(parse, text)
+    if f is not None:
+        assert 1 <= int(count) <= MAX_REPEAT
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(st.text(max_size=200), st.binary(max_size=200).map(lambda b: b.decode("latin-1"))))
+def test_random_text_never_escapes(text: str) -> None:
+    _check_formula(text)
+    _check_spec(text)
+
+
+@settings(max_examples=100, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.one_of(st.binary(max_size=300),
+                 st.sampled_from(SPEC_TEXTS).map(lambda t: t.encode()).flatmap(
+                     lambda b: st.tuples(st.just(b), st.integers(0, len(b)), st.binary(
+                         min_size=1, max_size=4))).map(lambda t: t[0][:t[1]] + t[2] + t[0][t[1]:])))
+def test_spec_files_of_random_bytes(tmp_path: Path, data: bytes) -> None:
+    path = tmp_path / "fuzz.ltl"
+    path.write_bytes(data)
+    try:
+        spec = load_spec(path)
+    except SpecError as e:
+        assert e.file == str(path)
+        if e.line is not None:
+            assert e.source is not None and e.format().count("\n") >= 2
+        return
+    assert spec.name

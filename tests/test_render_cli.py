@@ -134,3 +134,54 @@ def test_cli_on_mutated_specs_never_crashes(tmp_path, capsys, text):
         assert first.startswith(f"{path}:") and ": error: " in first, err
     else:
         assert ": ok" in out
+
+
+# -- output formats and files --
+
+needs_dot = pytest.mark.skipif(shutil.which("dot") is None,
+                               reason="graphviz `dot` is not installed (make test installs it)")
+
+
+@needs_dot
+@pytest.mark.parametrize(("suffix", "magic"), [
+    (".svg", b"<?xml"), (".png", b"\x89PNG\r\n\x1a\n"), (".pdf", b"%PDF"), (".dot", b"digraph"),
+    (".gv", b"digraph"), (".PNG", b"\x89PNG"),
+])
+def test_render_format_follows_the_suffix(tmp_path, suffix, magic):
+    out = tmp_path / f"dfa{suffix}"
+    assert main(["render", str(SPECS[0]), "-o", str(out)]) == 0
+    assert out.read_bytes().startswith(magic)
+
+
+@needs_dot
+@pytest.mark.parametrize(("argv", "magic"), [
+    (["-o", "{out}.svg"], b"<?xml"),
+    (["-o", "{out}.json"], b"{"),
+    (["-o", "{out}.png"], b"\x89PNG"),
+    (["--format", "dot", "-o", "{out}.txt"], b"digraph"),  # no known suffix: --format decides
+    (["--format", "json", "-o", "{out}.JSON"], b"{"),
+])
+def test_compile_format_from_suffix_or_flag(tmp_path, argv, magic):
+    base = tmp_path / "dfa"
+    argv = [a.format(out=base) for a in argv]
+    assert main(["compile", "--formula", "seq(a, b)", *argv]) == 0
+    assert Path(argv[-1]).read_bytes().startswith(magic)
+
+
+def test_output_replaces_atomically_and_keeps_the_mode(tmp_path):
+    out = tmp_path / "dfa.json"
+    out.write_text("old")
+    out.chmod(0o640)
+    assert main(["compile", "--formula", "F a", "-o", str(out)]) == 0
+    assert json.loads(out.read_text())["states"] == 2
+    assert out.stat().st_mode & 0o777 == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["dfa.json"]  # no temporary file left
+
+
+def test_output_through_a_symlink_writes_its_target(tmp_path):
+    (tmp_path / "real").mkdir()
+    target = tmp_path / "real" / "dfa.dot"
+    link = tmp_path / "link.dot"
+    link.symlink_to(target)
+    assert main(["compile", "--formula", "F a", "-o", str(link)]) == 0
+    assert link.is_symlink() and target.read_text().startswith("digraph")
