@@ -77,7 +77,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     _add_source(p)
     p.add_argument("--format", choices=get_args(Format), default=None,
                    help="output format (default: from the suffix of -o, else json)")
-    p.add_argument("-o", "--out", metavar="OUT", help="write here instead of stdout")
+    p.add_argument("-o", "--out", metavar="OUT",
+                   help="write here instead of stdout (`-o -` is stdout)")
     p.set_defaults(func=cmd_compile)
 
     p = sub.add_parser("render", help="draw a spec's DFA (SVG, PNG, PDF or DOT, by suffix)")
@@ -92,6 +93,8 @@ def load_dfa(args: argparse.Namespace) -> DFA:
     """The DFA named on the command line: ``SPEC`` or ``--formula TEXT``."""
     if (args.spec is None) == (args.formula is None):
         raise RlafError("give either a spec file or --formula TEXT (exactly one)")
+    if args.spec == "":
+        raise RlafError("the spec file name is empty")
     if args.formula is not None:
         return compile(args.formula, max_states=args.max_states)
     return load_spec(args.spec, max_states=args.max_states).dfa
@@ -122,13 +125,13 @@ def format_for(out: str | None, requested: Format | None, *,
     by_suffix = SUFFIXES.get(suffix)
     if by_suffix is not None and requested is not None and by_suffix != requested:
         article = "an" if by_suffix == "svg" else "a"
-        raise RlafError(f"{out} is named as {article} {by_suffix.upper()} file but --format is "
+        raise RlafError(f"{_q(out)} is named as {article} {by_suffix.upper()} file but --format is "
                         f"{requested}; change the suffix or drop --format")
     fmt = requested or by_suffix
     if fmt is None or fmt not in allowed:
         shown = f"`{suffix}`" if suffix else "no suffix"
         extra = ", or give --format" if allowed == get_args(Format) else ""
-        raise RlafError(f"cannot tell the format of {out} from its suffix ({shown}); "
+        raise RlafError(f"cannot tell the format of {_q(out)} from its suffix ({_q(shown)}); "
                         f"use one of {_suffix_list(allowed)}{extra}")
     return fmt
 
@@ -172,7 +175,7 @@ def _output_target(out: str, spec: str | None) -> Path:
         with contextlib.suppress(OSError):  # a missing output or spec is not the same file
             same = same or os.path.samefile(spec, target)  # hard links, bind mounts
         if same:
-            raise RlafError(f"refusing to write {out}: it is the spec file {spec} itself; "
+            raise RlafError(f"refusing to write {_q(out)}: it is the spec file {_q(spec)} itself; "
                             "choose another output name")
     try:
         info = target.stat()
@@ -181,17 +184,22 @@ def _output_target(out: str, spec: str | None) -> Path:
     except NotADirectoryError:
         raise _no_folder(out) from None
     except OSError as exc:
-        raise RlafError(f"cannot write {out}: {_reason(exc)}") from None
+        raise RlafError(f"cannot write {_q(out)}: {_reason(exc)}") from None
     if info is not None and stat.S_ISDIR(info.st_mode):
-        raise RlafError(f"cannot write {out}: it is a folder; give a file name in it, "
+        raise RlafError(f"cannot write {_q(out)}: it is a folder; give a file name in it, "
                         f"e.g. {Path(out) / 'dfa.svg'}")
     parent = target.parent
     shown = Path(out).parent
     if not parent.is_dir():
         raise _no_folder(out)
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise RlafError(f"cannot write {out}: no permission to write in {shown}")
+        raise RlafError(f"cannot write {_q(out)}: no permission to write in {_q(shown)}")
     return target
+
+
+def _q(path: object) -> str:
+    """A path for a one-line message: control characters (a newline in a name) as ``?``."""
+    return "".join(c if c.isprintable() else "?" for c in str(path))
 
 
 def _reason(exc: OSError) -> str:
@@ -207,8 +215,8 @@ def _no_folder(out: str) -> RlafError:
     while not os.path.lexists(ancestor) and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     if os.path.lexists(ancestor) and not ancestor.is_dir():
-        return RlafError(f"cannot write {out}: {ancestor} is a file, not a folder")
-    return RlafError(f"cannot write {out}: the folder {shown} does not exist")
+        return RlafError(f"cannot write {_q(out)}: {_q(ancestor)} is a file, not a folder")
+    return RlafError(f"cannot write {_q(out)}: the folder {_q(shown)} does not exist")
 
 
 def write_output(data: bytes, out: str, *, spec: str | None = None) -> Path:
@@ -246,7 +254,7 @@ def write_output(data: bytes, out: str, *, spec: str | None = None) -> Path:
             Path(tmp).unlink(missing_ok=True)
             raise
     except OSError as exc:
-        raise RlafError(f"cannot write {out}: {_reason(exc)}") from None
+        raise RlafError(f"cannot write {_q(out)}: {_reason(exc)}") from None
     return target
 
 
@@ -259,7 +267,7 @@ def _emit(data: bytes, fmt: Format, out: str | None, spec: str | None) -> None:
         sys.stdout.buffer.flush()
         return
     write_output(data, out, spec=spec)
-    print(f"wrote {out}", file=sys.stderr)
+    print(f"wrote {_q(out)}", file=sys.stderr)
 
 
 # --------------------------------------------------------------------------
@@ -301,6 +309,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
+    if args.out == "-":  # the usual spelling of standard output
+        args.out = None
     if args.out is not None:
         _output_target(args.out, args.spec)  # refuse before a long compile, not after
     fmt = format_for(args.out, args.format)

@@ -147,8 +147,8 @@ def parse(text: str, *, file: str | None = None) -> Formula:
     ``seq(F a)``) or a text longer than :data:`MAX_TEXT`. Any depth of
     nesting parses: nothing here recurses.
 
-    >>> parse("G !a -> F b")
-    Implies(left=Always(arg=Not(arg=Atom(name='a'))), right=Eventually(arg=Atom(name='b')))
+    >>> parse("G !a -> F b") == Implies(Always(Not(Atom("a"))), Eventually(Atom("b")))
+    True
     >>> parse("seq(wood, all(iron, stone))") == Seq(
     ...     (Atom("wood"), AllOf((Atom("iron"), Atom("stone")))))
     True
@@ -320,7 +320,7 @@ def _build(src: Source, tree: Tree, resolve: Callable[[Token], _Node]) -> _Node:
     except VisitError as exc:
         if isinstance(exc.orig_exc, SpecError):
             raise exc.orig_exc from None
-        raise
+        raise exc.orig_exc from exc  # a bug of ours: show it, not Lark's wrapper
     assert isinstance(result, _Node)
     return result
 
