@@ -129,6 +129,12 @@ def _not_an_operator(src: Source, run: str, pos: int, *, in_spec: bool) -> SpecE
     """``run`` at ``pos`` looks like an operator of another tool: name ours."""
     if run in _VALID_OPERATORS:
         return None
+    if run.startswith(("//", "/*")):
+        return src.error(
+            SpecSyntaxError, f"`{run[:2]}` does not start a comment", pos,
+            hint="comments start with `#` and run to the end of the line" if in_spec else
+            "comments (`#`) are allowed in `.ltl` files, not in a bare formula",
+        )
     if run.startswith("<-") and run not in _OTHER_OPERATORS or run in ("<=", "<=="):
         return src.error(
             SpecSyntaxError, f"`{run}` is not an operator", pos,
@@ -301,6 +307,10 @@ def _bad_token(
         start = tok.start_pos or 0
         if prev is not None and prev.end_pos == start and str(prev)[-1] in _OPERATOR_CHARS:
             start = prev.start_pos or 0  # `&&&` lexes as `&&` `&`: show all three
+        if prev is not None and prev.type == "EQUAL" and len(before) >= 3 and \
+                before[-3].type == "LET" and t == "=":
+            return err("a `let` takes one `=`", prev,
+                       "write `let NAME = formula`; equivalence is `<->`")
         if src.text[start:start + 1] in _OPERATOR_CHARS:
             bad = _not_an_operator(src, _operator_run(src.text, start), start, in_spec=in_spec)
             if bad is not None:
@@ -318,8 +328,24 @@ def _bad_token(
                 return err("a task name is one identifier", words[1],
                            f"join the words with `_`: `task {joined}`")
 
+    if prev is not None and p in _PATTERNS and t != "(":
+        usage = "repeat(n, p)" if p == "repeat" else f"{p}(p1, ..., pn)"
+        return err(
+            f"`{prev}` is a keyword", prev,
+            f"write `{usage}`; a proposition cannot be called `{prev}`",
+        )
+    if prev is not None and p in _CONSTANTS and t == "(":
+        return err(f"`{prev}` is a constant, not a function", here,
+                   "`last` holds at the final position: `F (a & last)`" if p == "last" else
+                   f"write `{prev}` alone")
+
     # -- numbers
-    if t == "INT":
+    if tok is not None and t == "INT":
+        glued = src.text[tok.end_pos or 0 : (tok.end_pos or 0) + 1]
+        if glued and glued in _WORD_CHARS:
+            _, word = _word_at(src.text, tok.start_pos or 0)
+            return err(f"a name cannot start with a digit: `{word}`", here,
+                       f"names start with a letter a-z or `_`: write `_{word}`")
         if wants_name:
             kind = _name_kind(before)
             return err(
@@ -369,12 +395,6 @@ def _bad_token(
         )
     if t == ")" and not opened:
         return err("unmatched `)`", here, "remove it, or add the `(` it closes")
-    if prev is not None and p in _PATTERNS and t != "(":
-        usage = "repeat(n, p)" if p == "repeat" else f"{p}(p1, ..., pn)"
-        return err(
-            f"`{prev}` is a keyword", prev,
-            f"write `{usage}`; a proposition cannot be called `{prev}`",
-        )
     if "TASK" in expected and not expected & {"LPAR", "AMPERSAND", "COMMA"}:
         return _not_a_statement(src, tok, here)
     if t in _BINARY and not _ends_operand(p):
@@ -386,9 +406,11 @@ def _bad_token(
             "`repeat` needs a count first", here,
             "write `repeat(n, p)`: the count comes first, e.g. `repeat(3, a)`",
         )
-    if pattern == "repeat" and p == "INT" and _text(before[-2]) == "(":
+    if pattern == "repeat" and (p == "INT" or p == "," and _text(before[-2]) == "INT") and (
+            t in (")", "") or p == "INT"):
+        count = prev if p == "INT" else before[-2]
         return err("`repeat` needs an item after its count", here,
-                   f"write `repeat({prev}, p)`, e.g. `repeat({prev}, a)`")
+                   f"write `repeat({count}, p)`, e.g. `repeat({count}, a)`")
     if pattern == "repeat" and t == ",":
         return err("`repeat` takes one item after its count", here,
                    "repeat a sequence of items with `repeat(n, seq(a, b))`")
@@ -403,6 +425,10 @@ def _bad_token(
         hint = ("write an LTLf formula, e.g. `F a`" if p != "," else
                 "remove the trailing `,`" if t == ")" else "remove the extra `,`")
         return err(f"expected a formula{after}, found {found}", here, hint)
+    if wants_name and prev is not None and (tok is None or t not in KEYWORDS):
+        lower = (f"names are lower case: `{str(tok).lower()}`"
+                 if tok is not None and str(tok).isupper() else None)
+        return err(f"expected a {_name_kind(before)} after `{prev}`, found {found}", here, lower)
     if tok is None:
         return err(f"unexpected end of input, expected {_describe_expected(expected)}", end)
     if t == "NAME" and "TASK" in expected and _close_keyword(str(tok)):
@@ -422,8 +448,6 @@ def _bad_token(
         return keyword_error(src, tok)
     if opened and "RPAR" in expected:
         return err("missing `)`", tok, unclosed)
-    if wants_name and prev is not None:
-        return err(f"expected a {_name_kind(before)} after `{prev}`, found {found}", tok)
     last_hint: str | None = None
     if t == "," and not opened:
         last_hint = "`,` separates pattern items and declared names; join formulas with `&`"
@@ -504,7 +528,10 @@ def _bad_character(
                    hint="the count is a whole number of at least 1: `repeat(3, a)`")
     # -- operators of other tools: `=>`, `<=>`, `∧`
     if c in _OPERATOR_CHARS:
-        bad = _not_an_operator(src, _operator_run(text, pos), pos, in_spec=in_spec)
+        start = pos
+        while start > 0 and text[start - 1] in _OPERATOR_CHARS:
+            start -= 1  # `->>` lexes `->`, then stops at `>`: show all three
+        bad = _not_an_operator(src, _operator_run(text, start), start, in_spec=in_spec)
         if bad is not None:
             return bad
     if c in _OTHER_OPERATORS:
@@ -522,6 +549,9 @@ def _bad_character(
         if lower in _CONSTANTS:
             return err(f"unexpected character `{c}`",
                        hint=f"constants are lower case: write `{lower}`")
+        if lower in KEYWORDS:
+            return err(f"unexpected character `{c}`",
+                       hint=f"keywords are lower case: write `{lower}`")
         kind = _name_kind(before)
         what = "atoms" if kind == "name" else f"{kind}s"
         return err(f"unexpected character `{c}`",
