@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 import rlaf_spec
-from rlaf_spec.parser import grammar_text
+from rlaf_spec.parser import grammar_text, parse_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = (ROOT / "docs" / "spec-language.md").read_text(encoding="utf-8")
@@ -96,3 +96,35 @@ def test_printed_errors_are_what_the_parser_prints(example: str) -> None:
     with pytest.raises(rlaf_spec.SpecError) as info:
         rlaf_spec.parse(source)
     assert info.value.format() == example
+
+
+def _message_rows() -> list[list[str]]:
+    section = _section("## Errors")
+    table = section[: section.index("Problems with the file itself")]
+    return [re.split(r"(?<!\\)\|", line.strip())[1:-1] for line in table.splitlines()
+            if line.startswith("| ") and not line.startswith("| message")
+            and "`" in line.split("|")[2]]  # rows with an example
+
+
+@pytest.mark.parametrize("row", _message_rows(), ids=lambda r: r[0].strip())
+def test_error_table_messages_are_what_the_parser_says(row: list[str]) -> None:
+    """The first example of each row (alone, or all of them as lines of a spec) gives the
+    row's message."""
+    message = row[0].strip().replace("\\|", "|").replace("`", "")
+    examples = [e.replace("\\|", "|") for e in re.findall(r"`([^`]+)`", row[1])]
+    head = "task t\nprops a, b, wood, iron\n"
+    body = "\n".join(examples)
+    attempts = [
+        (rlaf_spec.parse, examples[0]),
+        (parse_spec, examples[0]),
+        (parse_spec, head + examples[0] + ("" if "formula" in examples[0] else "\nformula a")),
+        (parse_spec, head + "formula " + examples[0]),
+        (parse_spec, head + body + ("" if "formula" in body else "\nformula a")),
+    ]
+    said = []
+    for fn, text in attempts:
+        try:
+            fn(text)
+        except rlaf_spec.SpecError as e:
+            said.append(e.message.replace("`", ""))
+    assert message in said, said
