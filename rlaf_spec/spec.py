@@ -122,7 +122,7 @@ def read_spec_text(path: str | Path) -> str:
         raise fail("cannot read the spec file: permission denied") from None
     except (OSError, ValueError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise fail(f"cannot open the spec file: {reason}") from None
+        raise fail(f"cannot open the spec file: {reason[:1].lower()}{reason[1:]}") from None
     try:
         info = os.fstat(fd)
         if stat.S_ISDIR(info.st_mode):
@@ -141,7 +141,8 @@ def read_spec_text(path: str | Path) -> str:
     except OSError as exc:
         if exc.errno == errno.EISDIR:
             raise _folder_error(fail, Path(path)) from None
-        raise fail(f"cannot read the spec file: {exc.strerror or exc}") from None
+        reason = exc.strerror or str(exc)
+        raise fail(f"cannot read the spec file: {reason[:1].lower()}{reason[1:]}") from None
     finally:
         if fd != -1:
             os.close(fd)
@@ -171,7 +172,7 @@ def _encoding_error(name: str, data: bytes, start: int) -> SpecError:
     line = data.count(b"\n", 0, start) + 1
     column = len(data[line_start:start].decode("utf-8")) + 1
     return SpecError(
-        f"the spec file is not UTF-8 text: byte 0x{data[start]:02x} cannot start a character",
+        f"the spec file is not UTF-8 text: invalid byte 0x{data[start]:02x}",
         file=name, line=line, column=column,
         source=data.decode("utf-8", errors="replace"),
         hint="save the file as UTF-8 (spec files use ASCII names; only comments may hold "
