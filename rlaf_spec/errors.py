@@ -128,5 +128,12 @@ class SpecValueError(SpecError):
     """A construct is well formed but not allowed (e.g. ``repeat(0, a)``)."""
 
 
+class SpecFileError(SpecError):
+    """The spec file cannot be read: missing, a folder or FIFO, too large, not UTF-8.
+
+    ``file`` names it; ``line`` and ``column`` are set only for bad UTF-8.
+    """
+
+
 class StateLimitError(SpecError):
     """Compilation would exceed ``max_states``."""

@@ -4,7 +4,8 @@
 (:func:`rlaf_spec.parser.parse_spec`), and compiles the formula over the
 declared propositions and exclusive groups.  Errors name the file; a path that
 is not a readable, regular UTF-8 file of at most :data:`MAX_SPEC_BYTES` is a
-:class:`SpecError` too, raised before anything blocks or fills memory.
+:class:`~rlaf_spec.errors.SpecFileError`, raised before anything blocks or
+fills memory.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from rlaf_spec.compile import DEFAULT_MAX_STATES, compile
 from rlaf_spec.dfa import DFA
-from rlaf_spec.errors import SpecError
+from rlaf_spec.errors import SpecError, SpecFileError
 from rlaf_spec.formula import Formula
 from rlaf_spec.parser import MAX_TEXT, SpecSource, parse_spec
 
@@ -97,14 +98,14 @@ _KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character de
 def read_spec_text(path: str | Path) -> str:
     """The text of the spec file at ``path``: UTF-8, a leading BOM dropped, line ends as ``\\n``.
 
-    Raises :class:`SpecError` naming the file when it is missing, a folder, not
+    Raises :class:`SpecFileError` naming the file when it is missing, a folder, not
     a regular file (a FIFO would block the read forever), unreadable, larger
     than :data:`MAX_SPEC_BYTES`, or not UTF-8 (located at the first bad byte).
     """
     name = str(path)
 
     def fail(message: str, hint: str | None = None) -> SpecError:
-        return SpecError(message, file=name, hint=hint)
+        return SpecFileError(message, file=name, hint=hint)
 
     try:
         # O_NONBLOCK: opening a FIFO must not wait for a writer; fstat then
@@ -171,7 +172,7 @@ def _encoding_error(name: str, data: bytes, start: int) -> SpecError:
     line_start = data.rfind(b"\n", 0, start) + 1
     line = data.count(b"\n", 0, start) + 1
     column = len(data[line_start:start].decode("utf-8")) + 1
-    return SpecError(
+    return SpecFileError(
         f"the spec file is not UTF-8 text: invalid byte 0x{data[start]:02x}",
         file=name, line=line, column=column,
         source=data.decode("utf-8", errors="replace"),

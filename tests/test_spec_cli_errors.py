@@ -18,8 +18,9 @@ from pathlib import Path
 import pytest
 
 from rlaf_learn.cli import main
+from rlaf_spec.errors import SpecFileError
 from rlaf_spec.parser import MAX_REPEAT
-from rlaf_spec.spec import MAX_SPEC_BYTES
+from rlaf_spec.spec import MAX_SPEC_BYTES, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 #: `rlaf` in a fresh interpreter, whatever the console script is called.
@@ -220,6 +221,16 @@ def test_bad_spec_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     first = _one_error(err)
     assert first.startswith(f"{path}: error: "), err  # the file's name, not <formula>
     assert message in first, err
+
+
+@pytest.mark.parametrize("make", [c[1] for c in FILE_CASES if c[0] not in ("fifo", "unreadable")],
+                         ids=[c[0] for c in FILE_CASES if c[0] not in ("fifo", "unreadable")])
+def test_file_errors_from_python_are_spec_file_errors(tmp_path: Path,
+                                                      make: Callable[[Path], Path]) -> None:
+    path = make(tmp_path)
+    with pytest.raises(SpecFileError) as info:
+        load_spec(path)
+    assert info.value.file == str(path) and info.value.line is None
 
 
 def test_bad_utf8_is_located(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
