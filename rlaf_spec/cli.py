@@ -262,6 +262,9 @@ def _emit(data: bytes, fmt: Format, out: str | None, spec: str | None) -> None:
     if out is None:
         if fmt in _BINARY and sys.stdout.isatty():
             raise RlafError(f"{fmt.upper()} is binary; give -o FILE.{fmt} to write it to a file")
+        if fmt not in _BINARY:
+            sys.stdout.write(data.decode("utf-8"))
+            return
         sys.stdout.flush()
         sys.stdout.buffer.write(data)
         sys.stdout.buffer.flush()
