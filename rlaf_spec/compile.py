@@ -126,6 +126,7 @@ class _Compiler:
         self.move_cache: dict[int, int] = {}
         self.var_pat: dict[int, int] = {}  # obligation variable -> matcher state
         self.product_memo: dict[tuple[int, ...], int] = {}
+        self.product_cells = 0
         self.alphabet = exclusive_letters(self.m, exclusive, self.prop_var)
 
     # -- obligations ------------------------------------------------------------
@@ -381,9 +382,7 @@ class _Compiler:
                 continue
             x = min(var[o] for o in key)
             if x >= n_props:
-                parts = tuple(_DONE if o == TRUE else var_pat[var[o]] for o in key[1:])
-                memo[key] = (TRUE if all(p == _DONE for p in parts)
-                             else self.pattern_var(self.intern(("all", parts))))
+                memo[key] = self._all_leaf(key)
                 stack.pop()
                 continue
             k0 = tuple(lo[o] if var[o] == x else o for o in key)
@@ -397,9 +396,19 @@ class _Compiler:
                 continue
             stack.pop()
             memo[key] = mk(x, r0, r1)
-            if len(memo) > self.budget:
+            # The memo's keys hold one entry per part: bound their total size.
+            self.product_cells += len(key)
+            if self.product_cells > 5 * self.budget:
                 self.m._full()
         return memo[ops]
+
+    def _all_leaf(self, key: tuple[int, ...]) -> int:
+        """The move's leaf once every part is decided: TRUE, or the next ``all`` state."""
+        var_pat, var = self.var_pat, self.m._var
+        parts = tuple(_DONE if o == TRUE else var_pat[var[o]] for o in key[1:])
+        if all(p == _DONE for p in parts):
+            return TRUE
+        return self.pattern_var(self.intern(("all", parts)))
 
     # -- the automaton -----------------------------------------------------------
     def build(self, formula: Formula) -> DFA:

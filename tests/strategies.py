@@ -38,7 +38,8 @@ from rlaf_spec.formula import (
     WeakUntil,
 )
 
-__all__ = ["DEFAULT_PROPS", "formulas", "letters", "patterns", "propositional", "traces"]
+__all__ = ["DEFAULT_PROPS", "deep_formulas", "formulas", "letters", "patterns", "propositional",
+           "traces"]
 
 DEFAULT_PROPS = ("a", "b", "c", "d", "e")
 
@@ -138,3 +139,54 @@ def traces(
 ) -> st.SearchStrategy[list[frozenset[str]]]:
     """Finite traces: lists of letters (frozensets of ``props``), non-empty by default."""
     return st.lists(letters(props, exclusive=exclusive), min_size=min_size, max_size=max_size)
+
+
+_CHAIN_UNARY = (Not, Next, WeakNext, Eventually, Always)
+_CHAIN_BINARY = (And, Or, Implies, Iff, Until, Release, WeakUntil)
+
+
+def deep_formulas(
+    props: Sequence[str] = ("a", "b", "c"), max_chain: int = 2_000, max_repeat: int = 1_000
+) -> st.SearchStrategy[Formula]:
+    """Formulas of every construct nested up to ``max_chain`` deep, with big ``repeat`` counts.
+
+    A small formula from :func:`formulas` is wrapped ``n`` times (``n`` drawn
+    up to ``max_chain``): in a unary operator, in a binary one beside an
+    atom, or, when it is an event or a pattern, in ``seq``/``all``/``repeat``
+    (counts up to ``max_repeat``).  The wrapping is drawn from a seeded
+    ``random.Random`` so that long chains stay cheap for Hypothesis.
+    """
+    from rlaf_spec.formula import is_pattern, is_propositional
+
+    def build(base: Formula, n: int, rnd: object) -> Formula:
+        import random
+
+        assert isinstance(rnd, random.Random)
+        f = base
+        # Patterns only take events or patterns; track that cheaply as we go.
+        itemable = is_propositional(f) or is_pattern(f)
+        for _ in range(n):
+            roll = rnd.random()
+            atom = Atom(rnd.choice(props))
+            if itemable and roll < 0.15:
+                kind = rnd.randrange(3)
+                if kind == 0:
+                    f = Seq((f, atom) if rnd.random() < 0.5 else (atom, f))
+                elif kind == 1:
+                    f = AllOf((atom, f))
+                else:
+                    f = Repeat(rnd.randint(1, max_repeat) if rnd.random() < 0.2
+                               else rnd.randint(1, 4), f)
+                continue
+            if roll < 0.6:
+                op = rnd.choice(_CHAIN_UNARY)
+                f = op(f)
+                itemable = itemable and op is Not
+            else:
+                op2 = rnd.choice(_CHAIN_BINARY)
+                f = op2(f, atom) if rnd.random() < 0.5 else op2(atom, f)
+                itemable = itemable and op2 in _BOOLEAN_BINARY
+        return f
+
+    return st.builds(build, formulas(props, max_depth=3), st.integers(0, max_chain),
+                     st.randoms(use_true_random=False))
