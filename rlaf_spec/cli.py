@@ -192,6 +192,8 @@ def _output_target(out: str, spec: str | None) -> Path:
     shown = Path(out).parent
     if not parent.is_dir():
         raise _no_folder(out)
+    if info is not None and stat.S_ISREG(info.st_mode) and not os.access(target, os.W_OK):
+        raise RlafError(f"cannot write {_q(out)}: the file is read-only")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise RlafError(f"cannot write {_q(out)}: no permission to write in {_q(shown)}")
     return target
