@@ -334,6 +334,22 @@ def test_unwritable_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert _one_error(err).startswith(f"rlaf: error: cannot write {target}: "), err
 
 
+def test_read_only_output_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    if os.geteuid() == 0:
+        pytest.skip("root may write any file")
+    out = tmp_path / "dfa.json"
+    out.write_text("keep")
+    out.chmod(0o444)
+    status, _, err = _run(["compile", "--formula", "F a", "-o", str(out)], capsys)
+    assert status == 2 and "read-only" in _one_error(err)
+    assert out.read_text() == "keep"
+
+
+def test_dash_is_stdout(capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, _ = _run(["compile", "--formula", "F a", "-o", "-"], capsys)
+    assert status == 0 and '"states": 2' in out
+
+
 def test_fifo_spec_from_the_real_console(tmp_path: Path) -> None:
     rlaf = shutil.which("rlaf", path=str(Path(sys.executable).parent))
     if rlaf is None:
