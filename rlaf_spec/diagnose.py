@@ -570,9 +570,12 @@ def _bad_character(
         return err(f"invisible character U+{ord(c):04X} ({name.lower()})",
                    hint="replace it with a plain space, or delete it")
     if c and not c.isprintable():
-        return err(f"unexpected control character U+{ord(c):04X}",
-                   hint="the text has a byte that is not text; is it a binary file?"
-                   if c == "\x00" else None)
+        hint = None
+        if c == "\x00":
+            hint = "the text has a byte that is not text; is it a binary file?"
+        elif c in "\x0b\x0c\x85":
+            hint = "white space is spaces, tabs and line breaks; replace it with one of them"
+        return err(f"unexpected control character U+{ord(c):04X}", hint=hint)
     if c == "#":
         return err("unexpected character `#`",
                    hint="comments (`#`) are allowed in `.ltl` files, not in a bare formula")
