@@ -570,12 +570,12 @@ def _bad_character(
         return err(f"invisible character U+{ord(c):04X} ({name.lower()})",
                    hint="replace it with a plain space, or delete it")
     if c and not c.isprintable():
-        hint = None
+        why: str | None = None
         if c == "\x00":
-            hint = "the text has a byte that is not text; is it a binary file?"
+            why = "the text has a byte that is not text; is it a binary file?"
         elif c in "\x0b\x0c\x85":
-            hint = "white space is spaces, tabs and line breaks; replace it with one of them"
-        return err(f"unexpected control character U+{ord(c):04X}", hint=hint)
+            why = "white space is spaces, tabs and line breaks; replace it with one of them"
+        return err(f"unexpected control character U+{ord(c):04X}", hint=why)
     if c == "#":
         return err("unexpected character `#`",
                    hint="comments (`#`) are allowed in `.ltl` files, not in a bare formula")
