@@ -371,7 +371,8 @@ def _bad_token(
             return err(f"`{tok}` is not an operator", tok, _word_hint(str(tok), op, unary=False))
 
     # -- calls of unknown functions: `sequence(a, b)`, `eventually(a)`
-    if prev is not None and prev.type == "NAME" and t == "(" and in_formula:
+    if prev is not None and prev.type == "NAME" and t == "(" and in_formula and \
+            "\n" not in src.text[prev.end_pos or 0 : tok.start_pos if tok else 0]:
         name = str(prev)
         op = _WORD_UNARY.get(name) or _LOWER_UNARY.get(name)
         if op is not None:
@@ -433,21 +434,43 @@ def _bad_token(
         return err(f"unexpected end of input, expected {_describe_expected(expected)}", end)
     if t == "NAME" and "TASK" in expected and _close_keyword(str(tok)):
         return _not_a_statement(src, tok, here)
-    if _ends_operand(p) and _starts_operand(t) and expected & {"AMPERSAND", "COMMA"}:
-        if "AMPERSAND" not in expected:  # a list of names, not a formula
-            return err(f"missing `,` before `{tok}`", tok)
+    if _ends_operand(p) and _starts_operand(t) and "AMPERSAND" in expected:
         if t == "WX":
             return err("`WX` (weak next) takes one operand", tok, "weak until is `W`: `a W b`")
         hint = "join them with an operator such as `&`, `|`, `->` or `U`"
         if in_pattern:
             hint += ", or separate pattern items with `,`"
+        if tok is not None and _starts_prose_line(src, tok.start_pos or 0):
+            hint += "; if this line is a comment, start it with `#`"
         return err(f"missing operator before `{tok}`", tok, hint)
+    if p == "NAME" and t == "NAME" and "COMMA" in expected:  # a list of names
+        return err(f"missing `,` before `{tok}`", tok)
     if "NAME" in expected and (t in KEYWORDS or t in STATEMENT_KEYWORDS):
         if t in STATEMENT_KEYWORDS and p in (",", *STATEMENT_KEYWORDS):
             return err(f"expected a {_name_kind(before)} after `{prev}`, found `{tok}`", tok)
         return keyword_error(src, tok)
     if opened and "RPAR" in expected:
         return err("missing `)`", tok, unclosed)
+    # -- inside a list of names (`props`, `exclusive`) or a `let` before its `=`
+    if tok is not None and prev is not None and prev.type == "NAME" and (
+            expected == {"EQUAL"} or "COMMA" in expected and "AMPERSAND" not in expected):
+        kind = "`let` name" if expected == {"EQUAL"} else "proposition name"
+        nxt = src.text[tok.end_pos or 0 : (tok.end_pos or 0) + 1]
+        if prev.end_pos == tok.start_pos and nxt and _is_name_char(nxt):
+            stop = tok.end_pos or 0
+            while stop < len(src.text) and _is_name_char(src.text[stop]):
+                stop += 1
+            word = src.text[prev.start_pos or 0 : stop]
+            return err(f"`{tok}` cannot appear in a {kind}", tok,
+                       f"{kind}s are identifiers (a-z, 0-9 and `_`): write `{_ascii_name(word)}`")
+        line_start = src.text.rfind("\n", 0, tok.start_pos or 0) + 1
+        if "COMMA" in expected and not src.text[line_start : tok.start_pos or 0].strip():
+            return _not_a_statement(src, tok, tok)  # a new line: most likely a lost `#`
+        if expected == {"EQUAL"}:
+            return err(f"expected `=` after `let {prev}`, found {found}", tok,
+                       "write `let NAME = formula`; a `let` name is one identifier")
+        return err(f"unexpected {found} in a list of names", tok,
+                   "separate the names with `,`; a statement starts with a keyword")
     last_hint: str | None = None
     if t == "," and not opened:
         last_hint = "`,` separates pattern items and declared names; join formulas with `&`"
@@ -459,15 +482,23 @@ def _close_keyword(word: str) -> str | None:
     return close[0] if close else None
 
 
+def _starts_prose_line(src: Source, pos: int) -> bool:
+    """``pos`` starts a line of three or more words: a comment that lost its ``#``?"""
+    line_start = src.text.rfind("\n", 0, pos) + 1
+    line_end = src.text.find("\n", pos)
+    line = src.text[line_start : line_end if line_end != -1 else len(src.text)]
+    return not src.text[line_start:pos].strip() and len(line.split()) >= 3
+
+
 def _not_a_statement(src: Source, tok: Token | None, at: Token | int) -> SpecError:
     found = f"`{tok}`" if tok is not None else "end of input"
     close = _close_keyword(str(tok)) if tok is not None and tok.type == "NAME" else None
-    return src.error(
-        SpecSyntaxError, f"expected a statement, found {found}",
-        at if isinstance(at, int) else (at.start_pos or 0),
-        hint=f"did you mean `{close}`?" if close else
-        "statements start with `task`, `props`, `exclusive`, `let` or `formula`",
-    )
+    pos = at if isinstance(at, int) else (at.start_pos or 0)
+    hint = "statements start with `task`, `props`, `exclusive`, `let` or `formula`"
+    if _starts_prose_line(src, pos):
+        hint += "; if this line is a comment, start it with `#`"
+    return src.error(SpecSyntaxError, f"expected a statement, found {found}", pos,
+                     hint=f"did you mean `{close}`?" if close else hint)
 
 
 # --------------------------------------------------------------------------
