@@ -346,6 +346,8 @@ def _bad_token(
             _, word = _word_at(src.text, tok.start_pos or 0)
             return err(f"a name cannot start with a digit: `{word}`", here,
                        f"names start with a letter a-z or `_`: write `_{word}`")
+        if "TASK" in expected and not expected & {"LPAR", "AMPERSAND", "COMMA"}:
+            return _not_a_statement(src, tok, here)
         if wants_name:
             kind = _name_kind(before)
             return err(
@@ -456,7 +458,7 @@ def _bad_token(
             expected == {"EQUAL"} or "COMMA" in expected and "AMPERSAND" not in expected):
         kind = "`let` name" if expected == {"EQUAL"} else "proposition name"
         nxt = src.text[tok.end_pos or 0 : (tok.end_pos or 0) + 1]
-        if prev.end_pos == tok.start_pos and nxt and _is_name_char(nxt):
+        if prev.end_pos == tok.start_pos and (str(tok).isupper() or nxt and _is_name_char(nxt)):
             stop = tok.end_pos or 0
             while stop < len(src.text) and _is_name_char(src.text[stop]):
                 stop += 1
