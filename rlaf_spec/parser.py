@@ -3,12 +3,15 @@
 First stage of the pipeline ``text -> Formula -> DFA``. The grammars live in
 ``grammars/ltlf.lark`` (formulas) and ``grammars/spec.lark`` (the file format,
 appended to the formula grammar); both are read at run time and turned into
-LALR parsers once. A Transformer builds the AST and does nothing else; name
-resolution and the checks of the file format happen in :func:`parse_spec`.
+LALR parsers once. A Transformer builds the AST (and, bottom-up, whether each
+node is an event); name resolution and the checks of the file format happen
+in :func:`parse_spec`.
 
 Every mistake in the text becomes a :class:`~rlaf_spec.errors.SpecError` with
-file, line and column (from 1) and a message that names the mistake; Lark's
-own exceptions never reach the caller.
+file, line and column (from 1) and a message that names the mistake (syntax
+errors are named by :mod:`rlaf_spec.diagnose`); Lark's own exceptions never
+reach the caller. Nothing here recurses on the input, so any depth of nesting
+parses; the limits are on size (:data:`MAX_TEXT`, :data:`MAX_REPEAT`).
 
 >>> str(parse("a & b U c"))
 'a & b U c'
