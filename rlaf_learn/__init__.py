@@ -35,8 +35,9 @@ _register_envs()
 
 from rlaf_learn.agents.q_learning import QConfig  # noqa: E402
 from rlaf_learn.experiments.compare import CompareResult, compare  # noqa: E402
+from rlaf_learn.experiments.config import EvalConfig, TrainConfig  # noqa: E402
 from rlaf_learn.experiments.grid import Job, grid  # noqa: E402
-from rlaf_learn.experiments.train import EvalConfig, TrainConfig, resume, train  # noqa: E402
+from rlaf_learn.experiments.train import resume, train  # noqa: E402
 
 __all__ = ["CompareResult", "EvalConfig", "Job", "QConfig", "TrainConfig", "compare", "grid",
            "resume", "train"]

@@ -22,7 +22,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, get_args, get_origin
 
-from rlaf_learn.experiments.train import TrainConfig
+from rlaf_learn.agents.q_learning import QConfig
+from rlaf_learn.experiments.config import EvalConfig, TrainConfig
 from rlaf_learn.methods import METHODS
 from rlaf_learn.settings import SettingError, field_docs, flag_name
 
@@ -71,9 +72,6 @@ def _walk(cls: type, path: tuple[str, ...], prefix: str, group: str,
 
 def train_options() -> list[Option]:
     """Every flag of ``rlaf train`` that sets a config value, in help order."""
-    from rlaf_learn.agents.q_learning import QConfig
-    from rlaf_learn.experiments.train import EvalConfig
-
     opts = list(_walk(TrainConfig, (), "", "run", skip=(*_NOT_FLAGS, "agent", "evaluation")))
     opts += _walk(QConfig, ("agent",), "", "agent (tabular Q-learning)")
     opts += _walk(EvalConfig, ("evaluation",), "", "evaluation")

@@ -14,7 +14,7 @@ to a grid only when its stored config is the job's (:func:`config_key`,
 :func:`first_difference`), so a rerun with another budget or other settings
 cannot reuse old results silently.
 
->>> from rlaf_learn.experiments.train import TrainConfig
+>>> from rlaf_learn.experiments.config import TrainConfig
 >>> jobs = grid(TrainConfig("rlaf/IronSword-v0", steps=100), methods=["known", "crm"], seeds=2)
 >>> [j.key for j in jobs]
 ['rlaf_IronSword-v0/known/seed0', 'rlaf_IronSword-v0/known/seed1', \
@@ -30,8 +30,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.run_files import read_json
-from rlaf_learn.experiments.train import TrainConfig, resolve
 from rlaf_learn.methods import get_method
 from rlaf_spec.errors import RlafError
 

@@ -32,6 +32,7 @@ from typing import Any
 from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.experiments.backends import Backend
 from rlaf_learn.experiments.compare import JobResult, run_comparison, stale_jobs
+from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.curves import by_env, load_runs
 from rlaf_learn.experiments.grid import JOB_FILE, Job, env_slug, grid, is_finished, job_dir
 from rlaf_learn.experiments.plots import plot_env
@@ -45,7 +46,6 @@ from rlaf_learn.experiments.report import (
 )
 from rlaf_learn.experiments.run_files import read_json, write_json, write_text
 from rlaf_learn.experiments.stats import holm, mann_whitney_u
-from rlaf_learn.experiments.train import TrainConfig
 from rlaf_learn.experiments.version import code_version
 from rlaf_spec.errors import RlafError
 

@@ -29,189 +29,55 @@ often never changes what the agent learns.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig, QLearner, RewardTable, evaluate
-from rlaf_learn.envs.registry import ENVS, entry
+from rlaf_learn.agents.q_learning import QLearner, RewardTable, evaluate
 from rlaf_learn.experiments.checkpoint import (
     CHECKPOINT_DIR,
-    CHECKPOINT_DIRS,
     Checkpoint,
     damaged,
-    foreign_files,
     has_checkpoint,
     load_checkpoint,
-    remove_checkpoint,
     restore_rng,
     rng_state,
     save_checkpoint,
 )
+from rlaf_learn.experiments.config import BUDGETS, EvalConfig, TrainConfig, resolve
 from rlaf_learn.experiments.episode_log import EpisodeLog
 from rlaf_learn.experiments.learning_curve import plot_learning_curve
-from rlaf_learn.experiments.run_files import (
-    LOCK_FILE,
-    is_temp_file,
-    lock_folder,
-    make_folder,
-    read_json,
-    write_csv,
-    write_json,
+from rlaf_learn.experiments.run_files import lock_folder, make_folder, write_csv, write_json
+from rlaf_learn.experiments.run_folder import (
+    CONFIG_FILE,
+    CURVE_FILE,
+    EVAL_FILE,
+    METRICS_FILE,
+    SUMMARY_FILE,
+    claim,
+    read_config,
+    read_summary,
+    refuse_foreign,
+    sweep,
 )
 from rlaf_learn.methods import Method, get_method
-from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import check_labels, optimal_steps
 from rlaf_spec.errors import RlafError
 
+# TrainConfig and its defaults are defined in experiments.config and used from here too.
 __all__ = ["BUDGETS", "EvalConfig", "Progress", "TrainConfig", "TrainingInterrupted",
            "resolve", "resume", "train"]
 
 log = logging.getLogger(__name__)
 
-CONFIG_FILE = "config.json"
-SUMMARY_FILE = "summary.json"
-METRICS_FILE = "metrics.csv"
-EVAL_FILE = "eval.csv"
-CURVE_FILE = "learning_curve.png"
-
-
-@dataclass(frozen=True)
-class EvalConfig:
-    """When and how the greedy policy is evaluated during and after training."""
-
-    eval_every: int = 25_600
-    """Agent env steps between greedy evaluations (the learning curve's points; rounded up
-    to whole batches of the parallel copies)."""
-    eval_episodes: int = 10
-    """Greedy episodes per evaluation during training (ties broken at random)."""
-    final_eval_episodes: int = 100
-    """Greedy episodes of the final evaluation in summary.json."""
-
-    def __post_init__(self) -> None:
-        require_fields(self, {
-            "eval_every": (1 <= self.eval_every <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
-            "eval_episodes": (1 <= self.eval_episodes <= 1_000_000,
-                              "must be in [1, 1000000]"),
-            "final_eval_episodes": (1 <= self.final_eval_episodes <= 1_000_000,
-                                    "must be in [1, 1000000]"),
-        })
-
-
-#: The env-step budget of a run when ``steps`` is not given ...
-DEFAULT_BUDGET = 1_500_000
-#: ... and where an env needs more: chosen so that ``static`` and ``dynamic`` solve each
-#: env for any seed (docs/results.md has the evidence). The larger grids: dynamic needed
-#: up to 1.9M env steps (28 rounds) on Blind Craftsman's student.
-BUDGETS: dict[str, int] = {
-    "rlaf/MountainCarCollection-v0": 2_500_000,
-    **{f"rlaf/{name}Student-v0": 3_000_000
-       for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
-}
-
-#: Largest seed: numpy's seed sequences take any non-negative integer; this keeps seeds
-#: printable and JSON-safe.
-MAX_SEED = 2**63 - 1
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Everything that determines a training run; ``None`` means the env's default.
-
-    Equal configs give equal ``metrics.csv`` files. :func:`resolve` fills in
-    the defaults; ``config.json`` of a run folder holds the resolved config,
-    and :meth:`from_json` reads it back (``rlaf train --config``).
-    """
-
-    env: str
-    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0."""
-    method: str = "dynamic"
-    """A name of rlaf_learn.methods.METHODS."""
-    spec: str | None = None
-    """A .ltl file; None: the env's shipped spec."""
-    seed: int = 0
-    """Seeds everything (training, evaluation, reward model)."""
-    steps: int | None = None
-    """Budget of env steps, the method's own data collection included; None: the env's
-    default (1.5M, more on the larger envs)."""
-    agent: QConfig = field(default_factory=QConfig)
-    """The tabular Q-learner."""
-    evaluation: EvalConfig = field(default_factory=EvalConfig)
-    """The greedy evaluations."""
-    settings: Any = None
-    """The method's own settings (its Settings dataclass); None: its defaults."""
-    checkpoint_seconds: float = 30.0
-    """Wall time between checkpoints (one is also written at the end and on interrupt)."""
-
-    def __post_init__(self) -> None:
-        require_fields(self, {
-            "env": (isinstance(self.env, str) and bool(self.env), "must be an env id"),
-            "seed": (isinstance(self.seed, int) and 0 <= self.seed <= MAX_SEED,
-                     "must be an integer in [0, 2**63 - 1]"),
-            "steps": (self.steps is None or 1 <= self.steps <= MAX_STEPS,
-                      f"must be in [1, {MAX_STEPS}]"),
-            "checkpoint_seconds": (0 < self.checkpoint_seconds <= 1e9, "must be > 0"),
-        })
-        cls = get_method(self.method).Settings
-        if self.settings is not None and not isinstance(self.settings, cls):
-            raise SettingError(f"settings of type {type(self.settings).__name__} do not fit "
-                               f"method {self.method!r}, which takes {cls.__name__}")
-
-    @property
-    def method_settings(self) -> Any:
-        """The method's settings, its defaults where none were given."""
-        return self.settings if self.settings is not None else \
-            get_method(self.method).Settings()
-
-    def to_json(self) -> dict[str, Any]:
-        """The config as a JSON object (``settings`` as the method's settings object)."""
-        data = to_json(replace(self, settings=None))
-        data["settings"] = to_json(self.method_settings)
-        return data
-
-    @classmethod
-    def from_json(cls, data: Any, where: str = "config") -> TrainConfig:
-        """The config :meth:`to_json` gave; every key, type and value checked."""
-        if not isinstance(data, dict):
-            raise SettingError(f"{where}: expected a JSON object, got {data!r}")
-        data = dict(data)
-        settings = data.pop("settings", None)
-        config = from_json(cls, data, where)
-        if settings is not None:
-            kind = get_method(config.method).Settings
-            config = replace(config, settings=from_json(kind, settings, f"{where}.settings"))
-        return config
-
-
-def resolve(config: TrainConfig) -> TrainConfig:
-    """``config`` with every ``None`` replaced by its default for the env, and checked.
-
-    Errors say which setting to change; they do not need the env built.
-    """
-    e = entry(config.env)  # an unknown id raises, listing the known ones
-    if not e.discrete:
-        raise RlafError(f"{config.env} is continuous; `rlaf train` trains tabular agents on "
-                        "the discrete envs: " + ", ".join(i for i, x in ENVS.items()
-                                                          if x.discrete))
-    agent = config.agent
-    if agent.max_episode_steps is None:
-        agent = replace(agent, max_episode_steps=e.max_episode_steps)
-    # Chunks of whole batches keep every run's chunking, and so its result, the same.
-    b = agent.n_envs
-    evaluation = replace(config.evaluation,
-                         eval_every=max(b, -(-config.evaluation.eval_every // b) * b))
-    return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
-                   agent=agent, evaluation=evaluation,
-                   settings=config.method_settings.resolve(config.env))
 
 
 def _check_spec(product: TabularProduct, config: TrainConfig) -> None:
@@ -348,117 +214,6 @@ class _Run:
         self.eval_seconds, self.done = float(s["eval_seconds"]), bool(s["done"])
 
 
-#: The files a run writes at the top of its folder, besides ``checkpoint/`` and the lock
-#: file; ``overwrite=True`` deletes these (and the checkpoint's files) and nothing else.
-RUN_FILES = (CONFIG_FILE, SUMMARY_FILE, METRICS_FILE, EVAL_FILE, CURVE_FILE)
-
-
-def _foreign(out: Path) -> list[Path]:
-    """What ``out`` holds that no rlaf run wrote (its checkpoint directories included)."""
-    found = [f for f in sorted(out.iterdir())
-             if f.name not in (*RUN_FILES, LOCK_FILE, *CHECKPOINT_DIRS)
-             and not is_temp_file(f.name, RUN_FILES)]
-    return found + foreign_files(out)
-
-
-def _refuse_foreign(out: Path, overwrite: bool) -> None:
-    """Refuse a folder whose files rlaf did not write, unless it may write beside them.
-
-    Beside them means: with ``overwrite``, or when the folder already holds a run
-    (whose claim decides). Foreign files inside the checkpoint directories are
-    always refused, since a checkpoint could not be written without deleting them.
-    """
-    foreign = _foreign(out)
-    in_checkpoint = [f for f in foreign if f.parent != out or f.name in CHECKPOINT_DIRS]
-    if in_checkpoint:
-        raise RlafError(f"{in_checkpoint[0]} was not written by rlaf, which never deletes such "
-                        f"files; move it out of {in_checkpoint[0].parent} and run again")
-    if foreign and not overwrite and not (out / CONFIG_FILE).exists():
-        names = ", ".join(str(f.relative_to(out)) for f in foreign[:3]) + \
-            (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-        raise RlafError(f"{out} holds files that are not part of an rlaf run ({names}); give "
-                        "a new or empty folder, or pass --overwrite to write the run beside "
-                        "them (rlaf deletes only its own files)")
-
-
-def _sweep(out: Path) -> None:
-    """Delete what killed runs leave behind: temporary files and a half-written checkpoint
-    (the folder lock held, so no live run is writing them)."""
-    for f in out.iterdir():
-        if is_temp_file(f.name, RUN_FILES):
-            f.unlink()
-    remove_checkpoint(out, only_unfinished=True)
-
-
-def _differences(saved: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
-    out = []
-    for key in sorted(set(saved) | set(new)):
-        a, b = saved.get(key), new.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += _differences(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out.append(f"{prefix}{key} {json.dumps(a)} there, {json.dumps(b)} here")
-    return out
-
-
-def _read_config(out: Path, fix: str) -> TrainConfig:
-    """The config in ``out/config.json``; a damaged one raises an error ending in ``fix``."""
-    path = out / CONFIG_FILE
-    data = read_json(path, "run configuration", fix)
-    try:
-        return TrainConfig.from_json(data, str(path))
-    except RlafError as exc:
-        raise RlafError(f"{path} does not hold a valid run configuration ({exc}); "
-                        f"{fix}") from None
-
-
-def _read_summary(out: Path) -> dict[str, Any] | None:
-    """``summary.json`` of a finished run, or None when it is missing or damaged (the
-    checkpoint of the finished run then gives it again)."""
-    try:
-        summary = read_json(out / SUMMARY_FILE, "run summary", "rewriting it from the checkpoint")
-    except RlafError as exc:
-        if (out / SUMMARY_FILE).exists():
-            log.warning("%s", exc)
-        return None
-    if not isinstance(summary, dict):
-        log.warning("%s: the run summary is damaged (not a JSON object); rewriting it from "
-                    "the checkpoint", out / SUMMARY_FILE)
-        return None
-    return summary
-
-
-def _claim(out: Path, config: TrainConfig, overwrite: bool) -> bool:
-    """Make ``out`` ready for the run of ``config`` (the folder lock held); returns whether
-    it already holds that run (to continue, or finished) rather than nothing.
-
-    A folder holding another run, a damaged one or foreign files is refused
-    unless ``overwrite``, which deletes rlaf's own files and nothing else.
-    """
-    _refuse_foreign(out, overwrite)
-    _sweep(out)
-    if overwrite:
-        for name in RUN_FILES:
-            (out / name).unlink(missing_ok=True)
-        remove_checkpoint(out)
-        return False
-    if not (out / CONFIG_FILE).exists():
-        pieces = [n for n in (*RUN_FILES, *CHECKPOINT_DIRS) if (out / n).exists()]
-        if pieces:
-            raise RlafError(f"{out} holds parts of an rlaf run ({', '.join(pieces)}) but no "
-                            f"{CONFIG_FILE}; pass --overwrite to start over there, or give "
-                            "another folder")
-        return False
-    saved = _read_config(out, "pass --overwrite to start over in this folder, or give "
-                              "another folder")
-    if saved != config:
-        diff = _differences(saved.to_json(), config.to_json())
-        shown = "; ".join(diff[:3]) + (f"; {len(diff) - 3} more" if len(diff) > 3 else "")
-        raise RlafError(f"{out} holds another run ({shown}); give another folder, or pass "
-                        "--overwrite to replace it")
-    return True
-
-
 def train(config: TrainConfig, out_dir: str | os.PathLike[str],
           progress: Callable[[Progress], None] | None = None,
           should_stop: Callable[[], bool] | None = None, *,
@@ -482,10 +237,10 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     run = _Run(config)
     out = Path(out_dir)
     if out.is_dir():  # refuse a foreign folder before putting a lock file into it
-        _refuse_foreign(out, overwrite)
+        refuse_foreign(out, overwrite)
     make_folder(out)
     with lock_folder(out):
-        if _claim(out, config, overwrite):
+        if claim(out, config, overwrite):
             return _continue(run, out, progress, should_stop, t0, rerun=True)
         write_json(out / CONFIG_FILE, config.to_json())
         return _first(run, out, progress, should_stop, t0)
@@ -515,7 +270,7 @@ def _continue(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
 
     ``rerun``: called by :func:`train` for a folder holding this run, which it says.
     """
-    summary = _read_summary(out) if (out / SUMMARY_FILE).exists() else None
+    summary = read_summary(out) if (out / SUMMARY_FILE).exists() else None
     if summary is not None:  # finished: the checkpoint says the same
         if rerun:
             log.warning("%s already holds this run, finished; nothing to do (pass "
@@ -549,11 +304,11 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
         raise RlafError(f"{out} {what}; --resume takes the --out folder of an earlier "
                         "`rlaf train`")
     with lock_folder(out):
-        config = _read_config(out, "the run cannot be resumed; start it over with the "
+        config = read_config(out, "the run cannot be resumed; start it over with the "
                                    "original `rlaf train` command and --overwrite")
         run = _Run(config)
-        _refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
-        _sweep(out)
+        refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
+        sweep(out)
         return _continue(run, out, progress, should_stop, t0)
 
 

@@ -1,0 +1,150 @@
+"""What determines a training run: :class:`TrainConfig` and its defaults, per env.
+
+A run is one method on one task with one seed (DESIGN 6). Its config nests
+the settings of each part beside the code that uses them: the agent's
+:class:`~rlaf_learn.agents.q_learning.QConfig`, the :class:`EvalConfig`
+here, and the method's own ``Settings``. :func:`resolve` fills in every
+per-env default, and ``config.json`` of a run folder holds the result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig
+from rlaf_learn.envs.registry import ENVS, entry
+from rlaf_learn.methods import get_method
+from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
+from rlaf_spec.errors import RlafError
+
+__all__ = ["BUDGETS", "DEFAULT_BUDGET", "EvalConfig", "MAX_SEED", "TrainConfig", "resolve"]
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """When and how the greedy policy is evaluated during and after training."""
+
+    eval_every: int = 25_600
+    """Agent env steps between greedy evaluations (the learning curve's points; rounded up
+    to whole batches of the parallel copies)."""
+    eval_episodes: int = 10
+    """Greedy episodes per evaluation during training (ties broken at random)."""
+    final_eval_episodes: int = 100
+    """Greedy episodes of the final evaluation in summary.json."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "eval_every": (1 <= self.eval_every <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
+            "eval_episodes": (1 <= self.eval_episodes <= 1_000_000,
+                              "must be in [1, 1000000]"),
+            "final_eval_episodes": (1 <= self.final_eval_episodes <= 1_000_000,
+                                    "must be in [1, 1000000]"),
+        })
+
+
+#: The env-step budget of a run when ``steps`` is not given ...
+DEFAULT_BUDGET = 1_500_000
+#: ... and where an env needs more: chosen so that ``static`` and ``dynamic`` solve each
+#: env for any seed (docs/results.md has the evidence). The larger grids: dynamic needed
+#: up to 1.9M env steps (28 rounds) on Blind Craftsman's student.
+BUDGETS: dict[str, int] = {
+    "rlaf/MountainCarCollection-v0": 2_500_000,
+    **{f"rlaf/{name}Student-v0": 3_000_000
+       for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
+}
+
+#: Largest seed: numpy's seed sequences take any non-negative integer; this keeps seeds
+#: printable and JSON-safe.
+MAX_SEED = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that determines a training run; ``None`` means the env's default.
+
+    Equal configs give equal ``metrics.csv`` files. :func:`resolve` fills in
+    the defaults; ``config.json`` of a run folder holds the resolved config,
+    and :meth:`from_json` reads it back (``rlaf train --config``).
+    """
+
+    env: str
+    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0."""
+    method: str = "dynamic"
+    """A name of rlaf_learn.methods.METHODS."""
+    spec: str | None = None
+    """A .ltl file; None: the env's shipped spec."""
+    seed: int = 0
+    """Seeds everything (training, evaluation, reward model)."""
+    steps: int | None = None
+    """Budget of env steps, the method's own data collection included; None: the env's
+    default (1.5M, more on the larger envs)."""
+    agent: QConfig = field(default_factory=QConfig)
+    """The tabular Q-learner."""
+    evaluation: EvalConfig = field(default_factory=EvalConfig)
+    """The greedy evaluations."""
+    settings: Any = None
+    """The method's own settings (its Settings dataclass); None: its defaults."""
+    checkpoint_seconds: float = 30.0
+    """Wall time between checkpoints (one is also written at the end and on interrupt)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "env": (isinstance(self.env, str) and bool(self.env), "must be an env id"),
+            "seed": (isinstance(self.seed, int) and 0 <= self.seed <= MAX_SEED,
+                     "must be an integer in [0, 2**63 - 1]"),
+            "steps": (self.steps is None or 1 <= self.steps <= MAX_STEPS,
+                      f"must be in [1, {MAX_STEPS}]"),
+            "checkpoint_seconds": (0 < self.checkpoint_seconds <= 1e9, "must be > 0"),
+        })
+        cls = get_method(self.method).Settings
+        if self.settings is not None and not isinstance(self.settings, cls):
+            raise SettingError(f"settings of type {type(self.settings).__name__} do not fit "
+                               f"method {self.method!r}, which takes {cls.__name__}")
+
+    @property
+    def method_settings(self) -> Any:
+        """The method's settings, its defaults where none were given."""
+        return self.settings if self.settings is not None else \
+            get_method(self.method).Settings()
+
+    def to_json(self) -> dict[str, Any]:
+        """The config as a JSON object (``settings`` as the method's settings object)."""
+        data = to_json(replace(self, settings=None))
+        data["settings"] = to_json(self.method_settings)
+        return data
+
+    @classmethod
+    def from_json(cls, data: Any, where: str = "config") -> TrainConfig:
+        """The config :meth:`to_json` gave; every key, type and value checked."""
+        if not isinstance(data, dict):
+            raise SettingError(f"{where}: expected a JSON object, got {data!r}")
+        data = dict(data)
+        settings = data.pop("settings", None)
+        config = from_json(cls, data, where)
+        if settings is not None:
+            kind = get_method(config.method).Settings
+            config = replace(config, settings=from_json(kind, settings, f"{where}.settings"))
+        return config
+
+
+def resolve(config: TrainConfig) -> TrainConfig:
+    """``config`` with every ``None`` replaced by its default for the env, and checked.
+
+    Errors say which setting to change; they do not need the env built.
+    """
+    e = entry(config.env)  # an unknown id raises, listing the known ones
+    if not e.discrete:
+        raise RlafError(f"{config.env} is continuous; `rlaf train` trains tabular agents on "
+                        "the discrete envs: " + ", ".join(i for i, x in ENVS.items()
+                                                          if x.discrete))
+    agent = config.agent
+    if agent.max_episode_steps is None:
+        agent = replace(agent, max_episode_steps=e.max_episode_steps)
+    # Chunks of whole batches keep every run's chunking, and so its result, the same.
+    b = agent.n_envs
+    evaluation = replace(config.evaluation,
+                         eval_every=max(b, -(-config.evaluation.eval_every // b) * b))
+    return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
+                   agent=agent, evaluation=evaluation,
+                   settings=config.method_settings.resolve(config.env))
