@@ -21,6 +21,7 @@ too, so equal languages give identical automata: the same ``nodes``,
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 from rlaf_spec.diagram import INVALID, DiagramBuilder, Node, leaves_in_order
@@ -51,10 +52,15 @@ def minimise(nodes: Sequence[Node], roots: Sequence[int], accepting: frozenset[i
                 order.append(q)
         i += 1
     unreachable = n + 1  # a block of its own for leaves nobody reaches
+    # Start from (accepting, distance to acceptance), which equivalent states
+    # share: a long chain is then split at once instead of in one round per
+    # state (Moore's rounds follow the longest distinguishing word).
+    dist = _distances(nodes, roots, accepting)
+    classes: dict[tuple[bool, float], int] = {}
     block = [unreachable] * n
     for q in order:
-        block[q] = int(q in accepting)
-    count = len({block[q] for q in order})
+        block[q] = classes.setdefault((q in accepting, dist[q]), len(classes))
+    count = len(classes)
     while True:
         sig_of = _relabel_all(nodes, block)
         signatures: dict[tuple[int, int], int] = {}
@@ -88,6 +94,50 @@ def minimise(nodes: Sequence[Node], roots: Sequence[int], accepting: frozenset[i
     new_roots = tuple(_rebuild(nodes, roots[rep[b]], mapping, final, memo) for b in queue)
     new_accepting = frozenset(number[block[q]] for q in order if q in accepting)
     return final.nodes(), new_roots, new_accepting
+
+
+def _distances(nodes: Sequence[Node], roots: Sequence[int],
+               accepting: frozenset[int]) -> list[float]:
+    """Fewest letters from each state to an accepting one (``inf`` if none).
+
+    A 0-1 breadth-first search backwards over states and shared diagram
+    nodes: a state reaches its root in one letter, a node its children in
+    none, so the work is linear in the table, not in the edges.
+    """
+    n = len(roots)
+    # Items: states 0..n-1, then node u as n + u.
+    preds: list[list[int]] = [[] for _ in range(n + len(nodes))]  # weight-0 predecessors
+
+    def item(ref: int) -> int:
+        return n + ref if ref >= 0 else -ref - 2
+
+    for u, (_, lo, hi) in enumerate(nodes):
+        for child in (lo, hi):
+            if child != INVALID:
+                preds[item(child)].append(n + u)
+    root_of: list[list[int]] = [[] for _ in range(n + len(nodes))]  # weight-1 predecessors
+    for q, r in enumerate(roots):
+        if r != INVALID:
+            root_of[item(r)].append(q)
+    inf = float("inf")
+    dist = [inf] * (n + len(nodes))
+    front = deque()
+    for q in accepting:
+        if 0 <= q < n:
+            dist[q] = 0
+            front.append(q)
+    while front:
+        x = front.popleft()
+        d = dist[x]
+        for y in preds[x]:
+            if d < dist[y]:
+                dist[y] = d
+                front.appendleft(y)
+        for q in root_of[x]:
+            if d + 1 < dist[q]:
+                dist[q] = d + 1
+                front.append(q)
+    return dist[:n]
 
 
 def _leaf(ref: int, block: Sequence[int]) -> int:
