@@ -424,14 +424,19 @@ class Reference:
         self._cache[key] = dfa
         return dfa
 
+    def mona_program(self, formula: str, props: Sequence[str] | None = None) -> str:
+        """ltlf2dfa's MONA program (its MSO encoding) of ``formula``, without running MONA."""
+        return str(self._ask(formula, props, full=False, dfa=False, program=True)["program"])
+
     def _ask(self, formula: str, props: Sequence[str] | None, full: bool,
-             dfa: bool) -> dict[str, Any]:
+             dfa: bool, program: bool = False) -> dict[str, Any]:
         self.start()
         assert self.proc is not None and self.proc.stdin is not None
         self._count += 1
         ident = f"q{self._count}"
         request = {"id": ident, "formula": formula, "props": list(props) if props else None,
-                   "timeout": self.timeout, "full": full, "dfa": dfa, "compact": self.compact}
+                   "timeout": self.timeout, "full": full, "dfa": dfa, "compact": self.compact,
+                   "program": program}
         self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
         wait = None if not self.timeout else 2 * self.timeout + 60

@@ -222,6 +222,12 @@ def handle(request: dict[str, Any], ltlf_parser: Any, core: Any) -> dict[str, An
     text = to_ltlf2dfa(expand(ours), props, compact=bool(request.get("compact")))
     timeout = float(request.get("timeout") or 0)
     formula = ltlf_parser(text)
+    if request.get("program"):
+        # Only ltlf2dfa's MONA program (its MSO encoding), for timing MONA alone.
+        from ltlf2dfa.base import MonaProgram
+
+        return {"id": ident, "ok": True, "props": props, "ltlf2dfa_formula": text,
+                "program": MonaProgram(formula).mona_program()}
     raw, time_mona = _timed(timeout, core.to_dfa, formula, mona_dfa_out=True)
     if not isinstance(raw, str) or not raw:
         status, err = _last_mona
