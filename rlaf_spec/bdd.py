@@ -27,6 +27,7 @@ True
 from __future__ import annotations
 
 from collections.abc import Generator, Iterable, Mapping, Sequence
+from typing import Any
 
 from rlaf_spec.errors import StateLimitError
 
@@ -48,6 +49,9 @@ class BDD:
 
     def __init__(self, max_nodes: int = DEFAULT_MAX_NODES) -> None:
         self.max_nodes = max_nodes
+        # Operation caches are only caches: past this size each is emptied,
+        # which bounds their memory whatever the work.
+        self.max_cache = max_nodes
         self._var: list[int] = [_TERMINAL_VAR, _TERMINAL_VAR]
         self._lo: list[int] = [0, 1]
         self._hi: list[int] = [0, 1]
@@ -122,6 +126,8 @@ class BDD:
                 continue
             stack.pop()
             r = mk(var[n], ra, rb)
+            if len(cache) > self.max_cache:
+                cache.clear()
             cache[n] = r
             cache[r] = n
         return cache[u]
@@ -155,7 +161,7 @@ class BDD:
         var, lo, hi, mk = self._var, self._lo, self._hi, self.mk
         results: list[int] = []
         # Entries: (a, b) to expand, or [x, key] to combine the two results on top.
-        stack: list[tuple[int, int] | list[object]] = [(u, v)]
+        stack: list[Any] = [(u, v)]
         while stack:
             item = stack.pop()
             if type(item) is tuple:
@@ -186,14 +192,16 @@ class BDD:
             else:
                 x, key = item
                 h = results.pop()
-                r = mk(x, results.pop(), h)  # type: ignore[arg-type]
-                cache[key] = r  # type: ignore[index]
+                r = mk(x, results.pop(), h)
+                cache[key] = r
+                if len(cache) > self.max_cache:
+                    cache.clear()
                 results.append(r)
         return results[0]
 
     def diff(self, u: int, v: int) -> int:
         """``u & !v``, without building ``!v``."""
-        if v == TRUE or u == FALSE or u == v:
+        if v == TRUE or u in (FALSE, v):
             return FALSE
         if v == FALSE:
             return u
@@ -206,12 +214,12 @@ class BDD:
             return r
         var, lo, hi, mk = self._var, self._lo, self._hi, self.mk
         results: list[int] = []
-        stack: list[tuple[int, int] | list[object]] = [key]
+        stack: list[Any] = [key]
         while stack:
             item = stack.pop()
             if type(item) is tuple:
                 a, b = item
-                if b == TRUE or a == FALSE or a == b:
+                if b == TRUE or a in (FALSE, b):
                     results.append(FALSE)
                     continue
                 if b == FALSE:
@@ -234,8 +242,10 @@ class BDD:
             else:
                 x, k = item
                 h = results.pop()
-                r = mk(x, results.pop(), h)  # type: ignore[arg-type]
-                cache[k] = r  # type: ignore[index]
+                r = mk(x, results.pop(), h)
+                cache[k] = r
+                if len(cache) > self.max_cache:
+                    cache.clear()
                 results.append(r)
         return results[0]
 
@@ -246,27 +256,29 @@ class BDD:
         """``if f then g else h``."""
         var, lo, hi, mk, cache = self._var, self._lo, self._hi, self.mk, self._ite
         results: list[int] = []
-        stack: list[tuple[int, int, int] | list[object]] = [(f, g, h)]
+        stack: list[Any] = [(f, g, h)]
         while stack:
             item = stack.pop()
             if type(item) is not tuple:
                 x, key = item
                 r1 = results.pop()
-                r = mk(x, results.pop(), r1)  # type: ignore[arg-type]
-                cache[key] = r  # type: ignore[index]
+                r = mk(x, results.pop(), r1)
+                cache[key] = r
+                if len(cache) > self.max_cache:
+                    cache.clear()
                 results.append(r)
                 continue
-            f, g, h = item
-            r = self._ite_terminal(f, g, h)
-            if r is None:
-                r = cache.get(item)
-            if r is not None:
-                results.append(r)
+            a, b, c = item
+            t = self._ite_terminal(a, b, c)
+            if t is None:
+                t = cache.get(item)
+            if t is not None:
+                results.append(t)
                 continue
-            x = min(var[f], var[g], var[h])
-            f0, f1 = (lo[f], hi[f]) if var[f] == x else (f, f)
-            g0, g1 = (lo[g], hi[g]) if var[g] == x else (g, g)
-            h0, h1 = (lo[h], hi[h]) if var[h] == x else (h, h)
+            x = min(var[a], var[b], var[c])
+            f0, f1 = (lo[a], hi[a]) if var[a] == x else (a, a)
+            g0, g1 = (lo[b], hi[b]) if var[b] == x else (b, b)
+            h0, h1 = (lo[c], hi[c]) if var[c] == x else (c, c)
             stack += ([x, item], (f1, g1, h1), (f0, g0, h0))
         return results[0]
 
@@ -350,7 +362,7 @@ class BDD:
         sent: _IsopResult | None = None
         while stack:
             try:
-                lo_f, up_f = stack[-1].send(sent)  # type: ignore[arg-type]
+                lo_f, up_f = stack[-1].send(sent)  # type: ignore[arg-type]  # None starts it
             except StopIteration as done:
                 stack.pop()
                 sent = done.value
@@ -381,6 +393,8 @@ class BDD:
         cubes = [neg + c for c in c0] + [pos + c for c in c1] + cs
         # f0, f1, fs do not depend on x nor on anything above it.
         f = self.mk(x, self.or_(f0, fs), self.or_(f1, fs))
+        if len(self._isop) > self.max_cache:
+            self._isop.clear()
         self._isop[(lo_f, up_f)] = (cubes, f)
         return cubes, f
 

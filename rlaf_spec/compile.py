@@ -148,6 +148,8 @@ class _Compiler:
             if v not in self.substitution:
                 _, f = self.obligations[_BASE - v]
                 self.substitution[v] = self.prog(f)
+        if len(self.compose_cache) > self.budget:
+            self.compose_cache.clear()  # a cache only: bound its memory
         return self.m.compose(state, self.substitution, self.compose_cache)
 
     def accepts_at_end(self, state: int) -> bool:
@@ -206,6 +208,8 @@ class _Compiler:
                 return self.obligation(_STRONG, g)
             case WeakNext(g):
                 return self.obligation(_WEAK, g)
+            case Eventually(Eventually()) | Always(Always()):
+                return p(f.arg)  # F F g == F g, G G g == G g
             case Eventually(g):
                 return m.or_(p(g), self.obligation(_STRONG, f))
             case Always(g):
@@ -272,7 +276,9 @@ class _Compiler:
                 stack += pending
                 continue
             stack.pop()
-            if isinstance(g, AllOf):
+            if len(items) == 1 and (not isinstance(g, Repeat) or g.count == 1):
+                cache[g] = cache[items[0]]  # seq(p) == all(p) == repeat(1, p) == p
+            elif isinstance(g, AllOf):
                 cache[g] = self.intern(("all", tuple(cache[c] for c in items)))
             else:
                 node = self.seq_node_id.get(g)
@@ -368,7 +374,7 @@ class _Compiler:
         sub-diagrams, across states: states that agree on what is left of
         each part share the work.
         """
-        m, n_props, var_pat, memo = self.m, self.n_props, self.var_pat, self.product_memo
+        m, n_props, memo = self.m, self.n_props, self.product_memo
         var, lo, hi, mk = m._var, m._lo, m._hi, m.mk
         stack = [ops]
         while stack:

@@ -183,7 +183,8 @@ class DFA:
         return self is other or self._key == other._key
 
     def __hash__(self) -> int:
-        return self._key[0]  # type: ignore[no-any-return]
+        h: int = self._key[0]
+        return h
 
     def __repr__(self) -> str:
         named = f", name={self.name!r}" if self.name else ""

@@ -49,6 +49,7 @@ class Formula:
     """
 
     __slots__ = ("_hash",)
+    _hash: int
     _prec: ClassVar[int] = _ATOM
 
     def __post_init__(self) -> None:
@@ -66,7 +67,7 @@ class Formula:
         return ()
 
     def __hash__(self) -> int:
-        return self._hash  # type: ignore[no-any-return]
+        return self._hash
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Formula):

@@ -41,6 +41,9 @@ def parse_guard(m: BDD, text: str, var: Mapping[str, int]) -> int:
     Raises :class:`SpecError`, with the column, on anything that is not a
     propositional formula over ``var``'s propositions.
     """
+    dnf = _dnf(m, text, var)
+    if dnf is not None:
+        return dnf
     operands: list[int] = []
     ops: list[tuple[str, int]] = []  # (operator or "(", column)
     expect_operand = True
@@ -119,6 +122,42 @@ def parse_guard(m: BDD, text: str, var: Mapping[str, int]) -> int:
             raise fail("missing `)` for this `(`", column)
         reduce(op)
     return operands[0]
+
+
+_DNF = re.compile(r"!?[a-z_][a-z0-9_]*(?: & !?[a-z_][a-z0-9_]*)*"
+                  r"(?: \| !?[a-z_][a-z0-9_]*(?: & !?[a-z_][a-z0-9_]*)*)*\Z")
+
+
+def _dnf(m: BDD, text: str, var: Mapping[str, int]) -> int | None:
+    """The BDD of a guard in the form :func:`show_cover` writes, else None.
+
+    The common case of JSON written by rlaf: each cube is built bottom-up in
+    one pass, with no operator parsing.
+    """
+    if text == "true":
+        return TRUE
+    if text == "false":
+        return FALSE
+    if not _DNF.match(text):
+        return None
+    out = FALSE
+    for term in text.split(" | "):
+        lits: dict[int, bool] = {}
+        for lit in term.split(" & "):
+            neg = lit[0] == "!"
+            name = lit[1:] if neg else lit
+            v = var.get(name)
+            if v is None or name in ("true", "false"):
+                return None  # let the full reader say what is wrong
+            if lits.setdefault(v, not neg) == neg:
+                lits[v] = not neg
+                break  # a & !a: this cube is empty
+        else:
+            cube = TRUE
+            for v in sorted(lits, reverse=True):
+                cube = m.mk(v, FALSE, cube) if lits[v] else m.mk(v, cube, FALSE)
+            out = m.or_(out, cube)
+    return out
 
 
 def literals(props: Sequence[str]) -> tuple[Sequence[str], Sequence[str]]:

@@ -121,7 +121,7 @@ def _distances(nodes: Sequence[Node], roots: Sequence[int],
             root_of[item(r)].append(q)
     inf = float("inf")
     dist = [inf] * (n + len(nodes))
-    front = deque()
+    front: deque[int] = deque()
     for q in accepting:
         if 0 <= q < n:
             dist[q] = 0
