@@ -219,6 +219,45 @@ def test_random_formula_exclusive(reference: Reference, formula: rlaf_spec.Formu
     )
 
 
+SCALE = Path(__file__).resolve().parent / "data" / "ltlf_scale.tsv"
+
+
+def scale_rows() -> list[dict[str, str]]:
+    with SCALE.open(newline="") as fh:
+        return list(csv.DictReader(fh, delimiter="\t"))
+
+
+def _mona_quick(row: dict[str, str]) -> bool:
+    return bool(row["mona_s"]) and float(row["mona_s"]) < 1.0
+
+
+@pytest.mark.parametrize("row", scale_rows(), ids=lambda r: r["id"])
+def test_scale_formula(reference: Reference, row: dict[str, str]) -> None:
+    """The scale families (issue 9): minimal counts, then the language.
+
+    Exact product search against ltlf2dfa where the alphabet is small; else
+    sampled traces against ltlf2dfa (when MONA is quick and the DFA small
+    enough to ship) and always against the independent evaluator.
+    """
+    text = row["formula"]
+    ours = rlaf_spec.compile(text)
+    assert ours.states == int(row["min_states"]), (
+        f"{row['id']}: {ours.states} states, minimal is {row['min_states']}")
+    ref = None
+    if _mona_quick(row) and ours.states <= MAX_STATES:
+        ref = reference.compile(text, props=ours.props)
+        assert ref.min_states == ours.states
+        if len(ours.props) <= MAX_PROPS:
+            cex = counterexample(ref, ours)
+            assert cex is None, f"{row['id']}: languages differ on {cex}"
+    f = ltlf.parse(text)
+    for trace in random_traces(ours.props, seed=len(text)):
+        expected = ltlf.holds(f, trace)
+        assert ours.accepts(trace) == expected, (row["id"], trace)
+        if ref is not None:
+            assert ref.accepts(trace) == expected, (row["id"], trace)
+
+
 SPECS = sorted((ROOT / "specs").glob("*.ltl"))
 
 
@@ -235,6 +274,14 @@ def _spec_letters(spec: rlaf_spec.Spec) -> list[frozenset[str]]:
     """The letters a labelling function can produce under the spec's exclusive groups."""
     groups = [set(g) for g in spec.exclusive]
     return [a for a in letters(spec.props) if all(len(a & g) <= 1 for g in groups)]
+
+
+def test_scale_copy_in_sync() -> None:
+    """tests/data/ltlf_scale.tsv is a copy of shared/benchmarks/ltlf_scale.tsv."""
+    shared = ROOT.parent / "shared" / "benchmarks" / "ltlf_scale.tsv"
+    if not shared.exists():
+        pytest.skip(f"no shared dir beside the repo ({shared})")
+    assert SCALE.read_text() == shared.read_text(), f"re-copy {shared} to {SCALE}"
 
 
 def test_public_copy_in_sync() -> None:
