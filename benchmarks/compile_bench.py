@@ -11,7 +11,14 @@ Measures, in one run:
   waits for) and ``to_dfa(mona_dfa_out=True)`` (MONA's listing only);
 - the scale targets (our side must stay under 2 s each): ``seq`` of 24
   props, ``F(a & X^10 b)`` (1025 states), six response obligations (65
-  states, 12 props).
+  states, 12 props);
+- the scale families of issue 9 (``tests/data/ltlf_scale.tsv``, a copy of
+  ``shared/benchmarks/ltlf_scale.tsv``) and wider families of our own (12-20
+  props, hundreds to thousands of states, counts known in closed form): our
+  compile (the DFA with guards as decision diagrams, what ``rlaf check``
+  needs), our ``to_json()`` (every guard printed), and MONA alone on
+  ltlf2dfa's MSO encoding of the formula (``mona -q -u FILE``, best of 3
+  runs, process start included, ``--mona-timeout`` seconds per run).
 
 ltlf2dfa gets the formula as written (``W`` and the sequence sugar expanded
 into plain LTLf, see ``tests/reference/ltlf.py``); it has no mutually
@@ -22,7 +29,7 @@ is timed beside it. Each ltlf2dfa run has ``--timeout`` seconds.
 Usage::
 
     .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
-        [--no-reference] [--markdown docs/benchmarks-compile.md]
+        [--mona-timeout 30] [--scale-only] [--no-reference] [--markdown docs/benchmarks-compile.md]
 """
 
 from __future__ import annotations
@@ -32,10 +39,13 @@ import csv
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import rlaf_spec
@@ -50,7 +60,112 @@ from reference.client import (  # noqa: E402
 )
 
 PUBLIC = ROOT / "tests" / "data" / "ltlf_public.tsv"
+SCALE_TSV = ROOT / "tests" / "data" / "ltlf_scale.tsv"
 SCALE_LIMIT_S = 2.0
+JSON_MAX_EDGES = 600_000  # to_json is timed up to this many edges
+EDGES_PER_S_GOAL = 50_000
+MONA_RATIO_GOAL = 3.0
+
+
+def _conj(parts: list[str]) -> str:
+    return " & ".join(parts)
+
+
+def own_families() -> list[tuple[str, str, str, int]]:
+    """Wider families of our own: (family, id, formula, minimal states in closed form)."""
+    out: list[tuple[str, str, str, int]] = []
+    for n in (6, 7, 8):  # 2n props, 2^n + 2 states
+        out.append(("arbiter+", f"arbiter_{n}", _conj(
+            [f"G(r{i} -> F g{i})" for i in range(1, n + 1)]
+            + [f"G(!(g{i} & g{j}))" for i in range(1, n + 1) for j in range(i + 1, n + 1)]),
+            2 ** n + 2))
+    n = 9  # 18 props, 514 states
+    out.append(("nextmutex+", f"nextmutex_{n}", _conj(
+        [f"G(X a{i} -> b{i})" for i in range(1, n + 1)]
+        + [f"G(!(X a{i} & X a{j}))" for i in range(1, n + 1) for j in range(i + 1, n + 1)]),
+        2 ** n + 2))
+    for n in (5, 6):  # 2n props, 3^n states
+        out.append(("allseq+", f"allseq_{n}",
+                    "all(" + ", ".join(f"seq(k{i}, d{i})" for i in range(1, n + 1)) + ")", 3 ** n))
+    for k in (6, 8):  # 2k props, 2^k (k + 1) states
+        out.append(("fseq", f"fseq_{k}", _conj([f"F p{i}" for i in range(1, k + 1)])
+                    + " & seq(" + ", ".join(f"q{i}" for i in range(1, k + 1)) + ")",
+                    2 ** k * (k + 1)))
+    out.append(("respavoid", "respavoid_8", _conj(
+        [f"G(r{i} -> F g{i})" for i in range(1, 9)] + ["G !h1", "G !h2"]), 2 ** 8 + 2))
+    out.append(("wideseq", "wideseq_15", "seq(" + ", ".join(f"p{i}" for i in range(1, 16))
+                + ") & " + _conj([f"G !h{i}" for i in range(1, 6)]), 17))
+    return out
+
+
+@dataclass
+class ScaleRow:
+    """One formula of the scale section."""
+
+    family: str
+    ident: str
+    formula: str
+    props: int
+    states: int
+    expected: int
+    compile_s: float
+    edges: int
+    json_s: float | None
+    mona_s: float | None
+    mona_note: str = ""
+    tsv: bool = False
+
+    @property
+    def ratio(self) -> float | None:
+        """Our compile time over MONA's (the goal: at most 3)."""
+        return self.compile_s / self.mona_s if self.mona_s else None
+
+
+def mona_alone(ref: Reference, text: str, timeout: float,
+               runs: int = 3) -> tuple[float | None, str]:
+    """Best wall time of ``mona -q -u`` on ltlf2dfa's MONA program, process start included."""
+    try:
+        program = ref.mona_program(text)
+    except ReferenceFailure as exc:
+        return None, f"{exc.kind}"
+    with tempfile.TemporaryDirectory(prefix="rlaf-mona-") as tmp:
+        path = Path(tmp) / "formula.mona"
+        path.write_text(program)
+        best: float | None = None
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            try:
+                proc = subprocess.run(["mona", "-q", "-u", str(path)], capture_output=True,
+                                      timeout=timeout)
+            except subprocess.TimeoutExpired:
+                return None, f">{timeout:g}s"
+            elapsed = time.perf_counter() - t0
+            if proc.returncode != 0:
+                return None, f"mona exit {proc.returncode}"
+            best = elapsed if best is None else min(best, elapsed)
+    return best, ""
+
+
+def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
+              ref: Reference | None, mona_timeout: float, tsv: bool) -> ScaleRow:
+    t0 = time.perf_counter()
+    dfa = rlaf_spec.compile(text)
+    first = time.perf_counter() - t0
+    compile_s = median_time(lambda: rlaf_spec.compile(text), runs) if first < 1.0 else first
+    edges = dfa.edge_count()
+    json_s = None
+    if edges <= JSON_MAX_EDGES:
+        # Guards are memoised per DFA value: start from a cold table.
+        from rlaf_spec import dfa as dfa_module
+
+        dfa_module._guards.cache_clear()
+        t0 = time.perf_counter()
+        dfa.to_json()
+        json_s = time.perf_counter() - t0
+        dfa_module._guards.cache_clear()
+    mona_s, note = (mona_alone(ref, text, mona_timeout) if ref is not None else (None, "-"))
+    return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected, compile_s,
+                    edges, json_s, mona_s, note, tsv)
 
 
 @dataclass
@@ -81,6 +196,10 @@ class Row:
         return None
 
 
+def _spec_dfa(path: Path) -> rlaf_spec.DFA:
+    return rlaf_spec.load_spec(path).dfa
+
+
 def median_time(fn: Callable[[], object], runs: int) -> float:
     """Median wall time of ``fn()`` over ``runs`` calls, after one warm-up call."""
     fn()
@@ -99,7 +218,7 @@ def json_time(text: str, dfa: rlaf_spec.DFA, max_edges: int = 20_000) -> float |
     them, so this is the like-for-like figure.  Skipped (None) past
     ``max_edges`` edges (resp_8 has 65,792, resp_10 about a million).
     """
-    edges = sum(len(dfa._leaves(root)) for root in dfa.roots)
+    edges = dfa.edge_count()
     if edges > max_edges:
         return None
     t0 = time.perf_counter()
@@ -183,6 +302,10 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=5, help="timed runs of our compiler (median)")
     ap.add_argument("--no-reference", action="store_true", help="time our compiler only")
     ap.add_argument("--markdown", type=Path, help="also write the report to this file")
+    ap.add_argument("--mona-timeout", type=float, default=30.0,
+                    help="seconds per MONA run in the scale section")
+    ap.add_argument("--scale-only", action="store_true",
+                    help="only the scale section (issue 9 families and our own)")
     args = ap.parse_args()
 
     ref: Reference | None = None
@@ -202,6 +325,8 @@ def main() -> int:
         public = list(csv.DictReader(fh, delimiter="\t"))
     if args.quick:
         public = [r for r in public if quick_member(r)]
+    if args.scale_only:
+        public = []
 
     rows: list[Row] = []
     for rec in public:
@@ -209,7 +334,7 @@ def main() -> int:
         dfa = rlaf_spec.compile(text)
         row = Row(rec["family"], rec["id"], text, len(dfa.props), dfa.states,
                   int(rec["min_states"]),
-                  median_time(lambda text=text: rlaf_spec.compile(text), args.runs))
+                  median_time(partial(rlaf_spec.compile, text), args.runs))
         row.ours_json_s = json_time(text, dfa)
         run_reference(ref, row, args.timeout)
         log(f"{row.ident:10s} ours {fmt_s(row.ours_s):>10s}  "
@@ -217,15 +342,15 @@ def main() -> int:
         rows.append(row)
 
     spec_rows: list[Row] = []
-    for path in sorted((ROOT / "specs").glob("*.ltl")):
+    for path in [] if args.scale_only else sorted((ROOT / "specs").glob("*.ltl")):
         spec = rlaf_spec.load_spec(path)
         text = str(spec.formula)
         full = rlaf_spec.compile(text, props=spec.props)
         row = Row("spec", spec.name, text, len(spec.props), full.states, None,
-                  median_time(lambda t=text, p=spec.props: rlaf_spec.compile(t, props=p),
+                  median_time(partial(rlaf_spec.compile, text, props=spec.props),
                               args.runs),
                   spec_states=spec.dfa.states,
-                  spec_s=median_time(lambda p=path: rlaf_spec.load_spec(p).dfa, args.runs))
+                  spec_s=median_time(partial(_spec_dfa, path), args.runs))
         run_reference(ref, row, args.timeout)
         log(f"{row.ident:24s} ours {fmt_s(row.ours_s):>10s} (spec {fmt_s(row.spec_s)})  "
             f"ltlf2dfa {ref_cells(row, args.timeout)}")
@@ -238,27 +363,48 @@ def main() -> int:
          " & ".join(f"G(a{i} -> F b{i})" for i in range(1, 7)), 65),
     ]
     scale_rows: list[Row] = []
+    if args.scale_only:
+        scale = []
     for label, text, expected in scale:
         dfa = rlaf_spec.compile(text)
         row = Row("scale", label, text, len(dfa.props), dfa.states, expected,
-                  median_time(lambda t=text: rlaf_spec.compile(t), args.runs))
+                  median_time(partial(rlaf_spec.compile, text), args.runs))
         run_reference(ref, row, args.timeout)
         log(f"{label:24s} ours {fmt_s(row.ours_s):>10s}  ltlf2dfa {ref_cells(row, args.timeout)}")
         scale_rows.append(row)
 
+    with SCALE_TSV.open(newline="") as fh:
+        scale_tsv = list(csv.DictReader(fh, delimiter="\t"))
+    if args.quick:
+        scale_tsv = [r for r in scale_tsv if int(r["min_states"]) <= 256]
+    family_rows: list[ScaleRow] = []
+    members = [(r["family"], r["id"], r["formula"], int(r["min_states"]), True) for r in scale_tsv]
+    if not args.quick:
+        members += [(f, i, t, e, False) for f, i, t, e in own_families()]
+    for family, ident, text, expected, tsv in members:
+        srow = scale_row(family, ident, text, expected, args.runs, ref, args.mona_timeout, tsv)
+        log(f"{ident:14s} {srow.states:6d} states  compile {fmt_s(srow.compile_s):>9s}  "
+            f"to_json {fmt_s(srow.json_s):>9s} ({srow.edges} edges)  "
+            f"MONA {fmt_s(srow.mona_s) if srow.mona_s else srow.mona_note}")
+        family_rows.append(srow)
+
     report = render(rows, spec_rows, scale_rows, args, ref, ref_note)
+    report += render_scale(family_rows, args)
     print("\n".join(report))
     if args.markdown:
         args.markdown.write_text("\n".join(report) + "\n")
     wrong = [r for r in rows + scale_rows if r.expected is not None and r.expected != r.states]
+    wrong_scale = [r for r in family_rows if r.states != r.expected]
     slow = [r for r in scale_rows if r.ours_s >= SCALE_LIMIT_S]
-    return 1 if wrong or slow else 0
+    return 1 if wrong or slow or wrong_scale else 0
 
 
 def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
            args: argparse.Namespace, ref: Reference | None, ref_note: str) -> list[str]:
     cmd = "benchmarks/compile_bench.py" + (" --quick" if args.quick else "") + \
         f" --timeout {args.timeout:g} --runs {args.runs}" + \
+        (f" --mona-timeout {args.mona_timeout:g}" if args.mona_timeout != 30 else "") + \
+        (" --scale-only" if args.scale_only else "") + \
         (" --no-reference" if args.no_reference else "")
     out = ["# Compile benchmark: rlaf_spec vs ltlf2dfa + MONA", "",
            f"Command: `.venv/bin/python {cmd}` (the Makefile's `make bench` runs it with the "
@@ -300,6 +446,8 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
         out.append(f"- Worst family (smallest median ratio): `{worst}`, median "
                    f"{fam_median[worst]:,.1f}x; per family: "
                    + ", ".join(f"`{f}` {m:,.1f}x" for f, m in fam_median.items()) + ".")
+    if not rows:
+        return out
     slowest = max(rows, key=lambda r: r.ours_s)
     out.append(f"- Our slowest public formula: `{slowest.ident}` ({slowest.states} states, "
                f"{fmt_s(slowest.ours_s)}).")
@@ -319,6 +467,60 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
         verdict = "ok" if r.ours_s < SCALE_LIMIT_S and r.states == r.expected else "FAIL"
         out.append(f"- {r.ident}: {r.states} states (expected {r.expected}), "
                    f"{fmt_s(r.ours_s)}: {verdict}")
+    return out
+
+
+def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
+    """The scale section: per family, compile / to_json / MONA alone, and the goals."""
+    if not rows:
+        return []
+    out = ["", "## Scale families (issue 9): ours against MONA alone", "",
+           "`compile` is the median of in-process `rlaf_spec.compile` runs (one run past 1 s): "
+           "the minimal DFA with its guards as decision diagrams, what `rlaf check` needs. "
+           "`to_json` is one run of `dfa.to_json()` on that DFA from a cold guard table (every "
+           f"edge's guard printed as a minimised DNF; `-` past {JSON_MAX_EDGES:,} edges). "
+           "`MONA` is MONA alone on ltlf2dfa's MSO encoding of the formula (`mona -q -u FILE`, "
+           f"best of 3, process start included, {args.mona_timeout:g} s per run). Ratio = our "
+           f"compile / MONA (goal: at most {MONA_RATIO_GOAL:g}). Families above the line come "
+           "from `ltlf_scale.tsv`; `+` families and the others below are ours (12-20 props, "
+           "state counts in closed form).", ""]
+    out += ["| family | id | props | states | compile | to_json | edges | edges/s | MONA alone "
+            "| ratio |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        states = str(r.states) + ("" if r.states == r.expected else f" (expected {r.expected}!)")
+        rate = f"{r.edges / r.json_s:,.0f}" if r.json_s else "-"
+        mona = fmt_s(r.mona_s) if r.mona_s else (r.mona_note or "-")
+        ratio = f"{r.ratio:.2f}x" if r.ratio else "-"
+        out.append(f"| {r.family} | {r.ident} | {r.props} | {states} | {fmt_s(r.compile_s)} | "
+                   f"{fmt_s(r.json_s)} | {r.edges:,} | {rate} | {mona} | {ratio} |")
+    tsv = [r for r in rows if r.tsv]
+    out += ["", "### Goals", ""]
+    measured = [r for r in tsv if r.ratio is not None]
+    over = [r for r in measured if r.ratio is not None and r.ratio > MONA_RATIO_GOAL]
+    out.append(f"- Compile at most {MONA_RATIO_GOAL:g}x MONA alone on every formula of "
+               f"`ltlf_scale.tsv` where MONA finished ({len(measured)} of {len(tsv)}): "
+               + ("**met**." if not over else "**not met** on " + ", ".join(
+                   f"`{r.ident}` ({r.ratio:.1f}x)" for r in over) + "."))
+    quick = [r for r in measured if r.mona_s is not None and r.mona_s < 1.0]
+    ours_total = sum(r.compile_s for r in quick)
+    mona_total = sum(r.mona_s or 0.0 for r in quick)
+    out.append(f"- Faster than MONA in total over the {len(quick)} formulas where MONA needs "
+               f"under 1 s: ours {fmt_s(ours_total)}, MONA {fmt_s(mona_total)}: "
+               + ("**met**." if ours_total < mona_total else "**not met**."))
+    big = [r for r in rows if r.json_s and r.edges >= 50_000]
+    slow_json = [r for r in big if r.edges / (r.json_s or 1) < EDGES_PER_S_GOAL]
+    out.append(f"- `to_json()` at least {EDGES_PER_S_GOAL:,} edges/s on the DFAs with 50,000 "
+               "edges or more (" + ", ".join(f"`{r.ident}` {r.edges / (r.json_s or 1):,.0f}/s"
+                                              for r in big) + "): "
+               + ("**met**." if not slow_json else "**not met**."))
+    for ident in ("all_12", "fconj_12"):
+        hit = [r for r in rows if r.ident == ident]
+        if hit:
+            out.append(f"- `{ident}` compiles in under 1 s: {fmt_s(hit[0].compile_s)}: "
+                       + ("**met**." if hit[0].compile_s < 1.0 else "**not met**."))
+    wrong = [r for r in rows if r.states != r.expected]
+    out.append("- State counts: " + ("all minimal (equal to the tsv / closed form)." if not wrong
+                                     else "MISMATCH on " + ", ".join(r.ident for r in wrong) + "."))
     return out
 
 
