@@ -83,6 +83,20 @@ _BASE = 1 << 48
 _DONE = 0
 
 
+def _flat(f: Formula) -> list[Formula]:
+    """The operands of a chain of ``&`` (or of ``|``) under ``f``, left to right."""
+    kind = type(f)
+    out: list[Formula] = []
+    stack = [f]
+    while stack:
+        g = stack.pop()
+        if type(g) is kind:
+            stack += reversed(g.children())
+        else:
+            out.append(g)
+    return out
+
+
 def node_budget(max_states: int) -> int:
     """The decision-diagram node budget of a compile under ``max_states``.
 
@@ -173,7 +187,12 @@ class _Compiler:
             if g in cache:
                 stack.pop()
                 continue
-            if not isinstance(g, Seq | AllOf | Repeat | _Pattern):
+            if isinstance(g, And | Or):
+                pending = [c for c in _flat(g) if c not in cache]
+                if pending:
+                    stack += pending
+                    continue
+            elif not isinstance(g, Seq | AllOf | Repeat | _Pattern):
                 pending = [c for c in g.children() if c not in cache]
                 if pending:
                     stack += pending
@@ -196,10 +215,15 @@ class _Compiler:
                 return self.obligation(_WEAK, FalseF())
             case Not(g):
                 return m.not_(p(g))
-            case And(a, b):
-                return m.and_(p(a), p(b))
-            case Or(a, b):
-                return m.or_(p(a), p(b))
+            case And() | Or():
+                # A chain of 36 conjuncts, combined as a balanced tree: each
+                # BDD operation then meets operands of similar size.
+                op = m.and_ if isinstance(f, And) else m.or_
+                parts = [p(c) for c in _flat(f)]
+                while len(parts) > 1:
+                    parts = [op(parts[i], parts[i + 1]) if i + 1 < len(parts) else parts[i]
+                             for i in range(0, len(parts), 2)]
+                return parts[0]
             case Implies(a, b):
                 return m.or_(m.not_(p(a)), p(b))
             case Iff(a, b):
@@ -386,13 +410,14 @@ class _Compiler:
                 memo[key] = FALSE
                 stack.pop()
                 continue
-            x = min(var[o] for o in key)
+            vs = [var[o] for o in key]
+            x = min(vs)
             if x >= n_props:
                 memo[key] = self._all_leaf(key)
                 stack.pop()
                 continue
-            k0 = tuple(lo[o] if var[o] == x else o for o in key)
-            k1 = tuple(hi[o] if var[o] == x else o for o in key)
+            k0 = tuple([lo[o] if v == x else o for o, v in zip(key, vs)])
+            k1 = tuple([hi[o] if v == x else o for o, v in zip(key, vs)])
             r0, r1 = memo.get(k0), memo.get(k1)
             if r0 is None or r1 is None:
                 if r1 is None:
