@@ -416,8 +416,8 @@ class _Compiler:
                 memo[key] = self._all_leaf(key)
                 stack.pop()
                 continue
-            k0 = tuple([lo[o] if v == x else o for o, v in zip(key, vs)])
-            k1 = tuple([hi[o] if v == x else o for o, v in zip(key, vs)])
+            k0 = tuple([lo[o] if v == x else o for o, v in zip(key, vs, strict=True)])
+            k1 = tuple([hi[o] if v == x else o for o, v in zip(key, vs, strict=True)])
             r0, r1 = memo.get(k0), memo.get(k1)
             if r0 is None or r1 is None:
                 if r1 is None:
