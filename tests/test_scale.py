@@ -20,10 +20,12 @@ from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from rlaf_spec import DFA, SpecError, StateLimitError, compile, parse
 from rlaf_spec.formula import Atom, Eventually, Next, Not
 from rlaf_spec.semantics import holds
+from tests.reference import ltlf
 from tests.strategies import deep_formulas, traces
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,6 +86,21 @@ def test_guards_of_a_large_dfa_round_trip() -> None:
     data = dfa.to_json()
     assert data["states"] == 129 and len(data["transitions"]) == dfa.edge_count() == 16_512
     assert DFA.from_json(data) == dfa
+
+
+_COMPILED: dict[str, DFA] = {}
+
+
+@settings(max_examples=120, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(st.sampled_from([r for r in scale_rows() if int(r["min_states"]) <= 4096]), st.data())
+def test_scale_families_agree_with_the_independent_evaluator(row, data) -> None:
+    """Sampled traces: our DFA against tests/reference/ltlf.py, which shares nothing with it."""
+    text = row["formula"]
+    dfa = _COMPILED.get(text) or _COMPILED.setdefault(text, compile(text))
+    f = ltlf.parse(text)
+    for trace in data.draw(st.lists(traces(dfa.props, max_size=14), min_size=1, max_size=5)):
+        assert dfa.accepts(trace) == ltlf.holds(f, trace), (row["id"], trace)
 
 
 # -- deep nesting -------------------------------------------------------------------
