@@ -11,6 +11,7 @@ Leaves come first in every ``one_of``, so Hypothesis shrinks towards atoms.
 
 from __future__ import annotations
 
+import random
 from collections.abc import Sequence
 
 from hypothesis import strategies as st
@@ -36,6 +37,8 @@ from rlaf_spec.formula import (
     Until,
     WeakNext,
     WeakUntil,
+    is_pattern,
+    is_propositional,
 )
 
 __all__ = ["DEFAULT_PROPS", "deep_formulas", "formulas", "letters", "patterns", "propositional",
@@ -156,12 +159,7 @@ def deep_formulas(
     (counts up to ``max_repeat``).  The wrapping is drawn from a seeded
     ``random.Random`` so that long chains stay cheap for Hypothesis.
     """
-    from rlaf_spec.formula import is_pattern, is_propositional
-
-    def build(base: Formula, n: int, rnd: object) -> Formula:
-        import random
-
-        assert isinstance(rnd, random.Random)
+    def build(base: Formula, n: int, rnd: random.Random) -> Formula:
         f = base
         # Patterns only take events or patterns; track that cheaply as we go.
         itemable = is_propositional(f) or is_pattern(f)
