@@ -237,6 +237,7 @@ class _GuardTable:
         self._reach: dict[int, dict[int, int]] = {}
         self._covers: dict[int, dict[int, list[Cube]]] = {}
         self._node_covers: dict[int, dict[int, list[Cube]]] = {}
+        self._factored: dict[int, list[Cube]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
 
@@ -308,14 +309,95 @@ class _GuardTable:
             neg, pos = ((var, False),), ((var, True),)
             for t, c in low.items():
                 if t in high:
-                    g = self.reach(n)[t]
-                    out[t] = self.m.isop(g, g)
+                    out[t] = self.cover(self.reach(n)[t])
                 else:
                     out[t] = [neg + cube for cube in c]
             for t, c in high.items():
                 if t not in low:
                     out[t] = [pos + cube for cube in c]
             memo[n] = out
+        return memo[u]
+
+    def cover(self, g: int) -> list[Cube]:
+        """An irredundant prime cover of the BDD ``g`` (no don't-cares).
+
+        ``g`` is cut into factors over disjoint, consecutive variable ranges
+        where every path crosses one node (``g = A & B``, as in "the
+        mutual-exclusion part of the letter, and the rest"); the cover is the
+        product of the factors' covers, each memoised, so a factor shared
+        by many edges is covered once.
+        """
+        hit = self._factored.get(g)
+        if hit is not None:
+            return hit
+        m = self.m
+        var, lo, hi = m._var, m._lo, m._hi
+        cuts = self._cuts(g)
+        cover: list[Cube] = [()]
+        for u, b in zip([g, *cuts], [*cuts, None], strict=True):
+            if b is not None and lo[u] == b and hi[u] == FALSE:
+                part: list[Cube] = [((var[u], False),)]  # a literal: no BDD work
+            elif b is not None and hi[u] == b and lo[u] == FALSE:
+                part = [((var[u], True),)]
+            else:
+                f = self._above(u, b) if b is not None else u
+                part = m.isop(f, f)
+            cover = [c + d for c in cover for d in part]
+        self._factored[g] = cover
+        return cover
+
+    def _cuts(self, u: int) -> list[int]:
+        """The nodes (top to bottom) that every path of ``u`` to TRUE crosses, each with
+        every node above it on earlier variables: where ``u`` factors."""
+        if u <= TRUE:
+            return []
+        var, low, high = self.m._var, self.m._lo, self.m._hi
+        by_var: dict[int, list[int]] = {}
+        seen = {u}
+        stack = [u]
+        while stack:
+            n = stack.pop()
+            by_var.setdefault(var[n], []).append(n)
+            for c in (low[n], high[n]):
+                if c > TRUE and c not in seen:
+                    seen.add(c)
+                    stack.append(c)
+        levels = sorted(by_var)
+        cuts: list[int] = []
+        frontier = {u}
+        for prev in levels[:-1]:
+            for n in by_var[prev]:
+                frontier.discard(n)
+                a, b = low[n], high[n]
+                if a != FALSE:
+                    frontier.add(a)
+                if b != FALSE:
+                    frontier.add(b)
+            if TRUE in frontier:
+                break
+            if len(frontier) == 1:
+                cuts.append(next(iter(frontier)))
+        return cuts
+
+    def _above(self, u: int, b: int) -> int:
+        """``u`` with the node ``b`` replaced by TRUE (the factor above the cut)."""
+        m = self.m
+        var, low, high, mk = m._var, m._lo, m._hi, m.mk
+        memo = {b: TRUE, FALSE: FALSE, TRUE: TRUE}
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            lo, hi = low[n], high[n]
+            if lo not in memo:
+                stack.append(lo)
+            elif hi not in memo:
+                stack.append(hi)
+            else:
+                stack.pop()
+                memo[n] = mk(var[n], memo[lo], memo[hi])
         return memo[u]
 
     def text(self, q: int, dst: int) -> str:
