@@ -238,6 +238,7 @@ class _GuardTable:
         self._covers: dict[int, dict[int, list[Cube]]] = {}
         self._node_covers: dict[int, dict[int, list[Cube]]] = {}
         self._factored: dict[int, list[Cube]] = {}
+        self._cut_chain: dict[int, list[int]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
 
@@ -348,36 +349,43 @@ class _GuardTable:
 
     def _cuts(self, u: int) -> list[int]:
         """The nodes (top to bottom) that every path of ``u`` to TRUE crosses, each with
-        every node above it on earlier variables: where ``u`` factors."""
+        every node above it on earlier variables: where ``u`` factors (memoised)."""
+        memo = self._cut_chain
+        path: list[int] = []
+        x: int | None = u
+        tail: list[int] = []
+        while x is not None:
+            hit = memo.get(x)
+            if hit is not None:
+                tail = hit
+                break
+            path.append(x)
+            x = self._first_cut(x)
+        # memo[path[i]] = the cuts below path[i] = path[i+1:] + tail.
+        chain = path[1:] + tail
+        for i, node in enumerate(path):
+            memo[node] = chain[i:]
+        return memo[u]
+
+    def _first_cut(self, u: int) -> int | None:
+        """The highest node below ``u`` that every path to TRUE crosses (None: no cut)."""
         if u <= TRUE:
-            return []
+            return None
         var, low, high = self.m._var, self.m._lo, self.m._hi
-        by_var: dict[int, list[int]] = {}
-        seen = {u}
-        stack = [u]
-        while stack:
-            n = stack.pop()
-            by_var.setdefault(var[n], []).append(n)
-            for c in (low[n], high[n]):
-                if c > TRUE and c not in seen:
-                    seen.add(c)
-                    stack.append(c)
-        levels = sorted(by_var)
-        cuts: list[int] = []
         frontier = {u}
-        for prev in levels[:-1]:
-            for n in by_var[prev]:
+        while True:
+            level = min(var[n] for n in frontier)
+            for n in [n for n in frontier if var[n] == level]:
                 frontier.discard(n)
                 a, b = low[n], high[n]
                 if a != FALSE:
                     frontier.add(a)
                 if b != FALSE:
                     frontier.add(b)
-            if TRUE in frontier:
-                break
+            if TRUE in frontier or not frontier:
+                return None
             if len(frontier) == 1:
-                cuts.append(next(iter(frontier)))
-        return cuts
+                return next(iter(frontier))
 
     def _above(self, u: int, b: int) -> int:
         """``u`` with the node ``b`` replaced by TRUE (the factor above the cut)."""
