@@ -490,7 +490,7 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
         states = str(r.states) + ("" if r.states == r.expected else f" (expected {r.expected}!)")
         rate = f"{r.edges / r.json_s:,.0f}" if r.json_s else "-"
         mona = fmt_s(r.mona_s) if r.mona_s else (r.mona_note or "-")
-        ratio = f"{r.ratio:.2f}x" if r.ratio else "-"
+        ratio = (f"{r.ratio:.2f}x" if r.ratio >= 0.01 else f"{r.ratio:.1e}x") if r.ratio else "-"
         out.append(f"| {r.family} | {r.ident} | {r.props} | {states} | {fmt_s(r.compile_s)} | "
                    f"{fmt_s(r.json_s)} | {r.edges:,} | {rate} | {mona} | {ratio} |")
     tsv = [r for r in rows if r.tsv]
