@@ -183,7 +183,8 @@ class DFA:
         return self is other or self._key == other._key
 
     def __hash__(self) -> int:
-        return self._key[0]  # type: ignore[no-any-return]
+        h: int = self._key[0]
+        return h
 
     def __repr__(self) -> str:
         named = f", name={self.name!r}" if self.name else ""
@@ -236,6 +237,8 @@ class _GuardTable:
         self._reach: dict[int, dict[int, int]] = {}
         self._covers: dict[int, dict[int, list[Cube]]] = {}
         self._node_covers: dict[int, dict[int, list[Cube]]] = {}
+        self._factored: dict[int, list[Cube]] = {}
+        self._cut_chain: dict[int, list[int]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
 
@@ -307,14 +310,102 @@ class _GuardTable:
             neg, pos = ((var, False),), ((var, True),)
             for t, c in low.items():
                 if t in high:
-                    g = self.reach(n)[t]
-                    out[t] = self.m.isop(g, g)
+                    out[t] = self.cover(self.reach(n)[t])
                 else:
                     out[t] = [neg + cube for cube in c]
             for t, c in high.items():
                 if t not in low:
                     out[t] = [pos + cube for cube in c]
             memo[n] = out
+        return memo[u]
+
+    def cover(self, g: int) -> list[Cube]:
+        """An irredundant prime cover of the BDD ``g`` (no don't-cares).
+
+        ``g`` is cut into factors over disjoint, consecutive variable ranges
+        where every path crosses one node (``g = A & B``, as in "the
+        mutual-exclusion part of the letter, and the rest"); the cover is the
+        product of the factors' covers, each memoised, so a factor shared
+        by many edges is covered once.
+        """
+        hit = self._factored.get(g)
+        if hit is not None:
+            return hit
+        m = self.m
+        var, lo, hi = m._var, m._lo, m._hi
+        cuts = self._cuts(g)
+        cover: list[Cube] = [()]
+        for u, b in zip([g, *cuts], [*cuts, None], strict=True):
+            if b is not None and lo[u] == b and hi[u] == FALSE:
+                part: list[Cube] = [((var[u], False),)]  # a literal: no BDD work
+            elif b is not None and hi[u] == b and lo[u] == FALSE:
+                part = [((var[u], True),)]
+            else:
+                f = self._above(u, b) if b is not None else u
+                part = m.isop(f, f)
+            cover = [c + d for c in cover for d in part]
+        self._factored[g] = cover
+        return cover
+
+    def _cuts(self, u: int) -> list[int]:
+        """The nodes (top to bottom) that every path of ``u`` to TRUE crosses, each with
+        every node above it on earlier variables: where ``u`` factors (memoised)."""
+        memo = self._cut_chain
+        path: list[int] = []
+        x: int | None = u
+        tail: list[int] = []
+        while x is not None:
+            hit = memo.get(x)
+            if hit is not None:
+                tail = hit
+                break
+            path.append(x)
+            x = self._first_cut(x)
+        # memo[path[i]] = the cuts below path[i] = path[i+1:] + tail.
+        chain = path[1:] + tail
+        for i, node in enumerate(path):
+            memo[node] = chain[i:]
+        return memo[u]
+
+    def _first_cut(self, u: int) -> int | None:
+        """The highest node below ``u`` that every path to TRUE crosses (None: no cut)."""
+        if u <= TRUE:
+            return None
+        var, low, high = self.m._var, self.m._lo, self.m._hi
+        frontier = {u}
+        while True:
+            level = min(var[n] for n in frontier)
+            for n in [n for n in frontier if var[n] == level]:
+                frontier.discard(n)
+                a, b = low[n], high[n]
+                if a != FALSE:
+                    frontier.add(a)
+                if b != FALSE:
+                    frontier.add(b)
+            if TRUE in frontier or not frontier:
+                return None
+            if len(frontier) == 1:
+                return next(iter(frontier))
+
+    def _above(self, u: int, b: int) -> int:
+        """``u`` with the node ``b`` replaced by TRUE (the factor above the cut)."""
+        m = self.m
+        var, low, high, mk = m._var, m._lo, m._hi, m.mk
+        memo = {b: TRUE, FALSE: FALSE, TRUE: TRUE}
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            lo, hi = low[n], high[n]
+            if lo not in memo:
+                stack.append(lo)
+            elif hi not in memo:
+                stack.append(hi)
+            else:
+                stack.pop()
+                memo[n] = mk(var[n], memo[lo], memo[hi])
         return memo[u]
 
     def text(self, q: int, dst: int) -> str:

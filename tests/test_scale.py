@@ -20,10 +20,12 @@ from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from rlaf_spec import DFA, SpecError, StateLimitError, compile, parse
 from rlaf_spec.formula import Atom, Eventually, Next, Not
 from rlaf_spec.semantics import holds
+from tests.reference import ltlf
 from tests.strategies import deep_formulas, traces
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,12 +79,28 @@ def test_nested_patterns(text: str, states: int) -> None:
             assert dfa.accepts(list(t)) == holds(f, list(t)), (text, t)
 
 
-def test_guards_of_a_large_dfa_print_fast_enough_to_finish() -> None:
-    # 8 responses: 257 states and 65,792 edges; every edge printed once.
-    dfa = compile(" & ".join(f"G(a{i} -> F b{i})" for i in range(1, 9)))
+def test_guards_of_a_large_dfa_round_trip() -> None:
+    # 7 responses: 129 states and 16,512 edges, every edge printed once
+    # (the benchmark times the larger members).
+    dfa = compile(" & ".join(f"G(a{i} -> F b{i})" for i in range(1, 8)))
     data = dfa.to_json()
-    assert data["states"] == 257 and len(data["transitions"]) == dfa.edge_count() == 65_792
+    assert data["states"] == 129 and len(data["transitions"]) == dfa.edge_count() == 16_512
     assert DFA.from_json(data) == dfa
+
+
+_COMPILED: dict[str, DFA] = {}
+
+
+@settings(max_examples=120, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(st.sampled_from([r for r in scale_rows() if int(r["min_states"]) <= 4096]), st.data())
+def test_scale_families_agree_with_the_independent_evaluator(row, data) -> None:
+    """Sampled traces: our DFA against tests/reference/ltlf.py, which shares nothing with it."""
+    text = row["formula"]
+    dfa = _COMPILED.get(text) or _COMPILED.setdefault(text, compile(text))
+    f = ltlf.parse(text)
+    for trace in data.draw(st.lists(traces(dfa.props, max_size=14), min_size=1, max_size=5)):
+        assert dfa.accepts(trace) == ltlf.holds(f, trace), (row["id"], trace)
 
 
 # -- deep nesting -------------------------------------------------------------------
@@ -118,16 +136,15 @@ def run_python(code: str, timeout: float = 120) -> subprocess.CompletedProcess[s
                           capture_output=True, text=True, timeout=timeout)
 
 
-def test_cli_deep_formula_gives_a_dfa_or_a_positioned_error() -> None:
-    for text in ("!" * 100_000 + "a", "X " * 100_000 + "a", "(" * 100_000 + "a" + ")" * 100_000,
-                 " & ".join(["a"] * 50_000)):
-        spec = f"task deep\nprops a\nformula {text}\n"
+def test_cli_deep_formula_gives_a_dfa_or_a_positioned_error(tmp_path: Path) -> None:
+    for i, text in enumerate(("!" * 100_000 + "a", "X " * 100_000 + "a",
+                              "(" * 100_000 + "a" + ")" * 100_000, " & ".join(["a"] * 50_000))):
+        path = tmp_path / f"deep{i}.ltl"
+        path.write_text(f"task deep\nprops a\nformula {text}\n")
         proc = run_python(f"""
-            import sys, tempfile, pathlib
+            import sys
             from rlaf_learn.cli import main
-            p = pathlib.Path(tempfile.mkdtemp()) / "deep.ltl"
-            p.write_text({spec!r})
-            sys.exit(main(["check", str(p), "--max-states", "1000"]))
+            sys.exit(main(["check", {str(path)!r}, "--max-states", "1000"]))
         """)
         assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
         assert proc.returncode in (0, 2), proc.stderr[-2000:]
