@@ -154,16 +154,19 @@ def test_cli_deep_formula_gives_a_dfa_or_a_positioned_error(tmp_path: Path) -> N
 
 # -- bounded blow-ups -----------------------------------------------------------------
 
+# The peak is the process's own high-water mark (VmHWM): ``getrusage``'s ru_maxrss of a
+# child can carry the size of the process it was forked from (a large pytest worker).
 BOUNDED = """
-    import json, resource
+    import json
     from rlaf_spec import compile, StateLimitError
     try:
         compile({text!r}, max_states={limit}, exclusive={exclusive!r})
         verdict = "compiled"
     except StateLimitError as exc:
         verdict = "limit: " + exc.message
-    print(json.dumps({{"verdict": verdict,
-                       "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
+    with open("/proc/self/status") as f:
+        hwm_kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
+    print(json.dumps({{"verdict": verdict, "maxrss_mb": hwm_kb / 1024}}))
 """
 
 
@@ -204,6 +207,6 @@ def test_fuzz_deep_and_repeated_formulas(f) -> None:
 def test_fuzz_agrees_with_the_semantics(f, trace) -> None:
     try:
         dfa = compile(f, props=("a", "b", "c"), max_states=2_000)
-    except StateLimitError:
+    except SpecError:  # a limit, or a pattern item that is no event (e.g. `!seq(a, a)`)
         return
     assert dfa.accepts(trace) == holds(f, trace), (str(f)[:200], trace)

@@ -14,6 +14,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -206,10 +207,19 @@ FILE_CASES = [
 @pytest.mark.parametrize(("make", "message"), [c[1:] for c in FILE_CASES],
                          ids=[c[0] for c in FILE_CASES])
 def test_bad_spec_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                       make: Callable[[Path], Path], message: str) -> None:
+                       monkeypatch: pytest.MonkeyPatch, make: Callable[[Path], Path],
+                       message: str) -> None:
     path = make(tmp_path)
     if message == "permission denied" and os.geteuid() == 0:
-        pytest.skip("root reads any file")
+        # Root reads any file (CI runs as root): the OS's refusal, simulated.
+        real_open = os.open
+
+        def refuse(p: Any, flags: int, *args: Any, **kwargs: Any) -> int:
+            if Path(p) == path:
+                raise PermissionError(13, "Permission denied", str(p))
+            return real_open(p, flags, *args, **kwargs)
+
+        monkeypatch.setattr(os, "open", refuse)
     if path.is_fifo():
         # In a subprocess with a timeout: a FIFO opened for reading may block forever.
         proc = subprocess.run([*RLAF, "check", str(path)], capture_output=True, text=True,
@@ -334,12 +344,15 @@ def test_unwritable_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert _one_error(err).startswith(f"rlaf: error: cannot write {target}: "), err
 
 
-def test_read_only_output_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    if os.geteuid() == 0:
-        pytest.skip("root may write any file")
+def test_read_only_output_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                    monkeypatch: pytest.MonkeyPatch) -> None:
     out = tmp_path / "dfa.json"
     out.write_text("keep")
     out.chmod(0o444)
+    if os.geteuid() == 0:  # root may write any file (CI runs as root): the OS's answer, simulated
+        real_access = os.access
+        monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if Path(p) == out
+                            else real_access(p, mode, **kw))
     status, _, err = _run(["compile", "--formula", "F a", "-o", str(out)], capsys)
     assert status == 2 and "read-only" in _one_error(err)
     assert out.read_text() == "keep"

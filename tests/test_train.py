@@ -98,12 +98,13 @@ def test_sigterm_writes_a_checkpoint(tmp_path: Path, monkeypatch: pytest.MonkeyP
         return show_and_kill, close
 
     monkeypatch.setattr(cli_train, "train_progress", killing_reporter)
+    before = signal.getsignal(signal.SIGTERM)  # not always SIG_DFL: Ray, say, sets its own
     out = tmp_path / "run"
     assert main(["train", "--env", IRON, "--method", "crm", "--steps", "40000", "--envs", "16",
                  "--eval-every", "4096", "--out", str(out)]) == 130
     assert "SIGTERM" in capsys.readouterr().err
     assert (out / "checkpoint" / "state.json").is_file()
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # handlers restored
+    assert signal.getsignal(signal.SIGTERM) is before  # handlers restored
     monkeypatch.undo()
     assert main(["train", "--resume", str(out)]) == 0
     assert _summary(out)["env_steps"] >= 40000
