@@ -50,6 +50,8 @@ _BINARY: frozenset[Format] = frozenset({"png", "pdf"})
 # Past this many states the per-state subgoal listing is unreadable (and
 # would print thousands of guards).
 MAX_CHECK_LISTING = 200
+#: Longest formula `rlaf check --formula` repeats in its summary line.
+MAX_LABEL = 80
 
 def _positive(text: str) -> int:
     try:
@@ -289,6 +291,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     sinks = sorted(analysis.rejecting_sinks(dfa))
     edges = dfa.edge_count()  # counted on the diagrams: no guard is printed
     label = dfa.name or args.formula
+    if len(label) > MAX_LABEL:  # a generated formula can be megabytes long
+        label = label[:MAX_LABEL - 3] + "..."
     print(f"{label}: ok ({elapsed * 1000:.1f} ms)")
     print(f"  propositions: {', '.join(dfa.props) or '(none)'}")
     for g in dfa.exclusive:

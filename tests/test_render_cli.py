@@ -57,6 +57,14 @@ def test_compile_bare_formula(capsys):
     assert data["states"] == 4 and data["props"] == ["a", "b", "c"]
 
 
+def test_check_of_a_long_formula_keeps_its_summary_line_short(capsys):
+    formula = " | ".join(["a"] * 500)
+    assert main(["check", "--formula", formula]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.endswith(": ok (" + first.split("(")[-1]) and first.startswith("a | a")
+    assert "..." in first and len(first) < 120
+
+
 def test_compile_dot_and_render(tmp_path):
     assert main(["compile", "--formula", "F a", "--format", "dot", "-o",
                  str(tmp_path / "f.dot")]) == 0
