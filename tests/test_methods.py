@@ -17,11 +17,6 @@ from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
 
-@pytest.fixture(scope="module")
-def iron() -> TabularProduct:
-    return TabularProduct.from_env("rlaf/IronSword-v0")
-
-
 def _step_reward(p: TabularProduct, table: RewardTable, q: int, label: frozenset[str]) -> float:
     """The table's reward of arriving, from DFA state q, on a cell labelled ``label``."""
     lid = p.model.label_sets.index(label)
