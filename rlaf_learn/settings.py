@@ -114,14 +114,13 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
         options = get_args(tp)
         if value is None and type(None) in options:
             return None
-        errors = []
         for option in options:
             if option is type(None):
                 continue
             try:
                 return _convert(option, value, where)
-            except SettingError as exc:
-                errors.append(exc)
+            except SettingError:
+                pass
         raise SettingError(f"{where}: expected {' or '.join(_type_name(o) for o in options)}, "
                            f"got {value!r}")
     if origin is Literal:

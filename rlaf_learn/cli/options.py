@@ -151,16 +151,17 @@ def given_values(args: argparse.Namespace, opts: Sequence[Option]) -> dict[Optio
     return {o: getattr(args, o.dest) for o in opts if hasattr(args, o.dest)}
 
 
-def _nest(values: dict[Option, Any], base: dict[str, Any]) -> dict[str, Any]:
-    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+def _nest(values: dict[Option, Any], data: dict[str, Any]) -> dict[str, Any]:
+    """Put each value at its path into ``data`` (a copy the caller owns), in place."""
     for o, value in values.items():
-        node = out
+        node = data
         for key in o.path[:-1]:
             child = node.get(key)
-            node[key] = child = dict(child) if isinstance(child, dict) else {}
+            if not isinstance(child, dict):
+                node[key] = child = {}
             node = child
         node[o.path[-1]] = value
-    return out
+    return data
 
 
 def _deep_copy_dicts(data: dict[str, Any]) -> dict[str, Any]:

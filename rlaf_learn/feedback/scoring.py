@@ -53,7 +53,8 @@ from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.analysis import next_subgoals, progress_level
 
 __all__ = [
-    "ScoreTables", "ScoreWeights", "combined_scores", "reindex_labels", "resolved_weights",
+    "ScoreTables", "ScoreWeights", "combined_scores", "endpoint_scores", "reindex_labels",
+    "resolved_weights",
     "score_tables", "subtask_scores", "transition_value_scores",
 ]
 
@@ -143,13 +144,20 @@ def resolved_weights(product: TabularProduct, weights: ScoreWeights) -> ScoreWei
 def subtask_scores(product: TabularProduct, segments: Segments,
                    weights: ScoreWeights | None = None) -> np.ndarray:
     """``(N,)``: ``w_s * N_s - w_d * d`` of each segment (see the module doc)."""
+    return endpoint_scores(product, segments.dfa_states[:, 0], segments.dfa_states[:, -1],
+                           segments.states[:, -1], weights)
+
+
+def endpoint_scores(product: TabularProduct, q_start: np.ndarray, q_end: np.ndarray,
+                    s_end: np.ndarray, weights: ScoreWeights | None = None) -> np.ndarray:
+    """The subtask score from what it reads of a segment: its first and last DFA states
+    and its last env state (for segments not held as :class:`Segments`)."""
     tables = score_tables(product)
     w = resolved_weights(product, weights or ScoreWeights())
     assert w.w_s is not None
-    q_end, s_end = segments.dfa_states[:, -1], segments.states[:, -1]
     progress = tables.level[q_end]
     if w.relative:
-        progress = progress - tables.level[segments.dfa_states[:, 0]]
+        progress = progress - tables.level[q_start]
     return w.w_s * progress - w.w_d * tables.subgoal_distance[q_end, s_end]
 
 

@@ -59,7 +59,12 @@ import numpy as np
 
 from rlaf_learn.agents.q_learning import QLearner, RewardTable
 from rlaf_learn.feedback.preferences import preferences
-from rlaf_learn.feedback.scoring import ScoreWeights, resolved_weights, score_tables
+from rlaf_learn.feedback.scoring import (
+    ScoreWeights,
+    endpoint_scores,
+    resolved_weights,
+    score_tables,
+)
 from rlaf_learn.methods.base import Method, register_method
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
@@ -136,15 +141,6 @@ def relabel_windows(product: TabularProduct, states: np.ndarray, start_q: np.nda
         prev = q[:, t - 1]
         q[:, t] = np.where(done[prev], prev, delta[prev, labels[:, t]])
     return q
-
-
-def _endpoint_scores(product: TabularProduct, states: np.ndarray, dfa: np.ndarray) -> np.ndarray:
-    """The subtask score ``w_s N_s - w_d d`` of each segment, from its DFA run and end state."""
-    tables = score_tables(product)
-    w = resolved_weights(product, ScoreWeights())
-    assert w.w_s is not None
-    progress = tables.level[dfa[:, -1]] - tables.level[dfa[:, 0]]
-    return w.w_s * progress - w.w_d * tables.subgoal_distance[dfa[:, -1], states[:, -1]]
 
 
 def fit_potential(phi: np.ndarray, start: np.ndarray, end: np.ndarray, bonus: np.ndarray,
@@ -312,7 +308,7 @@ class OnlineMethod(Method):
         t0 = time.perf_counter()
         p, s = self.product, self.settings
         states, dfa = self._segments()
-        scores = _endpoint_scores(p, states, dfa)
+        scores = endpoint_scores(p, dfa[:, 0], dfa[:, -1], states[:, -1])
         prefs = preferences(scores, s.pairs_per_window * states.shape[0], rng)
         n_q = p.n_dfa_states
         start, end = states[:, 0] * n_q + dfa[:, 0], states[:, -1] * n_q + dfa[:, -1]
