@@ -129,5 +129,5 @@ def test_a_registered_method_runs_through_the_unchanged_runner(tmp_path) -> None
 def test_every_method_resolves_with_defaults() -> None:
     for name in METHODS:
         c = resolve(TrainConfig(env="rlaf/BuildingBridge-v0", method=name))
-        assert c.steps and c.evaluation.eval_every % c.agent.n_envs == 0
+        assert c.steps and c.evaluation.next_point(0) == c.evaluation.eval_every
         assert c.agent.max_episode_steps == 150 and c.settings is not None

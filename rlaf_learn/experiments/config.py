@@ -23,11 +23,26 @@ __all__ = ["BUDGETS", "DEFAULT_BUDGET", "EvalConfig", "MAX_SEED", "TrainConfig",
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """When and how the greedy policy is evaluated during and after training."""
+    """When and how the greedy policy is evaluated during and after training.
 
-    eval_every: int = 25_600
-    """Agent env steps between greedy evaluations (the learning curve's points; rounded up
-    to whole batches of the parallel copies)."""
+    The evaluation points are fixed env-step counts, the same for every method
+    (DESIGN 5.2, a fair clock): every ``eval_every`` env steps up to
+    ``dense_until``, then every ``sparse_every``. Env steps are all the steps a
+    run takes, its reward data included; the policy is evaluated at the first
+    whole batch of the parallel copies at or past each point.
+
+    >>> e = EvalConfig()
+    >>> e.next_point(0), e.next_point(640), e.next_point(99_999), e.next_point(100_000)
+    (640, 1280, 100000, 106400)
+    """
+
+    eval_every: int = 640
+    """Env steps between greedy evaluations up to dense_until (the learning curve's points:
+    fine enough that no method reaches the criterion at its first evaluation)."""
+    dense_until: int = 100_000
+    """Env steps up to which evaluations are every eval_every steps."""
+    sparse_every: int = 6_400
+    """Env steps between greedy evaluations after dense_until."""
     eval_episodes: int = 10
     """Greedy episodes per evaluation during training (ties broken at random)."""
     final_eval_episodes: int = 100
@@ -36,11 +51,22 @@ class EvalConfig:
     def __post_init__(self) -> None:
         require_fields(self, {
             "eval_every": (1 <= self.eval_every <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
+            "dense_until": (0 <= self.dense_until <= MAX_STEPS,
+                            f"must be in [0, {MAX_STEPS}]"),
+            "sparse_every": (1 <= self.sparse_every <= MAX_STEPS,
+                             f"must be in [1, {MAX_STEPS}]"),
             "eval_episodes": (1 <= self.eval_episodes <= 1_000_000,
                               "must be in [1, 1000000]"),
             "final_eval_episodes": (1 <= self.final_eval_episodes <= 1_000_000,
                                     "must be in [1, 1000000]"),
         })
+
+    def next_point(self, env_steps: int) -> int:
+        """The first evaluation point after ``env_steps``."""
+        if env_steps < self.dense_until:
+            return min((env_steps // self.eval_every + 1) * self.eval_every, self.dense_until)
+        k = (env_steps - self.dense_until) // self.sparse_every + 1
+        return self.dense_until + k * self.sparse_every
 
 
 #: The env-step budget of a run when ``steps`` is not given ...
@@ -141,10 +167,5 @@ def resolve(config: TrainConfig) -> TrainConfig:
     agent = config.agent
     if agent.max_episode_steps is None:
         agent = replace(agent, max_episode_steps=e.max_episode_steps)
-    # Chunks of whole batches keep every run's chunking, and so its result, the same.
-    b = agent.n_envs
-    evaluation = replace(config.evaluation,
-                         eval_every=max(b, -(-config.evaluation.eval_every // b) * b))
     return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
-                   agent=agent, evaluation=evaluation,
-                   settings=config.method_settings.resolve(config.env))
+                   agent=agent, settings=config.method_settings.resolve(config.env))

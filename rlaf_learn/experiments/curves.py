@@ -27,15 +27,30 @@ from rlaf_learn.experiments.grid import JOB_FILE, SUMMARY_FILE, Job, finished_fo
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import optimal_plan
 
-__all__ = ["GRID_POINTS", "METRICS", "RATES", "SOLVED", "Curves", "Run", "binned", "by_env",
-           "curves", "episode_curve", "load_run", "load_runs", "optimum", "run_metrics",
-           "step_grid"]
+__all__ = ["GRID_POINTS", "METRICS", "RATES", "SOLVED", "SOLVED_LENGTH", "Curves", "Run",
+           "binned", "by_env", "curves", "episode_curve", "horizon", "load_run", "load_runs",
+           "optimum", "run_metrics", "solved", "step_grid"]
 
 #: Points of the common env-step grid every curve is put on.
 GRID_POINTS = 100
 
-#: Greedy success a run must reach to count as solved (for "env steps to 95% success").
+#: Greedy success a run must reach to count as solved (for "env steps to 95% success") ...
 SOLVED = 0.95
+#: ... with greedy episodes no longer than this times the optimum, where it is known.
+SOLVED_LENGTH = 1.1
+
+
+def solved(success: np.ndarray, length: np.ndarray, optimal: float | None) -> np.ndarray:
+    """Which evaluations meet the criterion of DESIGN 5.2: success >= 95% at <= 1.1x the
+    optimal length (success alone where the optimum, or the lengths, are not known).
+
+    >>> solved(np.array([1.0, 1.0, 0.9]), np.array([12.0, 10.5, 10.0]), 10).tolist()
+    [False, True, False]
+    """
+    ok = np.asarray(success) >= SOLVED
+    if optimal and np.size(length) == np.size(success):
+        ok &= np.asarray(length) <= SOLVED_LENGTH * float(optimal)
+    return ok
 
 
 @dataclass(frozen=True)
@@ -54,6 +69,14 @@ class Run:
     """Env steps of each greedy evaluation during training (may be empty)."""
     eval_success: np.ndarray
     summary: dict[str, Any] = field(default_factory=dict)
+    eval_length: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Mean greedy episode length of each evaluation (empty in folders of older versions)."""
+
+    def solved_at(self) -> float | None:
+        """Env steps of the first evaluation meeting the criterion (:func:`solved`), or None."""
+        hit = np.flatnonzero(solved(self.eval_success, self.eval_length,
+                                    self.summary.get("optimal_steps")))
+        return float(self.eval_steps[hit[0]]) if hit.size else None
 
     @property
     def budget(self) -> int:
@@ -100,7 +123,7 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     return Run(str(who["env"]), str(who["method"]), int(who["seed"] or 0),
                m.get("env_steps", empty), m.get("length", empty), m.get("success", empty),
                m.get("true_return", empty), e.get("env_steps", empty),
-               e.get("success_rate", empty), summary)
+               e.get("success_rate", empty), summary, e.get("mean_length", empty))
 
 
 def load_runs(out: str | os.PathLike[str], jobs: Iterable[Job] | None = None) -> list[Run]:
@@ -212,12 +235,13 @@ METRICS = (
     ("final_success", "final success", "greedy success rate of the final evaluation"),
     ("mean_length", "mean length", "greedy episode length of the final evaluation"),
     ("length_ratio", "length / optimum", "mean length over the optimal steps (1 is optimal)"),
-    ("steps_to_95", "env steps to 95%", "env steps of the first greedy evaluation with "
-     "success >= 0.95 (censored at the budget when never reached)"),
-    ("auc_success", "success AUC", "area under the greedy success curve over the budget, "
-     "divided by the budget (0..1)"),
-    ("auc_reward", "reward AUC", "area under reward per cumulative steps over the budget, "
-     "divided by the budget: the mean true return of training"),
+    ("steps_to_95", "env steps to 95%", "env steps (reward data included) of the first "
+     "greedy evaluation with success >= 0.95 at <= 1.1x the optimal length (censored at "
+     "the budget when never reached)"),
+    ("auc_success", "success AUC", "area under the greedy success curve over the horizon, "
+     "divided by the horizon (0..1)"),
+    ("auc_reward", "reward AUC", "area under reward per cumulative steps over the horizon, "
+     "divided by the horizon: the mean true return of training up to it"),
     ("wall_s", "wall s", "wall time of the run (training and evaluation)"),
 )
 
@@ -225,21 +249,41 @@ METRICS = (
 RATES = ("final_success", "auc_success")
 
 
-def run_metrics(run: Run, budget: int | None = None) -> dict[str, float]:
-    """The per-seed numbers of ``run`` (keys of :data:`METRICS`, plus ``reached_95``)."""
+def horizon(runs: Iterable[Run], budget: int) -> int:
+    """The env steps by which the fastest method has converged on every seed (DESIGN 5.2).
+
+    Per method, the latest of its seeds' :meth:`Run.solved_at`; the smallest of
+    those over the methods whose every seed got there; ``budget`` if none did.
+    The areas under the curves are taken up to it, so that they compare the way
+    there, not the long tail every method spends at its final policy.
+    """
+    latest: dict[str, float] = {}
+    for r in runs:
+        at = r.solved_at()
+        if latest.get(r.method, 0.0) != math.inf:
+            latest[r.method] = max(latest.get(r.method, 0.0),
+                                   math.inf if at is None else at)
+    best = min(latest.values(), default=math.inf)
+    return budget if not math.isfinite(best) else max(1, min(budget, math.ceil(best)))
+
+
+def run_metrics(run: Run, budget: int | None = None,
+                span: int | None = None) -> dict[str, float]:
+    """The per-seed numbers of ``run`` (keys of :data:`METRICS`, plus ``reached_95``): the
+    areas over ``0 .. span`` (default: the budget), steps to the criterion censored at
+    ``budget``."""
     s = run.summary
     budget = budget or run.budget
-    c = curves(run, budget)
+    c = curves(run, span or budget)
     opt = s.get("optimal_steps")
     length = float(s.get("mean_length", math.nan))
-    hit = np.flatnonzero(run.eval_success >= SOLVED) if run.eval_steps.size else np.zeros(0)
-    reached = bool(hit.size)
+    at = run.solved_at()
     return {
         "final_success": float(s.get("success_rate", math.nan)),
         "mean_length": length,
         "length_ratio": length / opt if opt else math.nan,
-        "steps_to_95": float(run.eval_steps[hit[0]]) if reached else float(budget),
-        "reached_95": float(reached),
+        "steps_to_95": at if at is not None else float(budget),
+        "reached_95": float(at is not None),
         "auc_success": float(c.success.mean()),
         "auc_reward": float(np.nanmean(c.reward_per_steps)) if c.reward_per_steps.size
         and np.isfinite(c.reward_per_steps).any() else math.nan,

@@ -2,9 +2,11 @@
 
 Per (env, method), :func:`summarise` reduces the per-seed metrics of
 :mod:`~rlaf_learn.experiments.curves` to a mean with a 95% t-interval
-(:mod:`~rlaf_learn.experiments.stats`). Per env, the method with the largest
-area under its reward-per-cumulative-steps curve is compared with every
-other method by a two-sided Mann-Whitney U test on the per-seed areas,
+(:mod:`~rlaf_learn.experiments.stats`); the areas under the curves are taken
+up to the env's horizon, where the fastest method has converged (DESIGN 5.2).
+Per env, the method that needs the fewest env steps to the criterion (greedy
+success >= 95% at <= 1.1x the optimal length) is compared with every other
+method by a two-sided Mann-Whitney U test on the per-seed values,
 Holm-corrected over the comparisons of that env (:func:`rank_methods`).
 :func:`write_report` writes the table, the Markdown and the plots
 (:mod:`~rlaf_learn.experiments.plots`).
@@ -24,6 +26,7 @@ from rlaf_learn.experiments.curves import (
     RATES,
     Run,
     by_env,
+    horizon,
     load_runs,
     optimum,
     run_metrics,
@@ -45,6 +48,8 @@ class Row:
     method: str
     seeds: tuple[int, ...]
     budget: int
+    horizon: int
+    """Env steps the areas under the curves span (the env's :func:`horizon`)."""
     optimal_steps: int | None
     metrics: dict[str, Interval]
     reached_95: int
@@ -61,20 +66,28 @@ def summarise(runs: Iterable[Run]) -> list[Row]:
     for env, methods in by_env(runs).items():
         budget = max(r.budget for rs in methods.values() for r in rs)
         opt = optimum(env)
+        span = horizon([r for rs in methods.values() for r in rs], budget)
         for method, rs in methods.items():
-            per = [run_metrics(r, budget) for r in rs]
+            per = [run_metrics(r, budget, span) for r in rs]
             keys = [k for k, _, _ in METRICS]
             rows.append(Row(
-                env, method, tuple(r.seed for r in rs), budget, opt[0] if opt else None,
+                env, method, tuple(r.seed for r in rs), budget, span, opt[0] if opt else None,
                 {k: interval([p[k] for p in per], k in RATES) for k in keys},
                 int(sum(p["reached_95"] for p in per)),
                 {k: tuple(p[k] for p in per) for k in keys}))
     return rows
 
 
+#: Metrics where less is better (the best method has the smallest mean).
+LOWER_IS_BETTER = frozenset({"steps_to_95", "mean_length", "length_ratio", "wall_s"})
+
+#: The metric that ranks the methods of a report (DESIGN 5.2's headline figure).
+HEADLINE = "steps_to_95"
+
+
 @dataclass(frozen=True)
 class Comparison:
-    """The best method of an env by reward AUC, tested against each other method."""
+    """The best method of an env by a metric, tested against each other method."""
 
     env: str
     best: str
@@ -88,9 +101,10 @@ class Comparison:
         return tuple(m for m, _, p in self.others if p < self.alpha)
 
 
-def rank_methods(rows: Sequence[Row], metric: str = "auc_reward",
+def rank_methods(rows: Sequence[Row], metric: str = HEADLINE,
                  alpha: float = 0.05) -> dict[str, Comparison]:
-    """Per env: the method with the highest mean ``metric``, tested against every other.
+    """Per env: the method with the best mean ``metric`` (the smallest for those of
+    :data:`LOWER_IS_BETTER`, else the largest), tested against every other.
 
     Two-sided Mann-Whitney U on the per-seed values, Holm-corrected within the env.
     """
@@ -102,13 +116,14 @@ def rank_methods(rows: Sequence[Row], metric: str = "auc_reward",
         scored = [r for r in rs if math.isfinite(r.metrics[metric].mean)]
         if not scored:
             continue
-        best = max(scored, key=lambda r: r.metrics[metric].mean)
+        sign = -1.0 if metric in LOWER_IS_BETTER else 1.0
+        best = max(scored, key=lambda r: sign * r.metrics[metric].mean)
         others = [r for r in scored if r is not best]
         raw = [mann_whitney_u(best.per_seed[metric], r.per_seed[metric])[1] for r in others]
         adj = holm(raw)
         trio = sorted(zip([r.method for r in others], raw, adj, strict=True),
-                      key=lambda t: -next(r.metrics[metric].mean for r in others
-                                          if r.method == t[0]))
+                      key=lambda t: -sign * next(r.metrics[metric].mean for r in others
+                                                 if r.method == t[0]))
         out[env] = Comparison(env, best.method, tuple(trio), alpha)
     return out
 
@@ -117,16 +132,21 @@ def _p(p: float) -> str:
     return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
 
 
-def env_sentence(cmp: Comparison, rows: Sequence[Row], metric: str = "auc_reward") -> str:
+def env_sentence(cmp: Comparison, rows: Sequence[Row], metric: str = HEADLINE) -> str:
     """One sentence: which method is best on an env and whether the lead is significant."""
     row = {r.method: r for r in rows if r.env == cmp.env}
     best = row[cmp.best]
-    head = (f"On `{cmp.env}`, `{cmp.best}` has the largest reward per cumulative steps "
-            f"(AUC {best.metrics[metric].fmt()}, {len(best.seeds)} seeds)")
+    title = next(t for k, t, _ in METRICS if k == metric)
+    what = ("needs the fewest env steps to the criterion" if metric == "steps_to_95" else
+            f"has the {'smallest' if metric in LOWER_IS_BETTER else 'largest'} {title}")
+    value = best.metrics[metric]
+    shown = (f"{value.mean:,.0f} [{value.lo:,.0f}, {value.hi:,.0f}]" if metric == "steps_to_95"
+             else value.fmt())
+    head = f"On `{cmp.env}`, `{cmp.best}` {what} ({shown}, {len(best.seeds)} seeds)"
     if not cmp.others:
         return head + "; it is the only method."
     not_sig = [(m, p) for m, _, p in cmp.others if p >= cmp.alpha]
-    test = "two-sided Mann-Whitney U on per-seed AUC, Holm-corrected"
+    test = "two-sided Mann-Whitney U on the per-seed values, Holm-corrected"
     if not not_sig:
         worst = max(p for _, _, p in cmp.others)
         return head + (f"; it is significantly ahead of every other method "
@@ -145,12 +165,12 @@ def _num(x: float) -> str:
 
 def write_summary_csv(rows: Sequence[Row], path: str | os.PathLike[str]) -> Path:
     """``summary.csv``: per env and method, each metric's mean and 95% interval over seeds."""
-    cols = ["env", "method", "seeds", "budget", "optimal_steps", "reached_95"]
+    cols = ["env", "method", "seeds", "budget", "horizon", "optimal_steps", "reached_95"]
     for k, _, _ in METRICS:
         cols += [k, f"{k}_lo", f"{k}_hi"]
     lines = []
     for r in rows:
-        line: list[Any] = [r.env, r.method, len(r.seeds), r.budget,
+        line: list[Any] = [r.env, r.method, len(r.seeds), r.budget, r.horizon,
                            r.optimal_steps if r.optimal_steps is not None else "",
                            r.reached_95]
         for k, _, _ in METRICS:
@@ -194,7 +214,11 @@ def report_markdown(rows: Sequence[Row], title: str = "Comparison",
         out += [f"{h}# `{env}`", ""]
         if env in ranks:
             out += [env_sentence(ranks[env], env_rows), ""]
-        out += env_table(env_rows) + [""]
+        span = env_rows[0].horizon
+        out += env_table(env_rows) + ["", f"Areas (AUC) over the first {span:,} env steps"
+                                      + (" (the budget)." if span == env_rows[0].budget else
+                                         ", by which the fastest method has converged on "
+                                         "every seed."), ""]
         if figures and env in figures:
             out += [f"![{env}]({figures[env]})", ""]
     if failures:

@@ -136,7 +136,7 @@ class _Run:
         kind = get_method(config.method)
         self.method: Method = kind(self.product, config.settings, gamma=config.agent.gamma,
                                    seed=config.seed)
-        if self.method.round_steps is not None:  # whole batches, as for eval_every
+        if self.method.round_steps is not None:  # rounds end on whole batches
             b = config.agent.n_envs
             self.method.round_steps = max(b, -(-self.method.round_steps // b) * b)
         b = config.agent.n_envs
@@ -316,7 +316,6 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
           should_stop: Callable[[], bool] | None) -> dict[str, Any]:
     c, learner, method = run.config, run.learner, run.method
     assert learner is not None and c.steps is not None
-    every = c.evaluation.eval_every
     last_save = time.perf_counter()
     t_mark = time.perf_counter()
     while not run.done:
@@ -324,7 +323,10 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         budget_left = c.steps - run.env_steps
         round_left = (method.round_steps - q_steps % method.round_steps
                       if method.round_steps else None)
-        chunk = min(every - q_steps % every, budget_left,
+        # The evaluation points are the same for every method, in env steps of any kind
+        # (DESIGN 5.2); a method's own data collection may jump over some of them.
+        point = c.evaluation.next_point(run.env_steps)
+        chunk = min(point - run.env_steps, budget_left,
                     round_left if round_left is not None else budget_left)
         if chunk <= 0 or method.finished(run.evals):
             run.done = True
@@ -342,7 +344,7 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         t_mark = now
         at_round = (method.round_steps is not None
                     and learner.env_steps % method.round_steps == 0)
-        if learner.env_steps % every == 0 or at_round or run.env_steps >= c.steps:
+        if run.env_steps >= point or at_round or run.env_steps >= c.steps:
             run.evaluate(round_end=at_round)
         if at_round and run.env_steps < c.steps and not method.finished(run.evals):
             table = method.update(learner, run.rng)
