@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from rlaf_learn.agents.q_learning import QConfig, QLearner, optimal_q
-from rlaf_learn.experiments.train import EvalConfig, TrainConfig, train
+from rlaf_learn.experiments.train import (
+    EvalConfig,
+    TrainConfig,
+    TrainingInterrupted,
+    resume,
+    train,
+)
 from rlaf_learn.methods.online import OnlineMethod, OnlineSettings, relabel_windows, shaped_table
+from rlaf_learn.methods.rlaf import DynamicSettings
 from rlaf_learn.tasks.product import TabularProduct
 
 
@@ -81,3 +91,31 @@ def test_online_learns_the_optimal_policy(tmp_path) -> None:  # type: ignore[no-
     assert summary["success_rate"] == 1.0 and summary["mean_length"] == 23
     assert summary["reward_fits"] >= 1 and summary["windows"] > 0
     assert summary["reward_env_steps"] == 0  # every step is the agent's own
+
+
+@pytest.mark.parametrize("method, settings", [
+    ("online", OnlineSettings(max_windows=64, fit_windows=16, refit_steps=256)),
+    ("dynamic", DynamicSettings(round_steps=2048, round_segments=20, round_length=20)),
+])
+def test_a_resumed_run_of_own_experience_equals_the_uninterrupted_one(
+        tmp_path: Path, method: str, settings: object) -> None:
+    """The methods that learn from the agent's own episodes checkpoint what they were
+    collecting (online's ring of windows, full here; dynamic's episode starts)."""
+    config = TrainConfig(env="rlaf/IronSword-v0", method=method, steps=12_000,
+                         agent=QConfig(n_envs=16), settings=settings)
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    train(config, whole)
+    calls = [0]
+
+    def stop() -> bool:
+        calls[0] += 1
+        return calls[0] == 7
+
+    with pytest.raises(TrainingInterrupted):
+        train(config, cut, should_stop=stop)
+    resume(cut)
+    assert (cut / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (whole, cut))
+    timeless = {k for k in a if k.endswith("_s") or k == "steps_per_s"}
+    assert {k: v for k, v in a.items() if k not in timeless} == \
+        {k: v for k, v in b.items() if k not in timeless}

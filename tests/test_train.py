@@ -166,4 +166,5 @@ def test_a_short_dynamic_run_learns_the_optimal_policy(tmp_path: Path) -> None:
                  "--out", str(out)]) == 0
     s = _summary(out)
     assert s["success_rate"] == 1.0 and s["mean_length"] == 23
-    assert s["reward_env_steps"] > 0 and s["rounds"] >= 2 and s["heldout_accuracy"] > 0.8
+    # collect=own: the rounds learn from the agent's own episodes, no env step of their own
+    assert s["reward_env_steps"] == 0 and s["rounds"] >= 2 and s["heldout_accuracy"] > 0.8

@@ -20,7 +20,13 @@ from pathlib import Path
 from rlaf_learn.cli.compare import parse_list
 from rlaf_learn.cli.progress import compare_progress
 from rlaf_learn.experiments.backends import BACKENDS
-from rlaf_learn.experiments.reproduce import STUDIES, results_section, run_study, write_results
+from rlaf_learn.experiments.reproduce import (
+    ABLATIONS,
+    STUDIES,
+    results_section,
+    run_study,
+    write_results,
+)
 from rlaf_spec.errors import RlafError
 
 __all__ = ["main"]
@@ -43,20 +49,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--report-only", action="store_true",
                    help="write the report from the finished runs; run nothing")
     args = p.parse_args(argv)
-    chosen = [s for s in STUDIES if args.studies == "all" or s.name in parse_list(args.studies)]
-    if not chosen:
-        p.error(f"no study named {args.studies!r}; known: {', '.join(s.name for s in STUDIES)}")
+    names = parse_list(args.studies)
+    chosen = [s for s in STUDIES if args.studies == "all" or s.name in names]
+    ablations = [a for a in ABLATIONS if args.studies == "all" or a.name in names]
+    if not chosen and not ablations:
+        p.error(f"no study named {args.studies!r}; known: "
+                + ", ".join([s.name for s in STUDIES] + [a.name for a in ABLATIONS]))
     if args.seeds:
         chosen = [replace(s, seeds=args.seeds) for s in chosen]
+        ablations = [replace(a, seeds=args.seeds) for a in ablations]
     if args.envs:
         keep = parse_list(args.envs)
         chosen = [replace(s, envs=tuple(e for e in s.envs if e in keep)) for s in chosen]
         chosen = [s for s in chosen if s.envs]
+        ablations = [replace(a, envs=tuple(e for e in a.envs if e in keep)) for a in ablations]
     out = Path(args.out)
     failed = 0
     try:
         if not args.report_only:
-            for study in chosen:
+            for study in [*chosen, *(s for a in ablations for s in a.studies())]:
                 show, close = compare_progress(len(study.jobs()))
                 try:
                     results = run_study(study, out, args.backend, args.workers, args.address,
@@ -67,7 +78,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         given = [a for a in (sys.argv[1:] if argv is None else argv) if a != "--report-only"]
         command = " ".join(["python -m rlaf_learn.cli.reproduce", *given])
         docs = Path(args.docs)
-        section = results_section(chosen, out, docs / "figures" / "results", docs, command)
+        section = results_section(chosen, out, docs / "figures" / "results", docs, command,
+                                  ablations)
         path = write_results(docs / "results.md", section)
     except RlafError as exc:
         print(f"rlaf reproduce: error: {exc}", file=sys.stderr)

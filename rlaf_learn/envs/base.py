@@ -30,7 +30,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["LabelledEnv", "TabularEnv", "TabularModel", "graph_distances"]
+__all__ = ["DISTANCES", "LabelledEnv", "TabularEnv", "TabularModel", "graph_distances"]
+
+#: The kinds of distance a subtask score can use (DESIGN 5): shortest paths on the env's
+#: state graph, straight lines or city blocks between the states' positions, or none.
+DISTANCES = ("graph", "euclidean", "manhattan", "none")
 
 
 def graph_distances(transitions: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -82,7 +86,9 @@ class TabularModel:
     vector of ``s`` for networks; ``valid_states`` lists the states reachable
     from ``initial`` (a coverage distribution draws from them);
     ``distances[p][s]`` is the fewest steps from ``s`` to a state where ``p``
-    holds (``inf`` if none is reachable).
+    holds (``inf`` if none is reachable); ``positions[s]``, where the env has
+    them, are the coordinates of ``s`` in units of one move (grid cells, a
+    terrain position), for the straight-line distances of :meth:`distances_of`.
     """
 
     props: tuple[str, ...]
@@ -93,6 +99,7 @@ class TabularModel:
     features: np.ndarray
     valid_states: np.ndarray
     distances: Mapping[str, np.ndarray] = field(default_factory=dict)
+    positions: np.ndarray | None = None
 
     @classmethod
     def build(
@@ -102,6 +109,7 @@ class TabularModel:
         state_labels: Sequence[frozenset[str]],
         initial: int,
         features: np.ndarray,
+        positions: np.ndarray | None = None,
     ) -> TabularModel:
         """Index the label sets, compute distances, freeze the arrays.
 
@@ -121,7 +129,10 @@ class TabularModel:
             p: graph_distances(trans, np.array([p in lab for lab in state_labels]))
             for p in props
         }
-        for arr in (trans, ids, features, valid_states, *dists.values()):
+        if positions is not None:
+            positions = np.array(positions, dtype=np.float64).reshape(len(state_labels), -1)
+        for arr in (trans, ids, features, valid_states, *dists.values(),
+                    *([] if positions is None else [positions])):
             arr.setflags(write=False)
         return cls(
             props=tuple(props),
@@ -132,7 +143,42 @@ class TabularModel:
             features=np.asarray(features, dtype=np.float32),
             valid_states=np.asarray(valid_states, dtype=np.int64),
             distances=dists,
+            positions=positions,
         )
+
+    def distances_of(self, kind: str) -> Mapping[str, np.ndarray]:
+        """``{prop: (S,) distances}`` of one of :data:`DISTANCES` to the nearest state where
+        ``prop`` holds: ``graph`` is :attr:`distances`; ``euclidean`` and ``manhattan``
+        measure between :attr:`positions`, ignoring obstacles (what an env without a
+        shortest-path oracle can still give); ``none`` is 0 everywhere.
+
+        >>> t = np.array([[0, 1], [0, 2], [1, 2]])
+        >>> m = TabularModel.build(("g",), t, [frozenset(), frozenset(), frozenset({"g"})], 0,
+        ...                        np.zeros((3, 1)), positions=[[0, 0], [1, 0], [1, 1]])
+        >>> [m.distances_of(k)["g"].round(3).tolist() for k in ("graph", "euclidean", "manhattan")]
+        [[2.0, 1.0, 0.0], [1.414, 1.0, 0.0], [2.0, 1.0, 0.0]]
+        """
+        if kind == "graph":
+            return self.distances
+        if kind == "none":
+            return {p: np.zeros(self.n_states) for p in self.props}
+        if kind not in DISTANCES:
+            raise ValueError(f"unknown distance {kind!r}; choose one of {', '.join(DISTANCES)}")
+        if self.positions is None:
+            raise ValueError(f"{kind} distances need the states' positions, which this "
+                             "model does not have; use graph or none")
+        pos = self.positions
+        out = {}
+        for p in self.props:
+            targets = pos[np.array([p in self.labels(s) for s in range(self.n_states)])]
+            if not targets.size:
+                out[p] = np.full(self.n_states, np.inf)
+                continue
+            diff = np.abs(pos[:, None, :] - targets[None, :, :])
+            d = np.sqrt((diff ** 2).sum(-1)) if kind == "euclidean" else diff.sum(-1)
+            # Straight lines ignore walls, but not what cannot be reached at all.
+            out[p] = np.where(np.isfinite(self.distances[p]), d.min(axis=1), np.inf)
+        return out
 
     @property
     def n_states(self) -> int:

@@ -40,7 +40,8 @@ def grid_model(layout: Layout) -> TabularModel:
             labels.append(frozenset({prop}) if prop else frozenset())
             feats[s] = (r / max(h - 1, 1), c / max(w - 1, 1))
     start = layout.start[0] * w + layout.start[1]
-    return TabularModel.build(layout.props, trans, labels, start, feats)
+    cells = np.array([divmod(s, w) for s in range(n)], dtype=np.float64)
+    return TabularModel.build(layout.props, trans, labels, start, feats, positions=cells)
 
 
 class GridWorld(TabularEnv):

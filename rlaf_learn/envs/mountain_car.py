@@ -70,7 +70,10 @@ def mountain_car_model() -> TabularModel:
                 feats[s, 1 + e] = 1.0
                 feats[s, 6:9] = [(inv >> k) & 1 for k in range(len(INVENTORY))]
     start = _index(ITEMS.index("@"), MAX_ENERGY, 0)
-    return TabularModel.build(tuple(LEGEND.values()), trans, labels, start, feats)
+    # A state's position on the terrain (its energy and inventory are not places).
+    where = np.array([s // (N_ENERGY * N_INV) for s in range(len(labels))], dtype=np.float64)
+    return TabularModel.build(tuple(LEGEND.values()), trans, labels, start, feats,
+                              positions=where[:, None])
 
 
 class MountainCarCollection(TabularEnv):

@@ -21,6 +21,7 @@ import json
 import math
 import os
 import platform
+import re
 import shutil
 import time
 from collections import Counter
@@ -33,10 +34,11 @@ from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.experiments.backends import Backend
 from rlaf_learn.experiments.compare import JobResult, run_comparison, stale_jobs
 from rlaf_learn.experiments.config import TrainConfig
-from rlaf_learn.experiments.curves import by_env, load_runs
+from rlaf_learn.experiments.curves import METRICS, by_env, load_runs
 from rlaf_learn.experiments.grid import JOB_FILE, Job, env_slug, grid, is_finished, job_dir
 from rlaf_learn.experiments.plots import plot_env
 from rlaf_learn.experiments.report import (
+    LOWER_IS_BETTER,
     Row,
     env_sentence,
     env_table,
@@ -49,8 +51,8 @@ from rlaf_learn.experiments.stats import holm, mann_whitney_u
 from rlaf_learn.experiments.version import code_version
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Claim", "Study", "Verdict", "STUDIES", "judge_outperform", "results_section",
-           "run_study", "write_results"]
+__all__ = ["ABLATIONS", "Ablation", "Claim", "STUDIES", "Study", "Verdict", "ablation_section",
+           "judge_outperform", "results_section", "run_study", "write_results"]
 
 BEGIN = "<!-- rlaf reproduce: begin (written by python -m rlaf_learn.cli.reproduce) -->"
 END = "<!-- rlaf reproduce: end -->"
@@ -105,8 +107,9 @@ def judge_outperform(rows: Sequence[Row], claim: Claim) -> Verdict:
                for o, b in pairs]
         adj = holm(raw)
         wins, losses = [], []
+        sign = -1.0 if claim.metric in LOWER_IS_BETTER else 1.0
         for (o, b), p in zip(pairs, adj, strict=True):
-            diff = got[o].metrics[claim.metric].mean - got[b].metrics[claim.metric].mean
+            diff = sign * (got[o].metrics[claim.metric].mean - got[b].metrics[claim.metric].mean)
             if p < claim.alpha and diff > 0:
                 wins.append((o, b))
             elif p < claim.alpha and diff < 0:
@@ -128,7 +131,9 @@ DISCRETE_ENVS = (
     "rlaf/BlindCraftsmanStudent-v0", "rlaf/BuildingBridgeStudent-v0",
     "rlaf/MountainCarCollection-v0",
 )
-DISCRETE_METHODS = ("known", "shaping", "rm", "crm", "lpopl", "static", "dynamic")
+DISCRETE_METHODS = ("known", "shaping", "rm", "crm", "lpopl", "static", "dynamic", "online")
+TEACHERS = DISCRETE_ENVS[:4] + DISCRETE_ENVS[-1:]
+STUDENTS = DISCRETE_ENVS[4:8]
 
 
 @dataclass(frozen=True)
@@ -149,6 +154,12 @@ class Study:
     settings: Mapping[str, Any] = field(default_factory=dict)
     """Settings of some methods (their ``Settings`` objects); the others take their defaults."""
     judge: Callable[[Sequence[Row], Claim], Verdict] = field(default=judge_outperform)
+    also: tuple[Claim, ...] = ()
+    """Further claims judged on the same runs."""
+
+    @property
+    def claims(self) -> tuple[Claim, ...]:
+        return (self.claim, *self.also)
 
     def jobs(self) -> list[Job]:
         """The study's grid."""
@@ -182,8 +193,111 @@ STUDIES: tuple[Study, ...] = (
                  "experience) and LPOPL-style potential shaping in reward per cumulative "
                  "env steps.",
             ours=("static", "dynamic"), baselines=("known", "shaping", "rm", "crm", "lpopl")),
+        also=(Claim(
+            text="This project's goal for `online` (issue 10): it needs fewer env steps than "
+                 "`crm` until the greedy policy succeeds in >= 95% of episodes at <= 1.1x "
+                 "the optimal length (on at least 4 of the 5 teacher tasks and 3 of the 4 "
+                 "students).",
+            ours=("online",), baselines=("crm",), metric="steps_to_95"),),
     ),
 )
+
+
+@dataclass(frozen=True)
+class Ablation:
+    """Variants of one method on some envs: what each of its parts is worth.
+
+    Each variant is a study of its own (``OUT/<name>/<label>/``), so its runs
+    resume like any comparison's; :func:`ablation_section` tabulates env steps
+    to the criterion per env and variant.
+    """
+
+    name: str
+    title: str
+    envs: tuple[str, ...]
+    variants: Mapping[str, tuple[str, Any]]
+    """``label -> (method, its Settings or None for its defaults)``, in table order."""
+    seeds: int = 10
+    text: str = ""
+    """What the variants are (a paragraph above the table)."""
+
+    def studies(self) -> list[Study]:
+        """One study per variant, named ``<name>/<label>``."""
+        out = []
+        for label, (method, settings) in self.variants.items():
+            claim = Claim(label, (method,), ())
+            slug = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
+            out.append(Study(f"{self.name}/{slug}", f"{self.title}: {label}", self.envs,
+                             (method,), claim, seeds=self.seeds,
+                             settings={method: settings} if settings is not None else {}))
+        return out
+
+
+def _online(**changes: Any) -> tuple[str, Any]:
+    from rlaf_learn.methods.online import OnlineSettings
+
+    return "online", OnlineSettings(**changes)
+
+
+#: What each part of ``online`` is worth (issue 10): on the five teacher tasks.
+ABLATIONS: tuple[Ablation, ...] = (
+    Ablation(
+        name="online-ablation",
+        title="What each part of `online` is worth",
+        envs=TEACHERS,
+        variants={
+            "online": ("online", None),
+            "no relabelling": _online(relabel=False),
+            "no potential form": _online(shaping="arrival"),
+            "no Q correction": _online(correct_q=False),
+            "no fit (prior only)": _online(fit_iterations=0),
+            "prior: DFA level": _online(prior="level"),
+            "distance: euclidean": _online(distance="euclidean"),
+            "distance: manhattan": _online(distance="manhattan"),
+            "distance: none": _online(distance="none"),
+            "crm": ("crm", None),
+        },
+        text="`online` with its defaults (potential prior from the subtask score with "
+             "graph distances, refits from relabelled windows, Q correction), then each "
+             "part taken away or changed: windows only from the DFA state they had (*no "
+             "relabelling*); the learned potential given as a reward on arrival, "
+             "`r = -c + phi(s', q')`, instead of `gamma phi(s', q') - phi(s, q)` (*no "
+             "potential form*, which no longer keeps the optimal policy); no shift of the "
+             "Q-values at refits (*no Q correction*); the prior alone, never refitted "
+             "(*no fit*); the DFA's progress level as the prior, without distances; and "
+             "the subtask score's distance (the prior's and the windows') as straight "
+             "lines, city blocks, or none. `crm` for reference.",
+    ),
+)
+
+
+def ablation_section(ablation: Ablation, out: Path) -> list[str]:
+    """The Markdown of an ablation: env steps to the criterion, per env and variant."""
+    studies = ablation.studies()
+    cells: dict[tuple[str, str], str] = {}
+    for label, study in zip(ablation.variants, studies, strict=True):
+        folder = out / study.name
+        jobs = study.jobs()
+        done = [j for j in jobs if is_finished(job_dir(folder, j))]
+        for r in summarise(load_runs(folder, done)):
+            iv = r.metrics["steps_to_95"]
+            text = f"{iv.mean:,.0f} [{iv.lo:,.0f}, {iv.hi:,.0f}]" if iv.n > 1 else \
+                f"{iv.mean:,.0f}"
+            if r.reached_95 < len(r.seeds):
+                text += f" ({r.reached_95}/{len(r.seeds)} reached)"
+            if len(r.seeds) < ablation.seeds:
+                text += f" ({len(r.seeds)} seeds)"
+            cells[(r.env, label)] = text
+    labels = list(ablation.variants)
+    lines = [f"### {ablation.title}", "", ablation.text, "",
+             f"Env steps to the criterion (mean [95% interval] over {ablation.seeds} seeds); "
+             "the runs: `python -m rlaf_learn.cli.reproduce --studies "
+             f"{ablation.name}`.", "",
+             "| env | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    for env in ablation.envs:
+        lines.append(f"| `{env}` | " + " | ".join(cells.get((env, k), "-") for k in labels)
+                     + " |")
+    return lines + [""]
 
 
 def _add_wall(folder: Path, seconds: float) -> None:
@@ -220,7 +334,7 @@ def _run_code(path: Path) -> str:
 
 
 def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Path,
-                    command: str) -> str:
+                    command: str, ablations: Sequence[Ablation] = ()) -> str:
     """The Markdown of the studies' section, from the finished runs in ``out``.
 
     Copies each env's overview figure (PNG) and headline plot (SVG) into
@@ -235,9 +349,15 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
              "A claim is judged per env with two-sided Mann-Whitney U tests on the per-seed "
              "values, Holm-corrected over the pairs of that env at level 0.05: it *holds* when "
              "every pair is a significant win, *does not hold here* when none is, *partly* "
-             "otherwise. *reward AUC* is the area under reward per cumulative steps (true "
-             "return of the training episodes against env steps spent, reward data "
-             "included), divided by the budget.", ""]
+             "otherwise. Every method is evaluated greedily at the same env-step points "
+             "(every 640 env steps up to 100,000, then every 6,400; reward data counted), "
+             "so that no method reaches the criterion at its first evaluation (DESIGN 5.2). "
+             "*env steps to 95%* is the headline: env steps until the greedy policy "
+             "succeeds in >= 95% of 10 episodes at <= 1.1x the optimal length. *reward "
+             "AUC* is the area under reward per cumulative steps (true return of the "
+             "training episodes against env steps spent, reward data included) up to the "
+             "env's horizon, where the fastest method has converged on every seed, divided "
+             "by it.", ""]
     for study in studies:
         jobs = study.jobs()
         folder = out / study.name
@@ -290,22 +410,12 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
                   f"succeeds in >= 95% of episodes within 5% of the optimal length (of {n_env}): "
                   + ", ".join(final) + ". The claim is about the way there: reward per "
                   "cumulative env steps.", ""]
-        ranks = rank_methods(rows, study.claim.metric)
-        lines += ["| env | verdict | why | best method | "
-                  + " | ".join(f"{m} AUC" for m in study.claim.ours) + " | best baseline |",
-                  "|---|---|---|---|" + "---|" * len(study.claim.ours) + "---|"]
-        for env, (v, why) in verdict.per_env.items():
-            got = {r.method: r for r in rows if r.env == env}
-            base = [got[b] for b in study.claim.baselines if b in got]
-            best_base = max(base, key=lambda r: r.metrics[study.claim.metric].mean,
-                            default=None)
-            ours = " | ".join(got[o].metrics[study.claim.metric].fmt() if o in got else "-"
-                              for o in study.claim.ours)
-            bb = (f"`{best_base.method}` {best_base.metrics[study.claim.metric].fmt()}"
-                  if best_base else "-")
-            best = f"`{ranks[env].best}`" if env in ranks else "-"
-            lines.append(f"| `{env}` | {v} | {why} | {best} | {ours} | {bb} |")
-        lines.append("")
+        lines += _claim_table(rows, study.claim, verdict)
+        for claim in study.also:
+            v = study.judge(rows, claim)
+            lines += [f"**Claim.** {claim.text}", "", f"**Verdict: {v.overall}.**", ""]
+            lines += _claim_table(rows, claim, v)
+        ranks = rank_methods(rows)
         figures.mkdir(parents=True, exist_ok=True)
         for env, methods in by_env(runs).items():
             env_rows = [r for r in rows if r.env == env]
@@ -318,8 +428,39 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
             sentence = [env_sentence(ranks[env], env_rows), ""] if env in ranks else []
             lines += [f"#### `{env}`", "", *sentence, *env_table(env_rows), "",
                       f"![{env}]({rel})", ""]
+    for ablation in ablations:
+        lines += ablation_section(ablation, out)
     lines.append(END)
     return "\n".join(lines) + "\n"
+
+
+def _claim_table(rows: Sequence[Row], claim: Claim, verdict: Verdict) -> list[str]:
+    """Per env: the verdict, why, the best method on the claim's metric, ours, the best
+    baseline."""
+    ranks = rank_methods(rows, claim.metric)
+    title = next(t for k, t, _ in METRICS if k == claim.metric)
+    sign = -1.0 if claim.metric in LOWER_IS_BETTER else 1.0
+    lines = ["| env | verdict | why | best method | "
+             + " | ".join(f"{m} ({title})" for m in claim.ours) + " | best baseline |",
+             "|---|---|---|---|" + "---|" * len(claim.ours) + "---|"]
+    for env, (v, why) in verdict.per_env.items():
+        got = {r.method: r for r in rows if r.env == env}
+        base = [got[b] for b in claim.baselines if b in got]
+        best_base = max(base, key=lambda r: sign * r.metrics[claim.metric].mean, default=None)
+
+        def shown(r: Row) -> str:
+            iv = r.metrics[claim.metric]
+            if claim.metric != "steps_to_95":
+                return iv.fmt()
+            text = f"{iv.mean:,.0f} [{iv.lo:,.0f}, {iv.hi:,.0f}]"
+            return text if r.reached_95 == len(r.seeds) else \
+                f"{text} ({r.reached_95}/{len(r.seeds)} reached)"
+
+        ours = " | ".join(shown(got[o]) if o in got else "-" for o in claim.ours)
+        bb = f"`{best_base.method}` {shown(best_base)}" if best_base else "-"
+        best = f"`{ranks[env].best}`" if env in ranks else "-"
+        lines.append(f"| `{env}` | {v} | {why} | {best} | {ours} | {bb} |")
+    return lines + [""]
 
 
 def write_results(path: Path, section: str) -> Path:

@@ -321,8 +321,8 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
     while not run.done:
         q_steps = learner.env_steps
         budget_left = c.steps - run.env_steps
-        round_left = (method.round_steps - q_steps % method.round_steps
-                      if method.round_steps else None)
+        round_end = method.round_end(q_steps)
+        round_left = round_end - q_steps if round_end is not None else None
         # The evaluation points are the same for every method, in env steps of any kind
         # (DESIGN 5.2); a method's own data collection may jump over some of them.
         point = c.evaluation.next_point(run.env_steps)
@@ -342,8 +342,7 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         now = time.perf_counter()
         run.wall += now - t_mark
         t_mark = now
-        at_round = (method.round_steps is not None
-                    and learner.env_steps % method.round_steps == 0)
+        at_round = round_end is not None and learner.env_steps >= round_end
         if run.env_steps >= point or at_round or run.env_steps >= c.steps:
             run.evaluate(round_end=at_round)
         if at_round and run.env_steps < c.steps and not method.finished(run.evals):

@@ -16,7 +16,9 @@ Subtask-based score, ``w_s * N_s - w_d * d``:
   :class:`ScoreWeights` gives the absolute level; for start-state rollouts
   both are the same.) Ending in a rejecting sink counts as progress below any
   progress a live segment can make.
-- ``d`` is the env's shortest-path distance (``TabularModel.distances``) from
+- ``d`` is the env's distance (``ScoreWeights.distance``: shortest paths on
+  the state graph by default, or straight-line or city-block distances
+  between positions, or none; ``TabularModel.distances_of``) from
   the final env state to the nearest next subgoal of the final DFA state
   (:func:`rlaf_spec.analysis.next_subgoals`): 0 in an accepting state or when
   the next progress needs no particular proposition, and ``cap`` (the largest
@@ -36,7 +38,7 @@ the second weighted by ``w_q``.
 >>> subtask_scores(p, seg, ScoreWeights()).shape
 (5,)
 >>> resolved_weights(p, ScoreWeights())
-ScoreWeights(w_s=10.0, w_d=1.0, w_q=1.0, relative=True)
+ScoreWeights(w_s=10.0, w_d=1.0, w_q=1.0, relative=True, distance='graph')
 """
 
 from __future__ import annotations
@@ -73,6 +75,8 @@ class ScoreWeights:
     relative: bool = True
     """``N_s`` is the progress made within the segment (end level minus start level);
     ``False``: the absolute progress level of the final DFA state."""
+    distance: str = "graph"
+    """Which distance ``d`` is: one of rlaf_learn.envs.base.DISTANCES."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,20 +94,24 @@ class ScoreTables:
     cap: float
 
 
-_TABLES: weakref.WeakKeyDictionary[TabularProduct, ScoreTables] = weakref.WeakKeyDictionary()
+_TABLES: weakref.WeakKeyDictionary[TabularProduct, dict[str, ScoreTables]] = \
+    weakref.WeakKeyDictionary()
 
 
-def score_tables(product: TabularProduct) -> ScoreTables:
-    """The :class:`ScoreTables` of ``product`` (computed on first use, then cached)."""
-    tables = _TABLES.get(product)
+def score_tables(product: TabularProduct, distance: str = "graph") -> ScoreTables:
+    """The :class:`ScoreTables` of ``product`` with the ``distance`` of
+    :data:`~rlaf_learn.envs.base.DISTANCES` (computed on first use, then cached)."""
+    by_kind = _TABLES.setdefault(product, {})
+    tables = by_kind.get(distance)
     if tables is None:
-        tables = _TABLES[product] = _build_tables(product)
+        tables = by_kind[distance] = _build_tables(product, distance)
     return tables
 
 
-def _build_tables(product: TabularProduct) -> ScoreTables:
+def _build_tables(product: TabularProduct, distance: str) -> ScoreTables:
     dfa, model = product.dfa, product.model
-    finite = [d[np.isfinite(d)] for d in model.distances.values()]
+    distances = model.distances_of(distance)
+    finite = [d[np.isfinite(d)] for d in distances.values()]
     cap = float(max((f.max() for f in finite if f.size), default=0.0)) + 1.0
     levels = np.array([progress_level(dfa, q) for q in range(dfa.states)], dtype=np.float64)
     live = np.isfinite(levels)
@@ -126,8 +134,8 @@ def _build_tables(product: TabularProduct) -> ScoreTables:
                 continue
             near = np.full(model.n_states, math.inf)
             for p in goals:
-                if p in model.distances:
-                    near = np.minimum(near, model.distances[p])
+                if p in distances:
+                    near = np.minimum(near, distances[p])
             dist[q] = np.minimum(near, cap)
     for arr in (levels, dist):
         arr.setflags(write=False)
@@ -138,7 +146,8 @@ def resolved_weights(product: TabularProduct, weights: ScoreWeights) -> ScoreWei
     """``weights`` with an automatic ``w_s`` filled in for ``product``."""
     if weights.w_s is not None:
         return weights
-    return replace(weights, w_s=weights.w_d * (score_tables(product).cap + 1.0))
+    return replace(weights, w_s=weights.w_d * (score_tables(product, weights.distance).cap
+                                               + 1.0))
 
 
 def subtask_scores(product: TabularProduct, segments: Segments,
@@ -152,8 +161,8 @@ def endpoint_scores(product: TabularProduct, q_start: np.ndarray, q_end: np.ndar
                     s_end: np.ndarray, weights: ScoreWeights | None = None) -> np.ndarray:
     """The subtask score from what it reads of a segment: its first and last DFA states
     and its last env state (for segments not held as :class:`Segments`)."""
-    tables = score_tables(product)
     w = resolved_weights(product, weights or ScoreWeights())
+    tables = score_tables(product, w.distance)
     assert w.w_s is not None
     progress = tables.level[q_end]
     if w.relative:

@@ -5,8 +5,9 @@ through the same runner (:func:`rlaf_learn.experiments.train.train`); a method o
 
 - which :class:`~rlaf_learn.agents.q_learning.RewardTable` the agent learns from
   (:meth:`Method.start`), spending env steps of its own if it collects data,
-- whether it changes that table every :attr:`Method.round_steps` agent steps
-  (:meth:`Method.update`) and when it has seen enough (:meth:`Method.finished`),
+- whether it changes that table at the end of rounds of agent steps
+  (:meth:`Method.round_end`, :meth:`Method.update`) and when it has seen enough
+  (:meth:`Method.finished`),
 - whether each real transition is replayed for every DFA state
   (:attr:`Method.counterfactual`),
 - which settings it takes: a frozen dataclass, :attr:`Method.Settings`, declared
@@ -80,8 +81,15 @@ class Method:
         raise NotImplementedError
 
     def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
-        """Called every :attr:`round_steps` agent steps; a new table or ``None``."""
+        """Called at the end of each round (:meth:`round_end`); a new table or ``None``."""
         return None
+
+    def round_end(self, agent_steps: int) -> int | None:
+        """The agent steps after ``agent_steps`` at which :meth:`update` is next called
+        (every :attr:`round_steps` by default); ``None``: never. A pure function of
+        ``agent_steps``, so that a resumed run keeps the same rounds."""
+        r = self.round_steps
+        return None if r is None else (agent_steps // r + 1) * r
 
     def finished(self, evals: list[dict[str, float]]) -> bool:
         """Whether to stop before the budget, given the greedy evaluations so far."""

@@ -52,7 +52,7 @@ the distances well enough. This method does not beat ``crm`` yet.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -66,6 +66,7 @@ from rlaf_learn.feedback.scoring import (
     score_tables,
 )
 from rlaf_learn.methods.base import Method, register_method
+from rlaf_learn.methods.rlaf import check_distance
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
 
@@ -84,18 +85,34 @@ class OnlineSettings:
     stride: int = 10
     """Each copy contributes a window (its last window steps) every stride steps."""
     refit_steps: int = 1024
-    """Agent env steps between refits of the potential (rounded up to whole batches)."""
+    """Agent env steps to the first refit of the potential, and the shortest gap between
+    refits (rounded up to whole batches)."""
+    refit_growth: float = 0.25
+    """Each gap between refits is at least this fraction of the agent steps so far (in
+    whole refit_steps): refits are frequent while the potential is new and rare once the
+    agent has converged, so a long budget costs a few dozen refits, not thousands."""
     pairs_per_window: int = 2
     """Preference pairs drawn per relabelled window at each refit."""
     max_windows: int = 20_000
     """Windows kept (the newest); older experience is dropped."""
+    fit_windows: int = 2_000
+    """Windows a refit learns from: a random sample of those kept (each relabelled from
+    every live DFA state), so a refit costs the same late in a run as early."""
     relabel: bool = True
     """Replay each window from every live DFA state (else only from the state it had)."""
     correct_q: bool = True
     """Shift the Q-values already updated by the change of potential at each refit
     (Q += phi_old - phi_new); the untried ones start afresh from the new potential."""
-    prior: Literal["level", "zero"] = "level"
-    """The potential before the first fit: the DFA's progress level (w_s * level(q)), or 0."""
+    prior: Literal["score", "level", "zero"] = "score"
+    """The potential before the first fit: the subtask score of the state itself
+    (w_s * level(q) - w_d * d(s, q), with the distance setting), the DFA's progress level
+    alone (w_s * level(q)), or 0."""
+    distance: str | None = None
+    """The subtask score's distance to the next subgoal: graph, euclidean, manhattan or
+    none (see static's --distance); None: graph."""
+    shaping: Literal["potential", "arrival"] = "potential"
+    """How the potential enters the reward: gamma * phi(s', q') - phi(s, q), which keeps the
+    optimal policy; or phi(s', q') on arrival (an ablation: it does not)."""
     step_cost: float = 1.0
     """The base reward: -step_cost a step until acceptance, and a rejecting sink counts as
     never arriving; the learned potential is shaping on top of it."""
@@ -113,7 +130,12 @@ class OnlineSettings:
             "refit_steps": (1 <= self.refit_steps <= 10**12, "must be in [1, 10**12]"),
             "pairs_per_window": (1 <= self.pairs_per_window <= 1000, "must be in [1, 1000]"),
             "max_windows": (1 <= self.max_windows <= 10**7, "must be in [1, 10**7]"),
-            "prior": (self.prior in ("level", "zero"), "must be 'level' or 'zero'"),
+            "fit_windows": (1 <= self.fit_windows <= 10**7, "must be in [1, 10**7]"),
+            "refit_growth": (0 <= self.refit_growth <= 100, "must be in [0, 100]"),
+            "shaping": (self.shaping in ("potential", "arrival"),
+                        "must be 'potential' or 'arrival'"),
+            "prior": (self.prior in ("score", "level", "zero"),
+                      "must be 'score', 'level' or 'zero'"),
             "step_cost": (0 < self.step_cost <= 1e6, "must be in (0, 1e6]"),
             "margin": (0 < self.margin <= 1e6, "must be in (0, 1e6]"),
             "fit_iterations": (0 <= self.fit_iterations <= 100_000,
@@ -121,8 +143,15 @@ class OnlineSettings:
             "fit_lr": (0 < self.fit_lr <= 100, "must be in (0, 100]"),
         })
 
+        check_distance(self)
+
     def resolve(self, env_id: str) -> OnlineSettings:
-        return self
+        return self if self.distance is not None else replace(self, distance="graph")
+
+    @property
+    def weights(self) -> ScoreWeights:
+        """The subtask score's weights with this distance."""
+        return ScoreWeights(distance=self.distance or "graph")
 
 
 def relabel_windows(product: TabularProduct, states: np.ndarray, start_q: np.ndarray
@@ -180,19 +209,20 @@ def fit_potential(phi: np.ndarray, start: np.ndarray, end: np.ndarray, bonus: np
 
 
 def shaped_table(product: TabularProduct, phi: np.ndarray, gamma: float,
-                 step_cost: float) -> RewardTable:
+                 step_cost: float, arrival: bool = False) -> RewardTable:
     """``-step_cost`` a step, ``-step_cost / (1 - gamma)`` entering a rejecting sink (never
     finishing), plus ``gamma phi(p') - phi(p)``; episodes end at done states.
 
     The base reward ranks policies by their time to acceptance (a sink counts
     as never arriving); with ``phi`` 0 on done product states the shaping
-    keeps its optimal policies.
+    keeps its optimal policies. ``arrival``: plus ``phi(p')`` instead (not a
+    potential difference; an ablation).
     """
     nxt = product.flat_next
     live = ~product.flat_done[:, None]
     sink = (product.flat_done & ~product.flat_accepting)[nxt] & live
     base = -step_cost - np.where(sink, step_cost * gamma / (1.0 - gamma), 0.0)
-    r = base + gamma * phi[nxt] - phi[:, None]
+    r = base + (phi[nxt] if arrival else gamma * phi[nxt] - phi[:, None])
     return RewardTable.ending(np.ascontiguousarray(np.where(live, r, 0.0), dtype=np.float64))
 
 
@@ -214,20 +244,12 @@ class OnlineMethod(Method):
         s = self.settings
         self.round_steps = s.refit_steps
         self.observer = self._observe
-        n_q = product.n_dfa_states
         self._free = ~product.flat_done
-        level = score_tables(product).level
-        w = resolved_weights(product, ScoreWeights())
-        assert w.w_s is not None
-        # Untried states look as far from their subgoal as any state can (the distance cap),
-        # so that what experience shows is never worse than what it has not shown.
-        cap = score_tables(product).cap
-        prior = (w.w_s * (level - level[product.accepting].max()) - w.w_d * cap
-                 if s.prior == "level" else np.zeros(n_q))
-        self.phi = self._bounded(np.where(self._free, np.tile(prior, product.n_env_states),
-                                          0.0))
-        self.windows = np.zeros((0, s.window + 1), dtype=np.int64)
-        self.window_q = np.zeros(0, dtype=np.int64)
+        self.phi = self._bounded(np.where(self._free, self._prior(), 0.0))
+        # A ring of the newest max_windows windows (env states) and their first DFA states.
+        self._ring = np.zeros((s.max_windows, s.window + 1), dtype=np.int64)
+        self._ring_q = np.zeros(s.max_windows, dtype=np.int64)
+        self._written = 0  # windows ever written
         self._hist: np.ndarray | None = None  # (B, T+1) env states of each copy's window
         self._hist_q: np.ndarray | None = None  # (B, T+1) their DFA states
         self._fill: np.ndarray | None = None  # (B,) steps in each copy's window so far
@@ -269,11 +291,56 @@ class OnlineMethod(Method):
         fill[end] = 0
         new = np.concatenate(rows)
         if new.shape[0]:
-            keep = self.settings.max_windows
-            self.windows = np.concatenate([self.windows, new])[-keep:]
-            self.window_q = np.concatenate([self.window_q, *first_q])[-keep:]
+            cap = self.settings.max_windows
+            new, new_q = new[-cap:], np.concatenate(first_q)[-cap:]
+            at = (self._written + np.arange(new.shape[0])) % cap
+            self._ring[at], self._ring_q[at] = new, new_q
+            self._written += new.shape[0]
+
+    @property
+    def windows(self) -> np.ndarray:
+        """The windows kept, oldest first: ``(N, window + 1)`` env states."""
+        return self._ring[self._order()]
+
+    @property
+    def window_q(self) -> np.ndarray:
+        """The DFA state each kept window started in, oldest first."""
+        return self._ring_q[self._order()]
+
+    def _order(self) -> np.ndarray:
+        cap = self.settings.max_windows
+        if self._written <= cap:
+            return np.arange(self._written)
+        return (self._written + np.arange(cap)) % cap
+
+    def round_end(self, agent_steps: int) -> int | None:
+        """Refits at ``K``, then after gaps of ``max(K, growth * steps so far)`` in whole
+        ``K`` (``K`` = :attr:`round_steps`)."""
+        k = self.round_steps
+        assert k is not None
+        t = k
+        while t <= agent_steps:
+            t += k * max(1, int(self.settings.refit_growth * t) // k)
+        return t
 
     # ---- the reward
+    def _prior(self) -> np.ndarray:
+        """The flat potential before any fit (:attr:`OnlineSettings.prior`), 0 at the top."""
+        p, s = self.product, self.settings
+        n_s, n_q = p.n_env_states, p.n_dfa_states
+        if s.prior == "zero":
+            return np.zeros(n_s * n_q)
+        tables = score_tables(p, s.weights.distance)
+        w = resolved_weights(p, s.weights)
+        assert w.w_s is not None
+        level = w.w_s * (tables.level - tables.level[p.accepting].max())
+        if s.prior == "level":
+            # Untried states look as far from their subgoal as any state can (the cap), so
+            # that what experience shows is never worse than what it has not shown.
+            return np.tile(level - w.w_d * tables.cap, n_s)
+        # The score of the state itself: progress, less the distance to the next subgoal.
+        return (level[None, :] - w.w_d * tables.subgoal_distance.T).reshape(n_s * n_q)
+
     def _bounded(self, phi: np.ndarray) -> np.ndarray:
         """``phi`` scaled into ``(1 - gamma) |phi| <= step_cost / 2``.
 
@@ -286,29 +353,35 @@ class OnlineMethod(Method):
         return phi * (bound / top) if top > bound else phi
 
     def _table(self) -> RewardTable:
-        return shaped_table(self.product, self.phi, self.gamma, self.settings.step_cost)
+        s = self.settings
+        return shaped_table(self.product, self.phi, self.gamma, s.step_cost,
+                            arrival=s.shaping == "arrival")
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         return self._table()
 
-    def _segments(self) -> tuple[np.ndarray, np.ndarray]:
-        """Env states and DFA runs of the windows, relabelled from every live DFA state."""
-        p = self.product
+    def _segments(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Env states and DFA runs of a sample of the windows, relabelled from every live
+        DFA state."""
+        p, order = self.product, self._order()
+        if order.size > self.settings.fit_windows:
+            order = np.sort(rng.choice(order, self.settings.fit_windows, replace=False))
+        windows, window_q = self._ring[order], self._ring_q[order]
         if self.settings.relabel:
             live = np.flatnonzero(~p.done)
-            states = np.repeat(self.windows, live.size, axis=0)
-            start_q = np.tile(live, self.windows.shape[0])
+            states = np.repeat(windows, live.size, axis=0)
+            start_q = np.tile(live, windows.shape[0])
         else:
-            states, start_q = self.windows, self.window_q
+            states, start_q = windows, window_q
         return states, relabel_windows(p, states, start_q)
 
     def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
-        if self.windows.shape[0] < 2:
+        if min(self._written, self.settings.max_windows) < 2:
             return None
         t0 = time.perf_counter()
         p, s = self.product, self.settings
-        states, dfa = self._segments()
-        scores = endpoint_scores(p, dfa[:, 0], dfa[:, -1], states[:, -1])
+        states, dfa = self._segments(rng)
+        scores = endpoint_scores(p, dfa[:, 0], dfa[:, -1], states[:, -1], s.weights)
         prefs = preferences(scores, s.pairs_per_window * states.shape[0], rng)
         n_q = p.n_dfa_states
         start, end = states[:, 0] * n_q + dfa[:, 0], states[:, -1] * n_q + dfa[:, -1]
@@ -334,13 +407,13 @@ class OnlineMethod(Method):
         return self._table()
 
     def info(self) -> dict[str, Any]:
-        return {"reward_fits": self.fits, "windows": int(self.windows.shape[0]),
+        return {"reward_fits": self.fits, "windows": int(self._written),
                 "pairs": self.pairs}
 
     # ---- checkpoints
     def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
         js, arrays, tensors = super().state()
-        js.update(fits=self.fits, pairs=self.pairs)
+        js.update(fits=self.fits, pairs=self.pairs, written=self._written)
         arrays.update(phi=self.phi, windows=self.windows, window_q=self.window_q,
                       tried=self.tried)
         if self._hist is not None:
@@ -353,8 +426,15 @@ class OnlineMethod(Method):
         super().load_state(js, arrays, tensors)
         self.fits, self.pairs = int(js["fits"]), int(js["pairs"])
         self.phi = np.array(arrays["phi"], dtype=np.float64)
-        self.windows = np.array(arrays["windows"], dtype=np.int64)
-        self.window_q = np.array(arrays["window_q"], dtype=np.int64)
+        windows = np.array(arrays["windows"], dtype=np.int64)
+        n, cap = windows.shape[0], self.settings.max_windows
+        if n > cap or windows.shape[1:] != self._ring.shape[1:]:
+            raise ValueError("the checkpoint's windows do not fit the settings")
+        self._ring[:n], self._ring_q[:n] = windows, arrays["window_q"]
+        self._written = int(js.get("written", n))
+        if self._written > cap:  # a full ring: the oldest first, as windows gave them
+            self._ring = np.roll(self._ring, self._written % cap, axis=0)
+            self._ring_q = np.roll(self._ring_q, self._written % cap)
         self.tried = np.array(arrays["tried"], dtype=bool)
         if "hist" in arrays:
             self._hist = np.array(arrays["hist"], dtype=np.int64)

@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from rlaf_learn.feedback.preferences import Preferences, preferences
 from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
 from rlaf_learn.feedback.scoring import ScoreWeights, subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
+from rlaf_learn.envs.base import DISTANCES
 from rlaf_learn.methods.base import Method, register_method
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
@@ -40,7 +41,8 @@ from rlaf_spec.errors import RlafError
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["DynamicSettings", "StaticSettings", "learned_table"]
+__all__ = ["DynamicSettings", "LearnedSettings", "StaticSettings", "check_distance",
+           "learned_table"]
 
 
 def learned_table(product: TabularProduct, table: np.ndarray, gamma: float,
@@ -83,9 +85,28 @@ class LearnedSettings:
 
     reward: RewardConfig = field(default_factory=RewardConfig, metadata={"prefix": "reward-"})
     """The reward model's training settings (flags --reward-lr, --reward-epochs, ...)."""
+    distance: str | None = None
+    """The subtask score's distance to the next subgoal: graph (shortest paths on the env's
+    state graph), euclidean, manhattan (between positions, ignoring walls) or none; None:
+    graph, which every discrete env's model gives."""
+
+    def __post_init__(self) -> None:
+        check_distance(self)
 
     def resolve(self, env_id: str) -> Any:
-        return self
+        return self if self.distance is not None else replace(self, distance="graph")
+
+    @property
+    def weights(self) -> ScoreWeights:
+        """The subtask score's weights with this distance."""
+        return ScoreWeights(distance=self.distance or "graph")
+
+
+def check_distance(settings: Any) -> None:
+    """The ``distance`` setting of ``settings`` must name one of DISTANCES (or be None)."""
+    require_fields(settings, {"distance": (settings.distance is None
+                                           or settings.distance in DISTANCES,
+                                           "must be one of " + ", ".join(DISTANCES))})
 
 
 #: Coverage segments ``static`` learns from where the default 3000 is not enough: with
@@ -111,6 +132,7 @@ class StaticSettings(LearnedSettings):
     """Preference pairs drawn per segment."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         require_fields(self, {
             "n_segments": (self.n_segments is None or 1 <= self.n_segments <= 10**8,
                            "must be in [1, 10**8]"),
@@ -120,17 +142,22 @@ class StaticSettings(LearnedSettings):
         })
 
     def resolve(self, env_id: str) -> StaticSettings:
-        if self.n_segments is not None:
-            return self
-        return replace(self, n_segments=SEGMENTS_BY_ENV.get(env_id, 3000))
+        done = super().resolve(env_id)
+        if done.n_segments is not None:
+            return done  # type: ignore[no-any-return]
+        return replace(done, n_segments=SEGMENTS_BY_ENV.get(env_id, 3000))
 
 
 @dataclass(frozen=True)
 class DynamicSettings(LearnedSettings):
     """Settings of ``dynamic``."""
 
+    collect: Literal["own", "rollouts"] = "own"
+    """Where a round's segments come from: the agent's own training episodes (their first
+    round_length steps; no env step spent on reward data), or separate epsilon-greedy
+    rollouts of the current policy (round_segments of them, counted as env steps)."""
     round_segments: int = 300
-    """Start-state segments rolled out per round."""
+    """Start-state segments per round (the newest of the agent's episodes, or rollouts)."""
     round_length: int = 60
     """Steps per segment."""
     round_steps: int = 51_200
@@ -138,16 +165,18 @@ class DynamicSettings(LearnedSettings):
     round_pairs: int = 4
     """New preference pairs per segment rolled out in a round."""
     collect_epsilon: float | None = 0.3
-    """Exploration of the rollouts around the greedy policy; None: the agent's current
-    epsilon. Rollouts too close to greedy are near-copies whose pairs mostly tie, and
-    teach the reward model little."""
+    """Exploration of separate rollouts around the greedy policy (collect=rollouts); None:
+    the agent's current epsilon. Rollouts too close to greedy are near-copies whose pairs
+    mostly tie, and teach the reward model little."""
     patience: int = 3
     """Stop after this many stable round evaluations."""
     stop_success: float = 0.95
     """Success rate a round evaluation needs to count as stable."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         require_fields(self, {
+            "collect": (self.collect in ("own", "rollouts"), "must be 'own' or 'rollouts'"),
             "round_segments": (1 <= self.round_segments <= 10**7, "must be in [1, 10**7]"),
             "round_length": (1 <= self.round_length <= 100_000, "must be in [1, 100000]"),
             "round_steps": (1 <= self.round_steps <= 10**12, "must be in [1, 10**12]"),
@@ -228,7 +257,7 @@ class StaticMethod(_Learned):
         n = s.n_segments or 0
         table = self._fit(lambda: learn_reward(
             self.product, rng, n_segments=n, length=s.segment_length,
-            n_pairs=s.pairs_per_segment * n, config=s.reward, coverage=True,
+            n_pairs=s.pairs_per_segment * n, weights=s.weights, config=s.reward, coverage=True,
             gamma=self.gamma, seed=self.seed)[0])
         self.env_steps += n * s.segment_length
         self.reward_seconds += time.perf_counter() - t0
@@ -239,18 +268,26 @@ class StaticMethod(_Learned):
 class DynamicMethod(_Learned):
     """RLAF, dynamic: collect with the current policy, re-fit the reward, continue Q-learning.
 
-    Each round rolls out ``round_segments`` start-state segments of
-    ``round_length`` steps, epsilon-greedy on the current Q, labels new pairs
-    among all segments so far, continues training the reward model on all
-    pairs, and continues Q-learning for ``round_steps`` agent steps on the new
-    table. It stops once ``patience`` consecutive round evaluations succeed at
-    least ``stop_success`` of the time with mean lengths within 2% of each other.
-    Rollouts explore around the greedy policy (``collect_epsilon``) so that
-    their pairs do not all tie.
+    Each round takes ``round_segments`` start-state segments of
+    ``round_length`` steps from the current policy: by default the first
+    steps of the agent's own training episodes of the round (the paper's
+    variant: the experience is free), else separate rollouts epsilon-greedy on
+    the current Q (``collect="rollouts"``, counted as env steps). It labels new
+    pairs among all segments so far, continues training the reward model on
+    all pairs, and continues Q-learning for ``round_steps`` agent steps on the
+    new table. The first round, with no reward learned yet, runs on a flat
+    reward (every step worth the same), so its episodes are the exploring
+    agent's. It stops once ``patience`` consecutive round evaluations succeed
+    at least ``stop_success`` of the time with mean lengths within 2% of each
+    other.
+
+    An episode shorter than a segment (it reached acceptance or a sink) is
+    padded with its last product state, acceptance and sinks being absorbing
+    (DESIGN 5.1), and its last action repeated.
     """
 
     name = "dynamic"
-    summary = ("RLAF: rounds of rollouts with the current policy, reward re-fitted on all "
+    summary = ("RLAF: rounds of the current policy's episodes, reward re-fitted on all "
                "preferences so far, Q-learning continued until evaluation is stable")
     Settings = DynamicSettings
     settings: DynamicSettings
@@ -262,23 +299,67 @@ class DynamicMethod(_Learned):
         self.segments: Segments | None = None
         self.prefs: Preferences | None = None
         self.rounds = 0
+        if self.settings.collect == "own":
+            self.observer = self._observe
+        t = self.settings.round_length
+        self._s: np.ndarray | None = None  # (B, T+1) flat product states of each copy's
+        self._a: np.ndarray | None = None  # (B, T) actions: its episode's first steps
+        self._fill: np.ndarray | None = None  # (B,) steps recorded; T + 1 once emitted
+        self._new: list[np.ndarray] = []  # this round's finished (T+1 + T) rows
+        self._width = 2 * t + 1
 
     def min_budget(self) -> int:
-        return self.settings.round_segments * self.settings.round_length
+        s = self.settings
+        return s.round_segments * s.round_length if s.collect == "rollouts" else 0
 
-    def _round(self, rng: np.random.Generator, policy: np.ndarray | None,
-               epsilon: float) -> RewardTable:
+    # ---- the agent's own episodes
+    def _observe(self, p: np.ndarray, a: np.ndarray, p2: np.ndarray, end: np.ndarray) -> None:
+        t = self.settings.round_length
+        if self._s is None or self._s.shape[0] != p.size:
+            self._s = np.zeros((p.size, t + 1), dtype=np.int64)
+            self._a = np.zeros((p.size, t), dtype=np.int64)
+            self._fill = np.zeros(p.size, dtype=np.int64)
+        s, acts, fill = self._s, self._a, self._fill
+        assert acts is not None and fill is not None
+        rec = np.flatnonzero(fill < t)
+        k = fill[rec]
+        s[rec, k], acts[rec, k], s[rec, k + 1] = p[rec], a[rec], p2[rec]
+        fill[rec] += 1
+        full = rec[fill[rec] == t]
+        short = rec[end[rec] & (fill[rec] < t)]
+        for r in short:  # pad: the last state stays, the last action repeats
+            n = int(fill[r])
+            s[r, n + 1:] = s[r, n]
+            acts[r, n:] = acts[r, n - 1]
+        emit = np.concatenate([full, short])
+        if emit.size:
+            self._new.append(np.concatenate([s[emit], acts[emit]], axis=1))
+            fill[emit] = t + 1
+        fill[end] = 0
+
+    def _own_segments(self) -> Segments | None:
+        """The newest ``round_segments`` of this round's episode starts (then forgotten)."""
+        rows = np.concatenate(self._new)[-self.settings.round_segments:] if self._new \
+            else np.zeros((0, self._width), dtype=np.int64)
+        self._new = []
+        if rows.shape[0] == 0:
+            return None
+        t, n_q = self.settings.round_length, self.product.n_dfa_states
+        flat = rows[:, :t + 1]
+        return Segments.from_states(self.product, flat // n_q, flat % n_q, rows[:, t + 1:])
+
+    # ---- rounds
+    def _round(self, rng: np.random.Generator, new: Segments | None) -> RewardTable | None:
         t0 = time.perf_counter()
         from rlaf_learn.feedback.reward_model import train_reward  # torch: only when used
 
         s = self.settings
-        new = rollout_segments(self.product, s.round_segments, s.round_length, rng,
-                               policy=policy, coverage=False, epsilon=epsilon)
-        self.env_steps += s.round_segments * s.round_length
+        if new is None:
+            return None
         segments = new if self.segments is None else concat(self.segments, new)
-        scores = subtask_scores(self.product, segments, ScoreWeights())
+        scores = subtask_scores(self.product, segments, s.weights)
         # New pairs are drawn among all segments so far, so old and new get compared.
-        fresh = preferences(scores, s.round_pairs * s.round_segments, rng)
+        fresh = preferences(scores, s.round_pairs * new.n, rng)
         prefs = fresh if self.prefs is None else Preferences(
             *(np.concatenate([getattr(self.prefs, f), getattr(fresh, f)])
               for f in ("first", "second", "label")))
@@ -290,14 +371,30 @@ class DynamicMethod(_Learned):
         self.reward_seconds += time.perf_counter() - t0
         return table
 
+    def _rollouts(self, rng: np.random.Generator, policy: np.ndarray | None,
+                  epsilon: float) -> Segments:
+        s = self.settings
+        self.env_steps += s.round_segments * s.round_length
+        return rollout_segments(self.product, s.round_segments, s.round_length, rng,
+                                policy=policy, coverage=False, epsilon=epsilon)
+
     def start(self, rng: np.random.Generator) -> RewardTable:
-        return self._round(rng, None, 1.0)
+        if self.settings.collect == "own":
+            flat = np.zeros(self.product.n_env_states * self.product.n_dfa_states
+                            * self.product.n_actions)
+            return learned_table(self.product, flat, self.gamma)[0]
+        table = self._round(rng, self._rollouts(rng, None, 1.0))
+        assert table is not None
+        return table
 
     def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
+        if self.settings.collect == "own":
+            return self._round(rng, self._own_segments())
         p = self.product
         policy = learner.q.reshape(p.n_env_states, p.n_dfa_states, p.n_actions)
         eps = self.settings.collect_epsilon
-        return self._round(rng, policy, learner.epsilon() if eps is None else eps)
+        return self._round(rng, self._rollouts(rng, policy,
+                                               learner.epsilon() if eps is None else eps))
 
     def finished(self, evals: list[dict[str, float]]) -> bool:
         s = self.settings
@@ -315,6 +412,11 @@ class DynamicMethod(_Learned):
     def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
         js, arrays, tensors = super().state()
         js["rounds"] = self.rounds
+        if self._s is not None:
+            assert self._a is not None and self._fill is not None
+            arrays.update({"own.s": self._s, "own.a": self._a, "own.fill": self._fill,
+                           "own.new": (np.concatenate(self._new) if self._new else
+                                       np.zeros((0, self._width), dtype=np.int64))})
         if self.segments is not None and self.prefs is not None:
             for f in ("states", "dfa_states", "actions", "label_ids"):
                 arrays[f"segments.{f}"] = getattr(self.segments, f)
@@ -326,6 +428,11 @@ class DynamicMethod(_Learned):
                    tensors: dict[str, torch.Tensor]) -> None:
         super().load_state(js, arrays, tensors)
         self.rounds = int(js["rounds"])
+        if "own.s" in arrays:
+            self._s, self._a = arrays["own.s"].copy(), arrays["own.a"].copy()
+            self._fill = arrays["own.fill"].copy()
+            new = np.asarray(arrays["own.new"], dtype=np.int64).reshape(-1, self._width)
+            self._new = [new] if new.shape[0] else []
         if "segments.states" in arrays:
             self.segments = Segments(*(arrays[f"segments.{f}"] for f in
                                        ("states", "dfa_states", "actions", "label_ids")))
