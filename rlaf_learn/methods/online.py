@@ -431,7 +431,7 @@ class OnlineMethod(Method):
         if n > cap or windows.shape[1:] != self._ring.shape[1:]:
             raise ValueError("the checkpoint's windows do not fit the settings")
         self._ring[:n], self._ring_q[:n] = windows, arrays["window_q"]
-        self._written = int(js.get("written", n))
+        self._written = int(js["written"]) if "written" in js else n
         if self._written > cap:  # a full ring: the oldest first, as windows gave them
             self._ring = np.roll(self._ring, self._written % cap, axis=0)
             self._ring_q = np.roll(self._ring_q, self._written % cap)

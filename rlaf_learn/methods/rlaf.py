@@ -28,11 +28,11 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from rlaf_learn.agents.q_learning import QLearner, RewardTable, absorbing_values
+from rlaf_learn.envs.base import DISTANCES
 from rlaf_learn.feedback.preferences import Preferences, preferences
 from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
 from rlaf_learn.feedback.scoring import ScoreWeights, subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
-from rlaf_learn.envs.base import DISTANCES
 from rlaf_learn.methods.base import Method, register_method
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
@@ -144,7 +144,7 @@ class StaticSettings(LearnedSettings):
     def resolve(self, env_id: str) -> StaticSettings:
         done = super().resolve(env_id)
         if done.n_segments is not None:
-            return done  # type: ignore[no-any-return]
+            return done
         return replace(done, n_segments=SEGMENTS_BY_ENV.get(env_id, 3000))
 
 
