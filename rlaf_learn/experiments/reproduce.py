@@ -218,6 +218,8 @@ class Ablation:
     variants: Mapping[str, tuple[str, Any]]
     """``label -> (method, its Settings or None for its defaults)``, in table order."""
     seeds: int = 10
+    steps: int | None = None
+    """Env-step budget of every run (``None``: each env's default)."""
     text: str = ""
     """What the variants are (a paragraph above the table)."""
 
@@ -228,7 +230,7 @@ class Ablation:
             claim = Claim(label, (method,), ())
             slug = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
             out.append(Study(f"{self.name}/{slug}", f"{self.title}: {label}", self.envs,
-                             (method,), claim, seeds=self.seeds,
+                             (method,), claim, seeds=self.seeds, steps=self.steps,
                              settings={method: settings} if settings is not None else {}))
         return out
 
@@ -245,6 +247,7 @@ ABLATIONS: tuple[Ablation, ...] = (
         name="online-ablation",
         title="What each part of `online` is worth",
         envs=TEACHERS,
+        steps=200_000,  # every variant that converges at all does so well before
         variants={
             "online": ("online", None),
             "no relabelling": _online(relabel=False),
@@ -290,7 +293,9 @@ def ablation_section(ablation: Ablation, out: Path) -> list[str]:
             cells[(r.env, label)] = text
     labels = list(ablation.variants)
     lines = [f"### {ablation.title}", "", ablation.text, "",
-             f"Env steps to the criterion (mean [95% interval] over {ablation.seeds} seeds); "
+             f"Env steps to the criterion (mean [95% interval] over {ablation.seeds} seeds, "
+             + (f"budget {ablation.steps:,} env steps" if ablation.steps else
+                "each env's default budget") + "); "
              "the runs: `python -m rlaf_learn.cli.reproduce --studies "
              f"{ablation.name}`.", "",
              "| env | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]

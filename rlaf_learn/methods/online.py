@@ -103,10 +103,12 @@ class OnlineSettings:
     correct_q: bool = True
     """Shift the Q-values already updated by the change of potential at each refit
     (Q += phi_old - phi_new); the untried ones start afresh from the new potential."""
-    prior: Literal["score", "level", "zero"] = "score"
-    """The potential before the first fit: the subtask score of the state itself
-    (w_s * level(q) - w_d * d(s, q), with the distance setting), the DFA's progress level
-    alone (w_s * level(q)), or 0."""
+    prior: Literal["value", "score", "level", "zero"] = "value"
+    """The potential before the first fit: value (minus the discounted cost of the steps
+    the subtask score's parts predict to acceptance: the distance d(s, q) to the next
+    subgoal, then the env's typical gap between subgoals for each further DFA level), the
+    subtask score of the state itself (w_s * level(q) - w_d * d(s, q), scaled), the DFA's
+    progress level alone, or 0."""
     distance: str | None = None
     """The subtask score's distance to the next subgoal: graph, euclidean, manhattan or
     none (see static's --distance); None: graph."""
@@ -134,8 +136,8 @@ class OnlineSettings:
             "refit_growth": (0 <= self.refit_growth <= 100, "must be in [0, 100]"),
             "shaping": (self.shaping in ("potential", "arrival"),
                         "must be 'potential' or 'arrival'"),
-            "prior": (self.prior in ("score", "level", "zero"),
-                      "must be 'score', 'level' or 'zero'"),
+            "prior": (self.prior in ("value", "score", "level", "zero"),
+                      "must be 'value', 'score', 'level' or 'zero'"),
             "step_cost": (0 < self.step_cost <= 1e6, "must be in (0, 1e6]"),
             "margin": (0 < self.margin <= 1e6, "must be in (0, 1e6]"),
             "fit_iterations": (0 <= self.fit_iterations <= 100_000,
@@ -334,6 +336,14 @@ class OnlineMethod(Method):
         w = resolved_weights(p, s.weights)
         assert w.w_s is not None
         level = w.w_s * (tables.level - tables.level[p.accepting].max())
+        if s.prior == "value":
+            # Steps to acceptance as the score's parts predict them: to the next subgoal,
+            # then one typical gap per further level; phi is minus their discounted cost,
+            # the value of the base reward if the prediction were exact.
+            to_go = np.maximum(tables.level[p.accepting].max() - tables.level - 1.0, 0.0)
+            steps = tables.subgoal_distance.T + self._gap() * to_go[None, :]
+            g = self.gamma
+            return (-s.step_cost * (1.0 - g ** steps) / (1.0 - g)).reshape(n_s * n_q)
         if s.prior == "level":
             # Untried states look as far from their subgoal as any state can (the cap), so
             # that what experience shows is never worse than what it has not shown.
@@ -341,14 +351,32 @@ class OnlineMethod(Method):
         # The score of the state itself: progress, less the distance to the next subgoal.
         return (level[None, :] - w.w_d * tables.subgoal_distance.T).reshape(n_s * n_q)
 
+    def _gap(self) -> float:
+        """The env's typical distance between subgoals: from a state where one proposition
+        holds to the nearest state of another, averaged over the states and the pairs of
+        propositions (with the distance setting; at least one step)."""
+        model = self.product.model
+        dist = model.distances_of(self.settings.weights.distance)
+        gaps = []
+        for p in model.props:
+            at = np.array([p in model.labels(x) for x in range(model.n_states)])
+            for p2 in model.props:
+                d = dist[p2][at] if p2 != p and at.any() else np.zeros(0)
+                d = d[np.isfinite(d)]
+                if d.size:
+                    gaps.append(float(d.mean()))
+        return max(1.0, float(np.mean(gaps))) if gaps else 1.0
+
     def _bounded(self, phi: np.ndarray) -> np.ndarray:
-        """``phi`` scaled into ``(1 - gamma) |phi| <= step_cost / 2``.
+        """``phi`` scaled into ``(1 - gamma) |phi| <= step_cost`` (half that for the score
+        and level priors, whose scale is arbitrary).
 
         Discounting makes standing still worth ``(1 - gamma) |phi|`` under a
         negative potential; kept below the step cost, no step that makes no
         progress looks like a gain.
         """
-        bound = 0.5 * self.settings.step_cost / (1.0 - self.gamma)
+        half = 1.0 if self.settings.prior == "value" else 0.5
+        bound = half * self.settings.step_cost / (1.0 - self.gamma)
         top = float(np.abs(phi).max()) if phi.size else 0.0
         return phi * (bound / top) if top > bound else phi
 
