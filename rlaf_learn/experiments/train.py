@@ -169,6 +169,7 @@ class _Run:
     def start(self) -> None:
         table = self.method.start(self.rng)
         self.learner = QLearner(self.product, self.q_config, table)
+        self.learner.q[:] = self.method.q_init
 
     def evaluate(self, round_end: bool) -> dict[str, float]:
         assert self.learner is not None and self.learner.max_episode_steps is not None

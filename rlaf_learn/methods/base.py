@@ -75,6 +75,9 @@ class Method:
         self.round_steps: int | None = None
         #: Sees every step of the agent (:meth:`QLearner.run`'s observer); ``None``: no need.
         self.observer: Observer | None = None
+        #: The agent's Q-values before any update (0: every untried action looks as good
+        #: as an unpunished one).
+        self.q_init = 0.0
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         """The reward the agent starts with (may collect data and learn)."""

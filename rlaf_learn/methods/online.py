@@ -115,6 +115,11 @@ class OnlineSettings:
     shaping: Literal["potential", "arrival"] = "potential"
     """How the potential enters the reward: gamma * phi(s', q') - phi(s, q), which keeps the
     optimal policy; or phi(s', q') on arrival (an ablation: it does not)."""
+    q_init: float = -20.0
+    """The agent's Q-values before any update, relative to the potential: below 0, an
+    untried action looks worse than one the potential predicts to be on a shortest way, so
+    the agent follows the potential instead of trying every action everywhere first (with
+    0, the -step_cost base reward makes every untried action look best)."""
     step_cost: float = 1.0
     """The base reward: -step_cost a step until acceptance, and a rejecting sink counts as
     never arriving; the learned potential is shaping on top of it."""
@@ -139,6 +144,7 @@ class OnlineSettings:
             "prior": (self.prior in ("value", "score", "level", "zero"),
                       "must be 'value', 'score', 'level' or 'zero'"),
             "step_cost": (0 < self.step_cost <= 1e6, "must be in (0, 1e6]"),
+            "q_init": (-1e6 <= self.q_init <= 1e6, "must be in [-1e6, 1e6]"),
             "margin": (0 < self.margin <= 1e6, "must be in (0, 1e6]"),
             "fit_iterations": (0 <= self.fit_iterations <= 100_000,
                                "must be in [0, 100000]"),
@@ -248,6 +254,7 @@ class OnlineMethod(Method):
         self.observer = self._observe
         self._free = ~product.flat_done
         self.phi = self._bounded(np.where(self._free, self._prior(), 0.0))
+        self.q_init = s.q_init
         # A ring of the newest max_windows windows (env states) and their first DFA states.
         self._ring = np.zeros((s.max_windows, s.window + 1), dtype=np.int64)
         self._ring_q = np.zeros(s.max_windows, dtype=np.int64)
