@@ -128,7 +128,7 @@ def absorbing_values(product: TabularProduct, reward: np.ndarray, gamma: float,
         rq = r[:, q, :]  # (S, A)
         v = np.zeros(n_s)
         for _ in range(max_iter):
-            new = (rq + gamma * v[product.env_next]).max(axis=1)
+            new = (rq + gamma * (v[product.env_outcomes] * product.env_probs).sum(-1)).max(axis=1)
             if np.max(np.abs(new - v)) < tol:
                 v = new
                 break
@@ -144,10 +144,10 @@ def optimal_q(product: TabularProduct, table: RewardTable, gamma: float,
     Done product states keep ``Q = 0``; arriving in one is worth
     ``table.terminal_value``, as in :class:`QLearner`.
     """
-    nxt, done = product.flat_next, product.flat_done
+    done = product.flat_done
     q = np.zeros_like(table.reward)
     for _ in range(max_iter):
-        v_next = np.where(done[nxt], table.terminal_value[nxt], q.max(axis=1)[nxt])
+        v_next = product.expected(np.where(done, table.terminal_value, q.max(axis=1)))
         new = np.where(done[:, None], 0.0, table.reward + gamma * v_next)
         if np.max(np.abs(new - q)) < tol:
             return new
@@ -217,6 +217,7 @@ def evaluate(product: TabularProduct, q: np.ndarray, n_episodes: int, max_steps:
     rejecting sink, or after ``max_steps``. Success means the DFA accepted;
     the true return sums ``true_reward`` (default: the ``known`` reward).
     """
+    true_reward_given = true_reward is not None
     true_reward = product.flat_reward if true_reward is None else true_reward
     accepting = product.flat_accepting
     p = np.full(n_episodes, product.flat_index(*product.initial), dtype=np.int64)
@@ -229,13 +230,21 @@ def evaluate(product: TabularProduct, q: np.ndarray, n_episodes: int, max_steps:
         if idx.size == 0:
             break
         a = greedy_actions(q[p[idx]], rng.random((idx.size, q.shape[1])))
-        ret[idx] += true_reward[p[idx], a]
-        p2 = product.flat_next[p[idx], a]
+        p2 = product.sample_flat_next(p[idx], a, rng)
+        ret[idx] += (true_reward[p[idx], a] if true_reward_given or not product.stochastic
+                     else _letter_reward(product, p[idx], p2))
         p[idx] = p2
         length[idx] += 1
         success[idx] = accepting[p2]
         running[idx] = ~product.flat_done[p2]
     return EvalResult(success, length, ret)
+
+
+def _letter_reward(product: TabularProduct, p: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """The ``known`` reward of the transitions ``p -> p2`` actually taken (a stochastic
+    product's :attr:`~TabularProduct.flat_reward` is its expectation)."""
+    n_q = product.n_dfa_states
+    return np.asarray(product.reward[p % n_q, product.label_ids[p2 // n_q]])
 
 
 class QLearner:
@@ -262,7 +271,9 @@ class QLearner:
         self._accepting = product.flat_accepting
         self._live_q = np.flatnonzero(~product.done)
         self._done = product.flat_done
-        self._next = np.ascontiguousarray(product.flat_next).reshape(-1)
+        self._stochastic = product.stochastic
+        self._next = (np.zeros(0, dtype=np.int64) if product.stochastic
+                      else np.ascontiguousarray(product.flat_next).reshape(-1))
         self._true = np.ascontiguousarray(product.flat_reward, dtype=np.float64).reshape(-1)
         self._start = int(product.flat_index(*product.initial))
         self._index = np.arange(b * (self._live_q.size if config.counterfactual else 1))
@@ -299,10 +310,12 @@ class QLearner:
         s, q = self.product.reset(n, rng, coverage=True)
         return np.asarray(self.product.flat_index(s, q), dtype=np.int64)
 
-    def _update(self, pair: np.ndarray) -> None:
-        """One TD update of every ``pair = p * A + a``; repeats get their mean TD error."""
+    def _update(self, pair: np.ndarray, nxt: np.ndarray | None = None) -> None:
+        """One TD update of every ``pair = p * A + a``; repeats get their mean TD error.
+
+        ``nxt``: the flat product states reached (default: the deterministic model's)."""
         flat = self.q.reshape(-1)
-        rows = self.q.take(self._next[pair], axis=0)
+        rows = self.q.take(self._next[pair] if nxt is None else nxt, axis=0)
         if self._index.size < pair.size:
             self._index = np.arange(pair.size)
         # argmax then gather: numpy is much faster at that than at max over a short axis.
@@ -341,15 +354,29 @@ class QLearner:
             explore = u[:, n_a] < self.epsilon()
             a[explore] = (u[explore, n_a + 1] * n_a).astype(np.int64)
             pair = p * n_a + a
-            if self.config.counterfactual:
-                # The same env move from every live DFA state: (s, q') is flat
-                # index s * Q + q', and flat_next advances q' on the label reached.
-                base = (p - p % n_q) * n_a + a
-                self._update((base[:, None] + live[None, :] * n_a).ravel())
+            if self._stochastic:
+                # One env outcome drawn per copy, shared by its counterfactual replays.
+                s2 = self.product.sample_env_next(p // n_q, a, rng)
+                lab2 = self.product.label_ids[s2]
+                p2 = s2 * n_q + self.product.delta[p % n_q, lab2]
+                if self.config.counterfactual:
+                    base = (p - p % n_q) * n_a + a
+                    cf_next = s2[:, None] * n_q + self.product.delta[live][:, lab2].T
+                    self._update((base[:, None] + live[None, :] * n_a).ravel(),
+                                 cf_next.ravel())
+                else:
+                    self._update(pair, p2)
+                self.ep_return += self.product.reward[p % n_q, lab2]
             else:
-                self._update(pair)
-            p2 = nxt[pair]
-            self.ep_return += true_r[pair]
+                if self.config.counterfactual:
+                    # The same env move from every live DFA state: (s, q') is flat
+                    # index s * Q + q', and flat_next advances q' on the label reached.
+                    base = (p - p % n_q) * n_a + a
+                    self._update((base[:, None] + live[None, :] * n_a).ravel())
+                else:
+                    self._update(pair)
+                p2 = nxt[pair]
+                self.ep_return += true_r[pair]
             self.ep_length += 1
             self.env_steps += b
             end = done[p2] | (self.ep_length >= max_len)

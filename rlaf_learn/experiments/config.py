@@ -15,6 +15,8 @@ from typing import Any
 from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig
 from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.methods import get_method
+from rlaf_learn.tasks.enumerate import NEURAL_HINT
+from rlaf_learn.tasks.task import get_task, is_user_env
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_spec.errors import RlafError
 
@@ -69,11 +71,24 @@ class TrainConfig:
     """
 
     env: str
-    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0."""
+    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0; or your own env: a
+    gymnasium id, package.module:Class, or a name given to register_task (with labeller
+    and spec; docs/your-environment.md)."""
     method: str = "dynamic"
     """A name of rlaf_learn.methods.METHODS."""
     spec: str | None = None
     """A .ltl file; None: the env's shipped spec."""
+    labeller: str | None = None
+    """Your env's labelling function, package.module:function, (env, obs, info) -> set of
+    propositions (env is the unwrapped env)."""
+    distance: str | None = None
+    """Your env's distance, package.module:function, (env, prop) -> float; None: shortest
+    paths on the enumerated model."""
+    state_key: str | None = None
+    """What identifies your env's state for the tabular route, package.module:function,
+    env -> hashable; None: the observation (a Discrete one)."""
+    env_kwargs: str | None = None
+    """Keyword arguments of your env, a JSON object, e.g. '{"is_slippery": false}'."""
     seed: int = 0
     """Seeds everything (training, evaluation, reward model)."""
     steps: int | None = None
@@ -133,14 +148,9 @@ def resolve(config: TrainConfig) -> TrainConfig:
 
     Errors say which setting to change; they do not need the env built.
     """
-    e = entry(config.env)  # an unknown id raises, listing the known ones
-    if not e.discrete:
-        raise RlafError(f"{config.env} is continuous; `rlaf train` trains tabular agents on "
-                        "the discrete envs: " + ", ".join(i for i, x in ENVS.items()
-                                                          if x.discrete))
     agent = config.agent
     if agent.max_episode_steps is None:
-        agent = replace(agent, max_episode_steps=e.max_episode_steps)
+        agent = replace(agent, max_episode_steps=_step_limit(config))
     # Chunks of whole batches keep every run's chunking, and so its result, the same.
     b = agent.n_envs
     evaluation = replace(config.evaluation,
@@ -148,3 +158,26 @@ def resolve(config: TrainConfig) -> TrainConfig:
     return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
                    agent=agent, evaluation=evaluation,
                    settings=config.method_settings.resolve(config.env))
+
+
+def _step_limit(config: TrainConfig) -> int:
+    """The env's registered step limit; a user's env without one must be given it."""
+    if is_user_env(config.env):
+        task = get_task(config.env, config.labeller, config.spec, config.distance,
+                        config.state_key, config.env_kwargs)
+        limit = task.step_limit()
+        if limit is None:
+            raise RlafError(f"{config.env} has no registered step limit; give "
+                            "--max-episode-steps N (the episode length at which to truncate)")
+        return limit
+    e = entry(config.env)  # an unknown id raises, listing the known ones
+    given = [f for f in ("labeller", "distance", "state_key", "env_kwargs")
+             if getattr(config, f) is not None]
+    if given:
+        raise RlafError(f"--{given[0].replace('_', '-')} is for your own env; {config.env} "
+                        "labels its own states (drop the flag)")
+    if not e.discrete:
+        raise RlafError(f"{config.env} is continuous: it has no tabular model, and "
+                        f"{NEURAL_HINT}; the discrete envs: "
+                        + ", ".join(i for i, x in ENVS.items() if x.discrete))
+    return e.max_episode_steps

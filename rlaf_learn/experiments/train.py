@@ -70,6 +70,7 @@ from rlaf_learn.experiments.run_folder import (
 from rlaf_learn.methods import Method, get_method
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import check_labels, optimal_steps
+from rlaf_learn.tasks.task import check_method, tabular_product
 from rlaf_spec.errors import RlafError
 
 # TrainConfig and its defaults are defined in experiments.config and used from here too.
@@ -130,7 +131,10 @@ class _Run:
 
     def __init__(self, config: TrainConfig) -> None:
         self.config = config
-        self.product = TabularProduct.from_env(config.env, config.spec)
+        self.product = tabular_product(config.env, config.spec, config.labeller,
+                                       config.distance, config.state_key, config.env_kwargs,
+                                       config.agent.max_episode_steps)
+        check_method(self.product, config.method, config.env)
         _check_spec(self.product, config)
         self.optimal = optimal_steps(self.product)
         kind = get_method(config.method)

@@ -166,7 +166,7 @@ def rollout_segments(
     for t in range(length):
         s, q = states[:, t], dfa_states[:, t]
         a = _actions(policy, s, q, product.n_actions, epsilon, rng)
-        out = product.step(s, q, a)
+        out = product.step(s, q, a, rng)
         actions[:, t] = a
         states[:, t + 1] = out.states
         # Keep accepting states (and sinks) absorbing even when the DFA would leave them.

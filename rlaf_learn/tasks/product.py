@@ -35,8 +35,12 @@ from rlaf_spec import DFA, Spec, load_spec
 from rlaf_spec.analysis import distances, rejecting_sinks
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "TabularProduct",
-           "resolve_dfa"]
+__all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "STOCHASTIC_METHODS",
+           "TabularProduct", "resolve_dfa"]
+
+#: The methods that train on a stochastic tabular model (a slippery FrozenLake): the
+#: automaton baselines, whose rewards are expectations over the next state.
+STOCHASTIC_METHODS = ("known", "shaping", "rm", "crm", "lpopl")
 
 #: ``labeller(obs, info) -> the set of true propositions``.
 Labeller = Callable[[Any, dict[str, Any]], Collection[str]]
@@ -230,7 +234,14 @@ class TabularProduct:
         self.model, self.dfa = model, dfa
         #: The env's episode step limit (from its gymnasium registration), if it has one.
         self.max_episode_steps = max_episode_steps
-        self.env_next = model.transitions
+        #: Whether a (state, action) can lead to more than one env state (``model.probs``).
+        self.stochastic = model.stochastic
+        #: ``(S, A, K)``: the possible next env states and their probabilities (``K = 1``
+        #: and probability 1 for a deterministic model).
+        self.env_outcomes = (model.transitions if model.stochastic
+                             else model.transitions[:, :, None])
+        self.env_probs = (model.probs if model.probs is not None
+                          else np.ones(self.env_outcomes.shape))
         self.label_ids = model.label_ids
         self.delta = np.array(dfa.step_table(model.label_sets), dtype=np.int64).reshape(
             dfa.states, len(model.label_sets))
@@ -265,6 +276,65 @@ class TabularProduct:
                    weights, limit)
 
     @property
+    def env_next(self) -> np.ndarray:
+        """``(S, A)``: the next env state of a deterministic model.
+
+        A stochastic model has none: code that needs it raises a
+        :class:`RlafError` naming the computation, instead of treating the env as
+        deterministic; use :meth:`sample_env_next` or :meth:`expected`.
+        """
+        if self.stochastic:
+            raise RlafError("this computation needs a deterministic env model, and this env "
+                            "is stochastic (e.g. a slippery FrozenLake); methods that work on "
+                            "stochastic envs: " + ", ".join(STOCHASTIC_METHODS))
+        return self.model.transitions
+
+    def sample_env_next(self, states: np.ndarray, actions: np.ndarray,
+                        rng: np.random.Generator | None) -> np.ndarray:
+        """The next env states of ``(states, actions)``: drawn from ``rng`` if stochastic."""
+        if not self.stochastic:
+            return self.model.transitions[states, actions]
+        if rng is None:
+            raise ValueError("stepping a stochastic product needs rng, a numpy Generator")
+        cum = self.env_probs[states, actions].cumsum(axis=-1)
+        u = rng.random(np.shape(states))[..., None]
+        k = np.minimum((u >= cum).sum(axis=-1), cum.shape[-1] - 1)
+        return np.take_along_axis(self.env_outcomes[states, actions], k[..., None],
+                                  axis=-1)[..., 0]
+
+    def sample_flat_next(self, p: np.ndarray, actions: np.ndarray,
+                         rng: np.random.Generator | None) -> np.ndarray:
+        """The next flat product states of flat states ``p`` under ``actions``."""
+        if not self.stochastic:
+            return self.flat_next[p, actions]
+        n_q = self.dfa.states
+        s2 = self.sample_env_next(p // n_q, actions, rng)
+        return s2 * n_q + self.delta[p % n_q, self.label_ids[s2]]
+
+    @cached_property
+    def flat_outcomes(self) -> np.ndarray:
+        """``(S*Q, A, K)``: the possible next flat product states (probabilities:
+        :attr:`flat_probs`)."""
+        s2 = self.env_outcomes  # (S, A, K)
+        q2 = self.delta[:, self.label_ids[s2]]  # (Q, S, A, K)
+        n_q = self.dfa.states
+        return (s2[None] * n_q + q2).transpose(1, 0, 2, 3).reshape(
+            -1, self.n_actions, s2.shape[-1])
+
+    @cached_property
+    def flat_probs(self) -> np.ndarray:
+        """``(S*Q, A, K)``: probabilities of :attr:`flat_outcomes`."""
+        return np.repeat(self.env_probs, self.dfa.states, axis=0)
+
+    def expected(self, values: np.ndarray) -> np.ndarray:
+        """``E[values[p']]`` for every flat product state and action, ``(S*Q, A)``
+        (``values`` over flat product states); for a deterministic model
+        ``values[flat_next]``."""
+        if not self.stochastic:
+            return np.asarray(values)[self.flat_next]
+        return (np.asarray(values)[self.flat_outcomes] * self.flat_probs).sum(axis=-1)
+
+    @property
     def n_env_states(self) -> int:
         return self.model.n_states
 
@@ -288,9 +358,13 @@ class TabularProduct:
         live = np.flatnonzero(~self.done)
         return rng.choice(self.model.valid_states, batch), rng.choice(live, batch)
 
-    def step(self, states: np.ndarray, dfa_states: np.ndarray, actions: np.ndarray) -> ProductStep:
-        """Step ``B`` product states at once (no auto-reset: the caller decides)."""
-        s2 = self.env_next[states, actions]
+    def step(self, states: np.ndarray, dfa_states: np.ndarray, actions: np.ndarray,
+             rng: np.random.Generator | None = None) -> ProductStep:
+        """Step ``B`` product states at once (no auto-reset: the caller decides).
+
+        A stochastic model draws the next env states from ``rng``.
+        """
+        s2 = self.sample_env_next(states, actions, rng)
         lab = self.label_ids[s2]
         return ProductStep(s2, self.delta[dfa_states, lab], self.reward[dfa_states, lab],
                            self.done[self.delta[dfa_states, lab]], self.progress[dfa_states, lab])
@@ -317,9 +391,12 @@ class TabularProduct:
         """A value keyed by ``(q, label id of s')``, ``(Q, L)``, as a flat ``(S*Q, A)`` table.
 
         Automaton rewards are keyed by the DFA state and the letter read, never
-        by ``(q, q')`` (parallel edges would lose rewards).
+        by ``(q, q')`` (parallel edges would lose rewards). For a stochastic model
+        it is the expected value over the next env state (Q-learning from sampled
+        transitions needs only the expected reward).
         """
-        r = np.asarray(by_label)[:, self.label_ids[self.env_next]]  # (Q, S, A)
+        r = (np.asarray(by_label)[:, self.label_ids[self.env_outcomes]]
+             * self.env_probs[None]).sum(axis=-1)  # (Q, S, A)
         return np.ascontiguousarray(r.transpose(1, 0, 2).reshape(-1, self.n_actions),
                                     dtype=np.float64)
 

@@ -6,6 +6,13 @@ product state to an accepting one is a shortest path in the product graph
 prints it for the start state; tests and agents use :func:`steps_to_acceptance`
 as the optimal value of every product state.
 
+A stochastic model (an enumerated user env such as a slippery FrozenLake) has
+no sure number of steps: there the search runs over the transitions of
+positive probability (the fewest steps with which acceptance is *possible*),
+and :func:`success_probability` gives what a policy can reach at best, the
+largest probability of acceptance within the step limit (finite-horizon value
+iteration), or that of a given greedy policy.
+
 >>> import rlaf_learn
 >>> solve("rlaf/IronSword-v0")
 23
@@ -21,7 +28,8 @@ import numpy as np
 from rlaf_learn.tasks.product import SpecLike, TabularProduct
 from rlaf_spec.errors import RlafError
 
-__all__ = ["check_labels", "optimal_plan", "optimal_steps", "solve", "steps_to_acceptance"]
+__all__ = ["check_labels", "optimal_plan", "optimal_steps", "solve", "steps_to_acceptance",
+           "success_probability"]
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +70,7 @@ def optimal_steps(product: TabularProduct, start: tuple[int, int] | None = None)
     depth = 0
     while frontier.size:
         depth += 1
-        nxt = np.unique(product.flat_next[frontier].ravel())
+        nxt = np.unique(_successors(product, frontier))
         nxt = nxt[~seen[nxt]]
         if accepting[nxt].any():
             return depth
@@ -71,16 +79,29 @@ def optimal_steps(product: TabularProduct, start: tuple[int, int] | None = None)
     return None
 
 
+def _successors(product: TabularProduct, flat: np.ndarray) -> np.ndarray:
+    """The flat product states reachable in one step, with positive probability, from ``flat``."""
+    if not product.stochastic:
+        return product.flat_next[flat].ravel()
+    return product.flat_outcomes[flat][product.flat_probs[flat] > 0]
+
+
 def steps_to_acceptance(product: TabularProduct) -> np.ndarray:
     """``d[s, q]``: fewest steps from every product state to acceptance (``inf`` if none).
 
-    Accepting product states are 0 (the episode ends there).
+    Accepting product states are 0 (the episode ends there). For a stochastic
+    model, the fewest steps with which acceptance is possible.
     """
     accepting = product.flat_accepting
     d = np.where(accepting, 0.0, np.inf)
-    nxt = product.flat_next
+    if product.stochastic:
+        nxt = product.flat_outcomes.reshape(product.flat_outcomes.shape[0], -1)
+        never = (product.flat_probs <= 0).reshape(nxt.shape)
+    else:
+        nxt, never = product.flat_next, np.zeros(product.flat_next.shape, dtype=bool)
     while True:
-        new = np.where(accepting, 0.0, np.minimum(d, 1.0 + d[nxt].min(axis=1)))
+        new = np.where(accepting, 0.0,
+                       np.minimum(d, 1.0 + np.where(never, np.inf, d[nxt]).min(axis=1)))
         if np.array_equal(new, d):
             return d.reshape(product.n_env_states, product.n_dfa_states)
         d = new
@@ -99,6 +120,31 @@ def optimal_plan(product: TabularProduct) -> list[int]:
         plan.append(a)
         p = int(product.flat_next[p, a])
     return plan
+
+
+def success_probability(product: TabularProduct, horizon: int,
+                        q: np.ndarray | None = None) -> float:
+    """Probability of acceptance within ``horizon`` steps from the initial product state.
+
+    With ``q`` ``None``: the largest over all policies (backward induction, so
+    the best policy may depend on the steps left); with a Q table ``(S*Q, A)``:
+    under its greedy policy (first best action). Exact, by dynamic programming
+    over the model's probabilities.
+
+    >>> import rlaf_learn
+    >>> p = TabularProduct.from_env("rlaf/IronSword-v0")
+    >>> success_probability(p, 22), success_probability(p, 23)
+    (0.0, 1.0)
+    """
+    accepting, done = product.flat_accepting, product.flat_done
+    greedy = None if q is None else np.asarray(q).argmax(axis=1)
+    v = accepting.astype(np.float64)
+    rows = np.arange(v.size)
+    for _ in range(horizon):
+        ev = product.expected(v)  # (S*Q, A)
+        best = ev.max(axis=1) if greedy is None else ev[rows, greedy]
+        v = np.where(accepting, 1.0, np.where(done, 0.0, best))
+    return float(v[product.flat_index(*product.initial)])
 
 
 def solve(env_id: str, spec: SpecLike = None) -> int | None:
