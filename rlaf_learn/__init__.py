@@ -10,7 +10,9 @@
 
 Each package imports only the ones listed above it. The Python API that the
 CLI, the comparison runner, the demo and the reproduction all call
-(:func:`train` for one run; :func:`grid` and :func:`compare` for a comparison):
+(:func:`train` for one run; :func:`grid` and :func:`compare` for a comparison;
+:class:`Task` and :func:`register_task` for your own environment,
+docs/your-environment.md):
 
 >>> import rlaf_learn, tempfile
 >>> config = rlaf_learn.TrainConfig(env="rlaf/IronSword-v0", method="crm", steps=60_000)
@@ -38,6 +40,7 @@ from rlaf_learn.experiments.compare import CompareResult, compare  # noqa: E402
 from rlaf_learn.experiments.config import EvalConfig, TrainConfig  # noqa: E402
 from rlaf_learn.experiments.grid import Job, grid  # noqa: E402
 from rlaf_learn.experiments.train import resume, train  # noqa: E402
+from rlaf_learn.tasks.task import Task, register_task  # noqa: E402
 
-__all__ = ["CompareResult", "EvalConfig", "Job", "QConfig", "TrainConfig", "compare", "grid",
-           "resume", "train"]
+__all__ = ["CompareResult", "EvalConfig", "Job", "QConfig", "Task", "TrainConfig", "compare",
+           "grid", "register_task", "resume", "train"]

@@ -142,14 +142,44 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _solve(args: argparse.Namespace) -> int:
-    from rlaf_learn.tasks.solve import solve
+    from rlaf_learn.agents.q_learning import QConfig, RewardTable, optimal_q
+    from rlaf_learn.tasks.solve import check_labels, optimal_steps, success_probability
+    from rlaf_learn.tasks.task import is_user_env, tabular_product
 
-    entry(args.env_id)
-    steps = solve(args.env_id, args.spec)  # names the propositions the env never labels
+    if not is_user_env(args.env_id):
+        entry(args.env_id)
+        if args.labeller or args.state_key or args.env_kwargs:
+            raise RlafError(f"--labeller, --state-key and --env-kwargs are for your own env; "
+                            f"{args.env_id} labels its own states")
+    product = tabular_product(args.env_id, args.spec, args.labeller, None, args.state_key,
+                              args.env_kwargs, args.max_episode_steps)
+    if not is_user_env(args.env_id):
+        check_labels(product, args.env_id, args.spec)  # names what the env never labels
+    steps = optimal_steps(product)
+    out: dict[str, Any] = {"env": args.env_id, "optimal_steps": steps}
+    if product.stochastic:
+        horizon = product.max_episode_steps
+        if horizon is None:
+            raise RlafError(f"{args.env_id} is stochastic and has no registered step limit; "
+                            "give --max-episode-steps N (the horizon of the success "
+                            "probability)")
+        gamma = QConfig().gamma
+        known = optimal_q(product, RewardTable.ending(product.flat_reward), gamma)
+        out.update(stochastic=True, horizon=horizon,
+                   max_success_probability=round(success_probability(product, horizon), 4),
+                   known_reward_success_probability=round(
+                       success_probability(product, horizon, known), 4),
+                   gamma=gamma)
     if args.json:
-        print(json.dumps({"env": args.env_id, "optimal_steps": steps}))
+        print(json.dumps(out))
     elif steps is None:
         print(f"{args.env_id}: acceptance is unreachable from the start state")
+    elif product.stochastic:
+        print(f"{args.env_id}: stochastic; acceptance possible in {steps} steps at best; "
+              f"within {out['horizon']} steps with probability at most "
+              f"{out['max_success_probability']}; the optimal policy of the known reward "
+              f"(gamma {gamma}) succeeds with probability "
+              f"{out['known_reward_success_probability']}")
     else:
         print(f"{args.env_id}: {steps} steps to acceptance (optimal)")
     return 0 if steps is not None else 1
@@ -172,9 +202,20 @@ def register(subparsers: Any) -> None:
 
     p = subparsers.add_parser("solve", help="optimal steps to acceptance (discrete envs)",
                               description="Exact breadth-first search on the product of a "
-                              "discrete environment and its spec's DFA.")
-    p.add_argument("env_id", metavar="ENV_ID", help="a discrete env id (see `rlaf envs`)")
+                              "discrete environment and its spec's DFA; for a stochastic env "
+                              "also the best probability of acceptance within the step limit.")
+    p.add_argument("env_id", metavar="ENV_ID",
+                   help="a discrete env id (see `rlaf envs`), or your own env: a gymnasium id "
+                        "or package.module:Class with --labeller and --spec")
     p.add_argument("--spec", metavar="SPEC.ltl", help="another spec (default: the env's own)")
+    p.add_argument("--labeller", metavar="MODULE:FUNCTION",
+                   help="your env's labelling function, (env, obs, info) -> set of "
+                        "propositions")
+    p.add_argument("--state-key", metavar="MODULE:FUNCTION",
+                   help="what identifies your env's state (default: a Discrete observation)")
+    p.add_argument("--env-kwargs", metavar="JSON", help="keyword arguments of your env")
+    p.add_argument("--max-episode-steps", metavar="N", type=int,
+                   help="step limit (default: the env's registered one)")
     p.add_argument("--json", action="store_true",
                    help='print {"env": ..., "optimal_steps": N}')
     p.set_defaults(func=_solve)

@@ -34,11 +34,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "train", help="train an agent from a spec on a discrete env",
         description="Train a tabular Q-learning agent on the product of a discrete rlaf env "
-                    "and its spec, with the reward of METHOD. Writes DIR/config.json, "
+                    "and its spec (or of your own env, whose model is enumerated, with "
+                    "--labeller and --spec), with the reward of METHOD. Writes DIR/config.json, "
                     "metrics.csv, eval.csv, summary.json, learning_curve.png and a checkpoint. "
                     "Every setting has a flag; those marked 'per env' default to the env's "
                     "own value (see docs/training.md).")
-    p.add_argument("--env", metavar="ENV_ID", help="discrete env id, e.g. rlaf/DungeonQuest-v0")
+    p.add_argument("--env", metavar="ENV_ID",
+                   help="discrete env id, e.g. rlaf/DungeonQuest-v0; or your own env, a "
+                        "gymnasium id or package.module:Class, with --labeller and --spec "
+                        "(docs/your-environment.md)")
     p.add_argument("--method", metavar="METHOD",
                    help="one of " + ", ".join(METHODS) + " (default: dynamic)")
     p.add_argument("--out", metavar="DIR", help="run folder to write")

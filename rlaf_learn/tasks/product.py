@@ -19,6 +19,7 @@ environment, stepping a batch of ``B`` product states at once in numpy.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Collection
 from functools import cached_property
@@ -38,13 +39,16 @@ from rlaf_spec.errors import RlafError
 __all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "STOCHASTIC_METHODS",
            "TabularProduct", "resolve_dfa"]
 
-#: The methods that train on a stochastic tabular model (a slippery FrozenLake): the
-#: automaton baselines, whose rewards are expectations over the next state.
-STOCHASTIC_METHODS = ("known", "shaping", "rm", "crm", "lpopl")
+#: The methods that train on a stochastic tabular model (a slippery FrozenLake): rewards
+#: keyed by (p, a) are expectations over the next state, segments and Q-learning sample
+#: it. ``online`` needs a deterministic model (its potential reads ``flat_next``).
+STOCHASTIC_METHODS = ("known", "shaping", "rm", "crm", "lpopl", "static", "dynamic")
 
 #: ``labeller(obs, info) -> the set of true propositions``.
 Labeller = Callable[[Any, dict[str, Any]], Collection[str]]
 SpecLike = DFA | Spec | str | os.PathLike[str] | None
+
+log = logging.getLogger(__name__)
 
 
 def _info_labels(obs: Any, info: dict[str, Any]) -> Collection[str]:
@@ -73,6 +77,55 @@ def resolve_dfa(spec: SpecLike, env: gym.Env[Any, Any] | str | None = None) -> D
         raise RlafError(f"no default spec for {env_id or type(env).__name__}; pass spec= "
                         "(a DFA, a Spec or the path of a .ltl file)")
     return load_spec(spec_path(env_id)).dfa
+
+
+#: Spaces gymnasium cannot flatten into a Box; the ``"flat"`` observation drops them.
+UNFLATTENABLE = (spaces.Text, spaces.Graph, spaces.Sequence)
+
+
+def flattenable(space: gym.Space[Any], path: str = "") -> tuple[gym.Space[Any] | None, list[str]]:
+    """``space`` without its parts that gymnasium cannot flatten (``Text``, ``Graph``,
+    ``Sequence``), and the names of the parts dropped (``None``: nothing is left).
+
+    >>> keep, dropped = flattenable(spaces.Dict({"pos": spaces.Discrete(4),
+    ...                                          "mission": spaces.Text(20)}))
+    >>> list(keep.spaces), dropped
+    (['pos'], ['mission (Text)'])
+    """
+    if isinstance(space, UNFLATTENABLE):
+        return None, [f"{path or 'the observation'} ({type(space).__name__})"]
+    if isinstance(space, spaces.Dict | spaces.Tuple):
+        items = (space.spaces.items() if isinstance(space, spaces.Dict)
+                 else enumerate(space.spaces))
+        kept: dict[Any, gym.Space[Any]] = {}
+        dropped: list[str] = []
+        for key, sub in items:
+            name = f"{path}.{key}" if path and isinstance(key, str) else (
+                f"{path}[{key}]" if isinstance(key, int) else str(key))
+            part, lost = flattenable(sub, name)
+            dropped += lost
+            if part is not None:
+                kept[key] = part
+        if not dropped:
+            return space, []
+        if not kept:
+            return None, dropped
+        if isinstance(space, spaces.Dict):
+            return spaces.Dict(kept), dropped
+        return spaces.Tuple(tuple(kept.values())), dropped
+    return space, []
+
+
+def _select(space: gym.Space[Any], kept: gym.Space[Any], obs: Any) -> Any:
+    """The parts of ``obs`` (of ``space``) that ``kept`` (from :func:`flattenable`) keeps."""
+    if kept is space:
+        return obs
+    if isinstance(space, spaces.Dict):
+        assert isinstance(kept, spaces.Dict)
+        return {k: _select(space[k], kept[k], obs[k]) for k in kept.spaces}
+    assert isinstance(space, spaces.Tuple) and isinstance(kept, spaces.Tuple)
+    parts = [i for i, sub in enumerate(space.spaces) if flattenable(sub)[0] is not None]
+    return tuple(_select(space[i], k, obs[i]) for i, k in zip(parts, kept.spaces, strict=True))
 
 
 #: How :class:`ProductWrapper` shows the DFA state beside the env observation.
@@ -124,6 +177,7 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
             observation = "pair" if isinstance(base, spaces.Discrete) else "flat"
         n_q = self.dfa.states
         self._tabular = env.unwrapped if isinstance(env.unwrapped, TabularEnv) else None
+        self._kept: gym.Space[Any] = base
         if observation == "pair":
             if not isinstance(base, spaces.Discrete):
                 raise ValueError("observation='pair' needs a Discrete env observation; "
@@ -134,7 +188,15 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
                 feats = self._tabular.model.features
                 low, high = feats.min(axis=0), feats.max(axis=0)
             else:
-                flat = spaces.flatten_space(base)
+                kept, dropped = flattenable(base)
+                if kept is None:
+                    raise RlafError(f"the observation space {base} has nothing gymnasium can "
+                                    f"flatten ({', '.join(dropped)}); use observation='dict'")
+                if dropped:
+                    log.warning("the flat observation drops what gymnasium cannot flatten: %s",
+                                ", ".join(dropped))
+                self._kept = kept
+                flat = spaces.flatten_space(kept)
                 if not isinstance(flat, spaces.Box):
                     raise ValueError(f"cannot flatten {base} into a Box; use 'dict'")
                 low, high = flat.low, flat.high
@@ -157,7 +219,8 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
         if self._tabular is not None:
             env_part = self._tabular.model.features[int(obs)]
         else:
-            env_part = spaces.flatten(self.env.observation_space, obs)
+            base = self.env.observation_space
+            env_part = spaces.flatten(self._kept, _select(base, self._kept, obs))
         onehot = np.zeros(self.dfa.states, dtype=np.float32)
         onehot[q] = 1.0
         return np.concatenate([np.asarray(env_part, dtype=np.float32), onehot])
@@ -285,8 +348,8 @@ class TabularProduct:
         """
         if self.stochastic:
             raise RlafError("this computation needs a deterministic env model, and this env "
-                            "is stochastic (e.g. a slippery FrozenLake); methods that work on "
-                            "stochastic envs: " + ", ".join(STOCHASTIC_METHODS))
+                            "is stochastic (e.g. a slippery FrozenLake); the methods that train "
+                            "on stochastic envs: " + ", ".join(STOCHASTIC_METHODS))
         return self.model.transitions
 
     def sample_env_next(self, states: np.ndarray, actions: np.ndarray,

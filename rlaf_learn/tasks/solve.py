@@ -26,6 +26,7 @@ import os
 import numpy as np
 
 from rlaf_learn.tasks.product import SpecLike, TabularProduct
+from rlaf_learn.tasks.task import get_task, is_user_env
 from rlaf_spec.errors import RlafError
 
 __all__ = ["check_labels", "optimal_plan", "optimal_steps", "solve", "steps_to_acceptance",
@@ -148,12 +149,16 @@ def success_probability(product: TabularProduct, horizon: int,
 
 
 def solve(env_id: str, spec: SpecLike = None) -> int | None:
-    """Optimal steps to acceptance from the start of a discrete registered env.
+    """Optimal steps to acceptance from the start of a discrete registered env (or of a
+    task registered with :func:`~rlaf_learn.tasks.task.register_task`).
 
     ``spec`` defaults to the env's shipped spec; an unknown or continuous id,
     or a spec over propositions the env never labels (:func:`check_labels`),
     raises :class:`~rlaf_spec.errors.RlafError`.
     """
+    if is_user_env(env_id):  # a task registered by name (register_task)
+        return optimal_steps(get_task(env_id, spec=os.fspath(spec) if spec else None)
+                             .tabular_product())
     product = TabularProduct.from_env(env_id, spec)
     check_labels(product, env_id, spec)
     return optimal_steps(product)

@@ -43,6 +43,7 @@ import importlib
 import json
 import logging
 import os
+import re
 import sys
 from collections.abc import Callable, Collection, Hashable, Mapping
 from dataclasses import dataclass, field
@@ -164,10 +165,12 @@ def make_user_env(env: str | Callable[..., gym.Env[Any, Any]],
                   kwargs: Mapping[str, Any] | None = None) -> gym.Env[Any, Any]:
     """Make ``env``: a gymnasium id, ``"package.module:Class"`` or a factory, with ``kwargs``."""
     kwargs = dict(kwargs or {})
+    if isinstance(env, str):
+        check_env_name(env)
     try:
         if callable(env):
             made = env(**kwargs)
-        elif ":" in env and env.split(":", 1)[0] not in gym.registry and env not in gym.registry:
+        elif _is_class_path(env):
             made = load_callable(env, "--env")(**kwargs)
         else:
             made = gym.make(env, **kwargs)
@@ -180,6 +183,25 @@ def make_user_env(env: str | Callable[..., gym.Env[Any, Any]],
     if not isinstance(made, gym.Env):
         raise RlafError(f"--env {env}: made a {type(made).__name__}, not a gymnasium.Env")
     return made
+
+
+def _is_class_path(env: str) -> bool:
+    """``package.module:Class`` (not gymnasium's own ``module:EnvId-v0`` form)."""
+    _, sep, attr = env.partition(":")
+    return bool(sep) and re.fullmatch(r"[A-Za-z_][\w.]*", attr) is not None \
+        and re.search(r"-v\d+$", attr) is None
+
+
+def check_env_name(env: str) -> None:
+    """A gymnasium id must be registered (``module:Class`` and ``module:EnvId`` are
+    checked when made); an unknown one names the closest registered id."""
+    if ":" in env or env in gym.registry:
+        return
+    close = difflib.get_close_matches(env, list(gym.registry), n=1)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    raise RlafError(f"--env {env}: no gymnasium environment of that id is registered{hint} "
+                    "(give an installed gymnasium id, package.module:Class, or a "
+                    "register_task name)")
 
 
 class CheckedLabeller:
@@ -396,6 +418,7 @@ def get_task(env: str, labeller: str | None = None, spec: str | None = None,
                     env_kwargs={**base.env_kwargs, **kwargs},
                     max_episode_steps=max_episode_steps or base.max_episode_steps,
                     max_states=base.max_states)
+    check_env_name(env)
     if labeller is None:
         known = [e for e in ENVS if e.lower() == env.lower()
                  or e.lower().removeprefix("rlaf/") == env.lower()]
