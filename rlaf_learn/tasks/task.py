@@ -107,7 +107,8 @@ def load_callable(path: str, flag: str) -> Callable[..., Any]:
             hint = f"; did you mean {module_name}:{close[0]}?" if close else ""
             raise RlafError(f"{flag} {path}: {module_name} has no {attr!r}{hint}") from None
     if not callable(obj):
-        raise RlafError(f"{flag} {path}: {attr} is a {type(obj).__name__}, not a function")
+        raise RlafError(f"{flag} {path}: {attr} is of type {type(obj).__name__}, not a "
+                        "function")
     return obj  # type: ignore[no-any-return]
 
 
@@ -227,12 +228,12 @@ class CheckedLabeller:
             raise RlafError(f"labeller {self.name}{where} raised {type(exc).__name__}: "
                             f"{exc}") from None
         if not isinstance(out, set | frozenset):
-            raise RlafError(f"labeller {self.name}{where} returned {out!r} (a "
+            raise RlafError(f"labeller {self.name}{where} returned {out!r} (of type "
                             f"{type(out).__name__}); it must return a set of proposition "
                             "names, e.g. {'goal'} or set()")
         bad = [x for x in out if not isinstance(x, str)]
         if bad:
-            raise RlafError(f"labeller {self.name}{where} returned {bad[0]!r} (a "
+            raise RlafError(f"labeller {self.name}{where} returned {bad[0]!r} (of type "
                             f"{type(bad[0]).__name__}) in its set; propositions are names "
                             "(strings) the spec declares")
         unknown = sorted(out - self.props)
