@@ -15,9 +15,9 @@ from typing import Any
 from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig
 from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.methods import get_method
+from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.enumerate import NEURAL_HINT
 from rlaf_learn.tasks.task import get_task, is_user_env
-from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_spec.errors import RlafError
 
 __all__ = ["BUDGETS", "DEFAULT_BUDGET", "EvalConfig", "MAX_SEED", "TrainConfig", "resolve"]

@@ -38,8 +38,8 @@ from __future__ import annotations
 import copy
 import logging
 from collections import deque
-from dataclasses import replace
 from collections.abc import Callable, Hashable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -108,7 +108,8 @@ def enumerate_model(
     if by_obs and not isinstance(obs_space, spaces.Discrete):
         raise RlafError(f"{name} has observation space {obs_space} and no --state-key: the "
                         "tabular route cannot tell its states apart; give --state-key "
-                        f"package.module:function (env -> hashable) for a small env, or {NEURAL_HINT}")
+                        "package.module:function (env -> hashable) for a small env, or "
+                        f"{NEURAL_HINT}")
     n_a = int(act.n)
 
     def key_of(e: gym.Env[Any, Any], obs: Any) -> Hashable:
@@ -191,9 +192,7 @@ def enumerate_model(
                 if expected is None:
                     if tries + 1 >= SAMPLES:
                         break
-                elif seen - set(expected):
-                    break
-                elif len(seen) == len(expected):
+                elif seen - set(expected) or len(seen) == len(expected):
                     break
             if expected is None:
                 if len(seen) > 1:

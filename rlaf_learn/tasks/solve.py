@@ -157,6 +157,9 @@ def solve(env_id: str, spec: SpecLike = None) -> int | None:
     raises :class:`~rlaf_spec.errors.RlafError`.
     """
     if is_user_env(env_id):  # a task registered by name (register_task)
+        if spec is not None and not isinstance(spec, str | os.PathLike):
+            raise RlafError(f"solve({env_id!r}, spec=...): give the spec as a .ltl path or "
+                            "register the task with it")
         return optimal_steps(get_task(env_id, spec=os.fspath(spec) if spec else None)
                              .tabular_product())
     product = TabularProduct.from_env(env_id, spec)

@@ -54,14 +54,14 @@ from typing import Any
 import gymnasium as gym
 
 from rlaf_learn.envs.base import TabularModel
-from rlaf_learn.envs.registry import ENVS
+from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.tasks.enumerate import DEFAULT_MAX_STATES, enumerate_model
 from rlaf_learn.tasks.product import STOCHASTIC_METHODS, ProductWrapper, TabularProduct
 from rlaf_spec import DFA, Spec, compile, load_spec
 from rlaf_spec.errors import RlafError
 
-__all__ = ["TASKS", "CheckedLabeller", "Labeller", "Task", "check_method", "get_task", "is_user_env",
-           "load_callable", "make_user_env", "parse_env_kwargs", "register_task",
+__all__ = ["TASKS", "CheckedLabeller", "Labeller", "Task", "check_method", "get_task",
+           "is_user_env", "load_callable", "make_user_env", "parse_env_kwargs", "register_task",
            "tabular_product"]
 
 log = logging.getLogger(__name__)
@@ -109,7 +109,8 @@ def load_callable(path: str, flag: str) -> Callable[..., Any]:
     if not callable(obj):
         raise RlafError(f"{flag} {path}: {attr} is of type {type(obj).__name__}, not a "
                         "function")
-    return obj  # type: ignore[no-any-return]
+    fn: Callable[..., Any] = obj
+    return fn
 
 
 def _import(name: str) -> Any:
@@ -198,6 +199,8 @@ def check_env_name(env: str) -> None:
     checked when made); an unknown one names the closest registered id."""
     if ":" in env or env in gym.registry:
         return
+    if env.startswith("rlaf/"):
+        entry(env)  # raises, listing the rlaf ids
     close = difflib.get_close_matches(env, list(gym.registry), n=1)
     hint = f"; did you mean {close[0]}?" if close else ""
     raise RlafError(f"--env {env}: no gymnasium environment of that id is registered{hint} "
@@ -301,7 +304,7 @@ class Task:
 
     def _fn(self, value: Any, flag: str) -> Callable[..., Any] | None:
         if value is None or callable(value):
-            return value  # type: ignore[no-any-return]
+            return value
         return load_callable(str(value), flag)
 
     def checked_labeller(self) -> CheckedLabeller:
@@ -335,7 +338,7 @@ class Task:
         return None
 
     def tabular_model(self, seed: int = 0) -> TabularModel:
-        """The env's reachable model, enumerated (:func:`~rlaf_learn.tasks.enumerate.enumerate_model`).
+        """The env's reachable model (:func:`~rlaf_learn.tasks.enumerate.enumerate_model`).
 
         A spec proposition that no reachable state makes true is logged as a warning.
         """
