@@ -373,3 +373,42 @@ def test_tabular_product_of_a_task_steps_like_the_env() -> None:
         obs, *_ = env.step(int(a))
         s = int(product.env_next[s, a])
         assert s == obs
+
+
+def test_config_of_a_registered_task_names_its_parts(folder: Path) -> None:
+    import my_labels  # the fixture's module, in the current folder
+
+    try:
+        register_task("lake-gift", env="FrozenLake-v1", env_kwargs={"is_slippery": False},
+                      labeller=my_labels.label, spec="gift.ltl")
+        config = rlaf_learn.TrainConfig(env="lake-gift", method="known", steps=30_000)
+        rlaf_learn.train(config, folder / "run")
+    finally:
+        TASKS.pop("lake-gift", None)
+    saved = json.loads((folder / "run" / "config.json").read_text())
+    assert (saved["env"], saved["labeller"], saved["spec"]) == \
+        ("FrozenLake-v1", "my_labels:label", "gift.ltl")
+    assert json.loads(saved["env_kwargs"]) == {"is_slippery": False}
+    assert main(["train", "--config", str(folder / "run" / "config.json"), "--out",
+                 str(folder / "again")]) == 0  # no registration in sight
+    assert (folder / "again" / "metrics.csv").read_bytes() == \
+        (folder / "run" / "metrics.csv").read_bytes()
+
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples" / "your_environment"
+
+
+def test_the_docs_examples_solve_as_the_doc_says(monkeypatch: pytest.MonkeyPatch,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(EXAMPLES)
+    for args, want in (
+            (["FrozenLake-v1", "--env-kwargs", '{"is_slippery": false}', "--labeller",
+              "lake_labels:label", "--spec", "lake_gift.ltl"], {"optimal_steps": 8}),
+            (["FrozenLake-v1", "--labeller", "lake_labels:label", "--spec", "lake_gift.ltl"],
+             {"optimal_steps": 8, "max_success_probability": 0.606,
+              "known_reward_success_probability": 0.4685}),
+            (["CliffWalking-v1", "--labeller", "cliff_labels:label", "--spec",
+              "cliff_flag.ltl"], {"optimal_steps": 17})):
+        assert main(["solve", *args, "--json"]) == 0
+        got = json.loads(capsys.readouterr().out)
+        assert {k: got[k] for k in want} == want

@@ -17,7 +17,7 @@ from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.methods import get_method
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.enumerate import NEURAL_HINT
-from rlaf_learn.tasks.task import get_task, is_user_env
+from rlaf_learn.tasks.task import get_task, is_user_env, portable_fields
 from rlaf_spec.errors import RlafError
 
 __all__ = ["BUDGETS", "DEFAULT_BUDGET", "EvalConfig", "MAX_SEED", "TrainConfig", "resolve"]
@@ -151,6 +151,7 @@ def resolve(config: TrainConfig) -> TrainConfig:
     agent = config.agent
     if agent.max_episode_steps is None:
         agent = replace(agent, max_episode_steps=_step_limit(config))
+    config = replace(config, **portable_fields(config.env))  # a registered task's parts
     # Chunks of whole batches keep every run's chunking, and so its result, the same.
     b = agent.n_envs
     evaluation = replace(config.evaluation,

@@ -62,7 +62,7 @@ from rlaf_spec.errors import RlafError
 
 __all__ = ["TASKS", "CheckedLabeller", "Labeller", "Task", "check_method", "get_task",
            "is_user_env", "load_callable", "make_user_env", "parse_env_kwargs", "register_task",
-           "tabular_product"]
+           "portable_fields", "tabular_product"]
 
 log = logging.getLogger(__name__)
 
@@ -454,3 +454,28 @@ def check_method(product: TabularProduct, method: str, env: str) -> None:
     if product.stochastic and method not in STOCHASTIC_METHODS:
         raise RlafError(f"{env} is stochastic and --method {method} needs a deterministic "
                         f"model; choose one of {', '.join(STOCHASTIC_METHODS)}")
+
+
+def portable_fields(env: str) -> dict[str, Any]:
+    """The config fields that name the registered task ``env`` by import paths, so that its
+    ``config.json`` reruns in a process that never registered it; ``{}`` for a name that is
+    not a registered task, and when a part has no import path (a lambda, a function of
+    ``__main__``, a spec given as a formula), which is logged."""
+    task = TASKS.get(env)
+    if task is None:
+        return {}
+    names = {"labeller": import_path(task.labeller), "env": import_path(task.env),
+             "distance": import_path(task.distance) if task.distance else None,
+             "state_key": import_path(task.state_key) if task.state_key else None}
+    spec = os.fspath(task.spec) if isinstance(task.spec, os.PathLike) or (
+        isinstance(task.spec, str) and task.spec.endswith(".ltl")) else None
+    lost = [k for k, v in names.items() if v is None and getattr(task, k) is not None]
+    if spec is None:
+        lost.append("spec")
+    if lost or task.max_states != DEFAULT_MAX_STATES:
+        log.warning("config.json names the registered task %r: its %s cannot be written as "
+                    "an import path, so rerunning the config needs register_task(%r, ...) "
+                    "first", env, ", ".join(lost) or "max_states", env)
+        return {}
+    return {**names, "spec": spec,
+            "env_kwargs": json.dumps(dict(task.env_kwargs)) if task.env_kwargs else None}
