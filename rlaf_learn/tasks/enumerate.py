@@ -138,6 +138,8 @@ def enumerate_model(
     labels: dict[int, frozenset[str]] = {}
     terminal: dict[int, bool] = {}
     table = _p_table(base, n_fixed, n_a) if n_fixed is not None else None
+    # The table never changes: copies share it (copying it made an 8x8 lake 5x slower).
+    shared: dict[int, Any] = {} if table is None else {id(table): table}
 
     def where(j: int) -> str:
         return f" in state {_key_name(index, j)}"
@@ -185,7 +187,7 @@ def enumerate_model(
                         expected[j2] = expected.get(j2, 0.0) + float(prob)
             seen: set[int] = set()
             for tries in range(MAX_TRIES):
-                c = copy.deepcopy(envs[i])
+                c = copy.deepcopy(envs[i], dict(shared))
                 c.np_random = np.random.default_rng([seed, i, a, tries])
                 o, _, term, _, inf = c.step(action)
                 seen.add(visit(c, o, dict(inf), bool(term), how))
