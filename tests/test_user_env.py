@@ -412,3 +412,31 @@ def test_the_docs_examples_solve_as_the_doc_says(monkeypatch: pytest.MonkeyPatch
         assert main(["solve", *args, "--json"]) == 0
         got = json.loads(capsys.readouterr().out)
         assert {k: got[k] for k in want} == want
+
+
+def test_product_env_warns_once_about_a_proposition_never_seen(
+        caplog: pytest.LogCaptureFixture) -> None:
+    task = Task(env="FrozenLake-v1", labeller=_lake_labels, spec="seq(gift, goal)")
+    env = task.product_env()
+    rng = np.random.default_rng(0)
+    with caplog.at_level(logging.WARNING, logger="rlaf_learn"):
+        for ep in range(30):
+            env.reset(seed=ep)
+            for _ in range(100):
+                *_, term, trunc, _ = env.step(int(rng.integers(4)))
+                if term or trunc:
+                    break
+    warnings = [r.getMessage() for r in caplog.records]
+    assert len(warnings) == 1 and "never made gift" in warnings[0]
+    assert "in the first 20 episodes" in warnings[0]
+
+
+def test_a_distance_function_replaces_the_graph_distances() -> None:
+    task = Task(env=Corridor, labeller=corridor_labels, spec="seq(a, b)", max_episode_steps=20,
+                distance=lambda env, prop: float(abs(env.pos - (0 if prop == "a" else 4))) / 2)
+    model = task.tabular_model()
+    assert model.distances["a"].tolist() == [0.0, 0.5, 1.0, 1.5, 2.0]
+    bad = Task(env=Corridor, labeller=corridor_labels, spec="seq(a, b)", max_episode_steps=20,
+               distance=lambda env, prop: -1.0)
+    with pytest.raises(RlafError, match="returned -1.0 for 'a'; distances are >= 0"):
+        bad.tabular_model()

@@ -370,23 +370,28 @@ class Task:
             env = gym.wrappers.TimeLimit(env, limit)
         checked = self.checked_labeller()
         inner = env.unwrapped
-        state = {"episodes": 0, "warned": False}
 
         def labeller(obs: Any, info: dict[str, Any]) -> frozenset[str]:
             return checked(inner, obs, info, f" on observation {obs!r}")
 
-        wrapped = ProductWrapper(env, self.dfa, labeller, **kwargs)
-        reset = wrapped.reset
+        return LabelCoverage(ProductWrapper(env, self.dfa, labeller, **kwargs), checked)
 
-        def counting_reset(**kw: Any) -> Any:
-            if state["episodes"] >= WARN_AFTER_EPISODES and not state["warned"]:
-                state["warned"] = True
-                checked.warn_unseen(f"in the first {state['episodes']} episodes")
-            state["episodes"] += 1
-            return reset(**kw)
 
-        wrapped.reset = counting_reset  # type: ignore[method-assign]
-        return wrapped
+class LabelCoverage(gym.Wrapper[Any, Any, Any, Any]):
+    """Warns once, after :data:`WARN_AFTER_EPISODES` episodes, about the spec's propositions
+    the labeller has never made true (the task may be impossible as labelled)."""
+
+    def __init__(self, env: gym.Env[Any, Any], labeller: CheckedLabeller) -> None:
+        super().__init__(env)
+        self.labeller, self.episodes, self.warned = labeller, 0, False
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        if self.episodes >= WARN_AFTER_EPISODES and not self.warned:
+            self.warned = True
+            self.labeller.warn_unseen(f"in the first {self.episodes} episodes")
+        self.episodes += 1
+        return self.env.reset(seed=seed, options=options)
 
 
 #: Tasks registered by name (:func:`register_task`), in this process.
