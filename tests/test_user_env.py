@@ -440,3 +440,17 @@ def test_a_distance_function_replaces_the_graph_distances() -> None:
                distance=lambda env, prop: -1.0)
     with pytest.raises(RlafError, match="returned -1.0 for 'a'; distances are >= 0"):
         bad.tabular_model()
+
+
+def test_enumeration_limits_are_clear_errors() -> None:
+    small = Task(env=Corridor, labeller=corridor_labels, spec="seq(a, b)", max_episode_steps=20,
+                 max_states=3)
+    with pytest.raises(RlafError, match="more than 3 reachable states"):
+        small.tabular_model()
+    coarse = Task(env=Corridor, labeller=corridor_labels, spec="seq(a, b)",
+                  max_episode_steps=20, state_key=lambda env: 0)
+    with pytest.raises(RlafError, match="two label sets, \\{\\} and \\{a\\} after action 0 "
+                                        "from state 0"):
+        coarse.tabular_model()
+    with pytest.raises(RlafError, match="Taxi-v4 starts in different states"):
+        Task(env="Taxi-v4", labeller=lambda env, obs, info: set(), spec="F a").tabular_model()

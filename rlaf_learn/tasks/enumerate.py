@@ -134,15 +134,13 @@ def enumerate_model(
                             f"needs one start state (fix it with --env-kwargs), or {NEURAL_HINT}")
     n_fixed = int(obs_space.n) if by_obs else None  # type: ignore[attr-defined]
     index: dict[Hashable, int] = {}
+    names: dict[int, str] = {}  # how messages name state j: its key
     envs: dict[int, gym.Env[Any, Any]] = {}
     labels: dict[int, frozenset[str]] = {}
     terminal: dict[int, bool] = {}
     table = _p_table(base, n_fixed, n_a) if n_fixed is not None else None
     # The table never changes: copies share it (copying it made an 8x8 lake 5x slower).
     shared: dict[int, Any] = {} if table is None else {id(table): table}
-
-    def where(j: int) -> str:
-        return f" in state {_key_name(index, j)}"
 
     def visit(e: gym.Env[Any, Any], o: Any, inf: dict[str, Any], term: bool,
               how: str) -> int:
@@ -154,18 +152,20 @@ def enumerate_model(
                                 "tabular route is for small envs: give a coarser "
                                 f"--state-key, or {NEURAL_HINT}")
             j = index[k] = int(k) if by_obs else len(index)  # type: ignore[call-overload]
+            names[j] = repr(k)
             envs[j], labels[j], terminal[j] = e, labeller(e, o, inf, how), term
             queue.append(j)
             return j
         lab = labeller(e, o, inf, how)
         if lab != labels[j]:
-            raise RlafError(f"the labeller gives state {_key_name(index, j)} two label sets, "
+            raise RlafError(f"the labeller gives state {names[j]} two label sets, "
                             f"{_fmt(labels[j])} and {_fmt(lab)}{how}: the labels depend on "
                             "more than the state key; give a --state-key that captures it")
         if term != terminal[j]:
             raise RlafError(f"{name} ends the episode on arriving in state "
-                            f"{_key_name(index, j)} one way and not another{how}; the "
-                            "tabular route needs terminal states; give a finer --state-key")
+                            f"{names[j]} one way and not another{how}; the "
+                            "tabular route needs states that end episodes whichever way they are "
+                            "entered; give a finer --state-key")
         return j
 
     queue: deque[int] = deque()
@@ -177,7 +177,7 @@ def enumerate_model(
             continue
         for a in range(n_a):
             action = int(act.start) + a
-            how = f" after action {action} from state {_key_name(index, i)}"
+            how = f" after action {action} from state {names[i]}"
             expected: dict[int, float] | None = None
             if table is not None:
                 expected = {}
@@ -200,7 +200,7 @@ def enumerate_model(
                 if len(seen) > 1:
                     raise RlafError(
                         f"{name} is stochastic: action {action} from state "
-                        f"{_key_name(index, i)} reached {len(seen)} different states in "
+                        f"{names[i]} reached {len(seen)} different states in "
                         f"{SAMPLES} tries, and the env offers no transition table P to give "
                         "their probabilities; make it deterministic (--env-kwargs) or "
                         f"{NEURAL_HINT}")
@@ -217,13 +217,6 @@ def enumerate_model(
         dists = None
     n = n_fixed if n_fixed is not None else len(index)
     return _build(props, n, n_a, i0, labels, outcomes, dists)
-
-
-def _key_name(index: dict[Hashable, int], j: int) -> str:
-    for k, v in index.items():
-        if v == j:
-            return repr(k)
-    return str(j)
 
 
 def _fmt(labels: frozenset[str]) -> str:
