@@ -76,8 +76,8 @@ def field_docs(cls: type) -> dict[str, str]:
     """The docstring under each field of the dataclass ``cls`` (and its bases), by name.
 
     >>> from rlaf_learn.agents.q_learning import QConfig
-    >>> field_docs(QConfig)["lr"]
-    'Learning rate (the environments are deterministic, so a large one is safe).'
+    >>> field_docs(QConfig)["gamma"]
+    "Discount factor (also of the reward model's segment returns)."
     """
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__):

@@ -62,7 +62,8 @@ class QConfig:
     gamma: float = 0.99
     """Discount factor (also of the reward model's segment returns)."""
     lr: float = 0.5
-    """Learning rate (the environments are deterministic, so a large one is safe)."""
+    """Learning rate (the rlaf environments are deterministic, so a large one is safe; a
+    stochastic env needs a smaller one, e.g. 0.1)."""
     epsilon_start: float = 1.0
     """Exploration rate at the first step."""
     epsilon_end: float = 0.05
