@@ -225,6 +225,9 @@ def never_gift(env, obs, info):
 def broken(env, obs, info):
     return 1 / 0
 
+def negative(env, prop):
+    return -1.0
+
 NOT_CALLABLE = 3
 '''
 
@@ -454,3 +457,11 @@ def test_enumeration_limits_are_clear_errors() -> None:
         coarse.tabular_model()
     with pytest.raises(RlafError, match="Taxi-v4 starts in different states"):
         Task(env="Taxi-v4", labeller=lambda env, obs, info: set(), spec="F a").tabular_model()
+
+
+def test_distance_function_flag_reaches_the_enumeration(
+        folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", *LAKE, "--labeller", "my_labels:label", "--distance-function",
+                 "my_labels:negative", "--method", "known", "--out", "run"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "returned -1.0 for 'gift'; distances are >= 0" in err

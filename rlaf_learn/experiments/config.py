@@ -81,9 +81,10 @@ class TrainConfig:
     labeller: str | None = None
     """Your env's labelling function, package.module:function, (env, obs, info) -> set of
     propositions (env is the unwrapped env)."""
-    distance: str | None = None
-    """Your env's distance, package.module:function, (env, prop) -> float; None: shortest
-    paths on the enumerated model."""
+    distance_function: str | None = None
+    """Your env's distance, package.module:function, (env, prop) -> float, from the env's
+    state to the nearest one where prop holds; it replaces the shortest paths of the
+    enumerated model (the subtask score's graph distance). None: those shortest paths."""
     state_key: str | None = None
     """What identifies your env's state for the tabular route, package.module:function,
     env -> hashable; None: the observation (a Discrete one)."""
@@ -164,7 +165,7 @@ def resolve(config: TrainConfig) -> TrainConfig:
 def _step_limit(config: TrainConfig) -> int:
     """The env's registered step limit; a user's env without one must be given it."""
     if is_user_env(config.env):
-        task = get_task(config.env, config.labeller, config.spec, config.distance,
+        task = get_task(config.env, config.labeller, config.spec, config.distance_function,
                         config.state_key, config.env_kwargs)
         limit = task.step_limit()
         if limit is None:
@@ -172,7 +173,7 @@ def _step_limit(config: TrainConfig) -> int:
                             "--max-episode-steps N (the episode length at which to truncate)")
         return limit
     e = entry(config.env)  # an unknown id raises, listing the known ones
-    given = [f for f in ("labeller", "distance", "state_key", "env_kwargs")
+    given = [f for f in ("labeller", "distance_function", "state_key", "env_kwargs")
              if getattr(config, f) is not None]
     if given:
         raise RlafError(f"--{given[0].replace('_', '-')} is for your own env; {config.env} "

@@ -132,7 +132,7 @@ class _Run:
     def __init__(self, config: TrainConfig) -> None:
         self.config = config
         self.product = tabular_product(config.env, config.spec, config.labeller,
-                                       config.distance, config.state_key, config.env_kwargs,
+                                       config.distance_function, config.state_key, config.env_kwargs,
                                        config.agent.max_episode_steps)
         check_method(self.product, config.method, config.env)
         _check_spec(self.product, config)

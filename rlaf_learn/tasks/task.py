@@ -317,7 +317,7 @@ class Task:
 
     def distance_fn(self) -> Distance | None:
         """The distance function, imported if given as a path."""
-        return self._fn(self.distance, "--distance")
+        return self._fn(self.distance, "--distance-function")
 
     def state_key_fn(self) -> StateKey | None:
         """The state key function, imported if given as a path."""
@@ -469,12 +469,12 @@ def portable_fields(env: str) -> dict[str, Any]:
     task = TASKS.get(env)
     if task is None:
         return {}
-    names = {"labeller": import_path(task.labeller), "env": import_path(task.env),
-             "distance": import_path(task.distance) if task.distance else None,
-             "state_key": import_path(task.state_key) if task.state_key else None}
+    parts = {"labeller": task.labeller, "env": task.env, "distance_function": task.distance,
+             "state_key": task.state_key}  # config field: the task's part
+    names = {k: None if v is None else import_path(v) for k, v in parts.items()}
     spec = os.fspath(task.spec) if isinstance(task.spec, os.PathLike) or (
         isinstance(task.spec, str) and task.spec.endswith(".ltl")) else None
-    lost = [k for k, v in names.items() if v is None and getattr(task, k) is not None]
+    lost = [k for k, v in names.items() if v is None and parts[k] is not None]
     if spec is None:
         lost.append("spec")
     if lost or task.max_states != DEFAULT_MAX_STATES:
