@@ -132,8 +132,8 @@ class _Run:
     def __init__(self, config: TrainConfig) -> None:
         self.config = config
         self.product = tabular_product(config.env, config.spec, config.labeller,
-                                       config.distance_function, config.state_key, config.env_kwargs,
-                                       config.agent.max_episode_steps)
+                                       config.distance_function, config.state_key,
+                                       config.env_kwargs, config.agent.max_episode_steps)
         check_method(self.product, config.method, config.env)
         _check_spec(self.product, config)
         self.optimal = optimal_steps(self.product)
