@@ -45,7 +45,7 @@ def graph_distances(transitions: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """
     n = transitions.shape[0]
     preds: list[list[int]] = [[] for _ in range(n)]
-    for s, row in enumerate(transitions.reshape(n, -1).tolist()):
+    for s, row in enumerate(transitions.tolist()):
         for s2 in set(row):
             preds[s2].append(s)
     dist = np.full(n, np.inf)
@@ -65,7 +65,7 @@ def _reachable(transitions: np.ndarray, start: int) -> np.ndarray:
     seen[start] = True
     stack = [start]
     while stack:
-        for s2 in transitions[stack.pop()].ravel().tolist():
+        for s2 in transitions[stack.pop()].tolist():
             if not seen[s2]:
                 seen[s2] = True
                 stack.append(s2)
@@ -76,18 +76,18 @@ def _reachable(transitions: np.ndarray, start: int) -> np.ndarray:
 class TabularModel:
     """The full model of a discrete environment, as arrays.
 
-    ``transitions[s, a]`` is the next state. A stochastic model (an
-    enumerated user env, :mod:`rlaf_learn.tasks.enumerate`) has
-    ``transitions[s, a, k]``, the possible next states, and ``probs[s, a, k]``
-    their probabilities (``probs`` is ``None`` for a deterministic model; the
-    rlaf environments are all deterministic). ``label_ids[s]`` indexes
+    A stochastic model (an enumerated user env, :mod:`rlaf_learn.tasks.enumerate`)
+    has ``transitions[s, a, k]``, the possible next states, and ``probs[s, a, k]``
+    their probabilities; ``probs`` is ``None`` for a deterministic model (all
+    the rlaf environments), whose arrays are as follows.
+
+    ``transitions[s, a]`` is the next state; ``label_ids[s]`` indexes
     ``label_sets`` (``label_sets[0]`` is the empty set), so the labels of
     ``s`` are ``label_sets[label_ids[s]]``; ``features[s]`` is the feature
     vector of ``s`` for networks; ``valid_states`` lists the states reachable
     from ``initial`` (a coverage distribution draws from them);
     ``distances[p][s]`` is the fewest steps from ``s`` to a state where ``p``
-    holds (``inf`` if none is reachable; for a stochastic model, over the
-    transitions of positive probability).
+    holds (``inf`` if none is reachable).
     """
 
     props: tuple[str, ...]
@@ -97,8 +97,8 @@ class TabularModel:
     initial: int
     features: np.ndarray
     valid_states: np.ndarray
-    distances: Mapping[str, np.ndarray] = field(default_factory=dict)
     probs: np.ndarray | None = None
+    distances: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @classmethod
     def build(
@@ -108,21 +108,11 @@ class TabularModel:
         state_labels: Sequence[frozenset[str]],
         initial: int,
         features: np.ndarray,
-        probs: np.ndarray | None = None,
     ) -> TabularModel:
         """Index the label sets, compute distances, freeze the arrays.
 
-        The valid states are those reachable from ``initial``. ``probs``
-        (same shape as a 3-D ``transitions``) makes the model stochastic.
+        The valid states are those reachable from ``initial``.
         """
-        if probs is not None:
-            probs = np.ascontiguousarray(probs, dtype=np.float64)
-            if np.shape(transitions) != probs.shape or probs.ndim != 3:
-                raise ValueError("a stochastic model needs transitions and probs of one "
-                                 "shape (S, A, K)")
-            probs.setflags(write=False)
-        elif np.ndim(transitions) != 2:
-            raise ValueError("transitions of a deterministic model are (S, A)")
         label_sets: list[frozenset[str]] = [frozenset()]
         index: dict[frozenset[str], int] = {frozenset(): 0}
         ids = np.empty(len(state_labels), dtype=np.int64)
@@ -148,7 +138,6 @@ class TabularModel:
             features=np.asarray(features, dtype=np.float32),
             valid_states=np.asarray(valid_states, dtype=np.int64),
             distances=dists,
-            probs=probs,
         )
 
     @property
@@ -163,7 +152,7 @@ class TabularModel:
 
     @property
     def stochastic(self) -> bool:
-        """Whether a (state, action) can lead to more than one state."""
+        """Whether a (state, action) can lead to more than one state (:attr:`probs`)."""
         return self.probs is not None
 
     def labels(self, s: int) -> frozenset[str]:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig
-from rlaf_learn.envs.registry import ENVS, entry
+from rlaf_learn.envs.registry import ENVS, EnvEntry, entry
 from rlaf_learn.methods import get_method
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.enumerate import NEURAL_HINT
@@ -144,35 +144,18 @@ class TrainConfig:
         return config
 
 
-def resolve(config: TrainConfig) -> TrainConfig:
-    """``config`` with every ``None`` replaced by its default for the env, and checked.
-
-    Errors say which setting to change; they do not need the env built.
-    """
-    agent = config.agent
-    if agent.max_episode_steps is None:
-        agent = replace(agent, max_episode_steps=_step_limit(config))
-    config = replace(config, **portable_fields(config.env))  # a registered task's parts
-    # Chunks of whole batches keep every run's chunking, and so its result, the same.
-    b = agent.n_envs
-    evaluation = replace(config.evaluation,
-                         eval_every=max(b, -(-config.evaluation.eval_every // b) * b))
-    return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
-                   agent=agent, evaluation=evaluation,
-                   settings=config.method_settings.resolve(config.env))
-
-
-def _step_limit(config: TrainConfig) -> int:
-    """The env's registered step limit; a user's env without one must be given it."""
+def _env_entry(config: TrainConfig) -> EnvEntry:
+    """The registry entry of an rlaf env; for a user's env, one with its step limit, which
+    it must have (registered with gymnasium, given to its task, or --max-episode-steps)."""
     if is_user_env(config.env):
         task = get_task(config.env, config.labeller, config.spec, config.distance_function,
                         config.state_key, config.env_kwargs)
-        limit = task.step_limit()
+        limit = config.agent.max_episode_steps or task.step_limit()
         if limit is None:
             raise RlafError(f"{config.env} has no registered step limit; give "
                             "--max-episode-steps N (the episode length at which to truncate)")
-        return limit
-    e = entry(config.env)  # an unknown id raises, listing the known ones
+        return EnvEntry(config.env, task.env_name, "", limit, True, "your env")
+    e = entry(config.env)
     given = [f for f in ("labeller", "distance_function", "state_key", "env_kwargs")
              if getattr(config, f) is not None]
     if given:
@@ -182,4 +165,24 @@ def _step_limit(config: TrainConfig) -> int:
         raise RlafError(f"{config.env} is continuous: it has no tabular model, and "
                         f"{NEURAL_HINT}; the discrete envs: "
                         + ", ".join(i for i, x in ENVS.items() if x.discrete))
-    return e.max_episode_steps
+    return e
+
+
+def resolve(config: TrainConfig) -> TrainConfig:
+    """``config`` with every ``None`` replaced by its default for the env, and checked.
+
+    Errors say which setting to change; they do not need the env built.
+    """
+    e = _env_entry(config)  # an unknown id raises, listing the known ones
+    config = replace(config, **portable_fields(config.env))  # a registered task's parts
+    agent = config.agent
+    if agent.max_episode_steps is None:
+        agent = replace(agent, max_episode_steps=e.max_episode_steps)
+    # Chunks of whole batches keep every run's chunking, and so its result, the same.
+    b = agent.n_envs
+    evaluation = replace(config.evaluation,
+                         eval_every=max(b, -(-config.evaluation.eval_every // b) * b))
+    return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
+                   agent=agent, evaluation=evaluation,
+                   settings=config.method_settings.resolve(config.env))
+

@@ -259,7 +259,11 @@ def _build(props: Sequence[str], n: int, n_a: int, i0: int, labels: dict[int, fr
     if k == 1:
         model = TabularModel.build(props, nxt[:, :, 0], state_labels, i0, features)
     else:
-        model = TabularModel.build(props, nxt, state_labels, i0, features, probs=probs)
+        # Reachability and graph distances over every outcome: the (S, A*K) support.
+        model = TabularModel.build(props, nxt.reshape(n, -1), state_labels, i0, features)
+        nxt.setflags(write=False)
+        probs.setflags(write=False)
+        model = replace(model, transitions=nxt, probs=probs)
     if dists is not None:
         for arr in dists.values():
             arr.setflags(write=False)
