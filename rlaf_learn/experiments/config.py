@@ -185,4 +185,3 @@ def resolve(config: TrainConfig) -> TrainConfig:
     return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
                    agent=agent, evaluation=evaluation,
                    settings=config.method_settings.resolve(config.env))
-
