@@ -378,8 +378,10 @@ def test_tabular_product_of_a_task_steps_like_the_env() -> None:
         assert s == obs
 
 
-def test_config_of_a_registered_task_names_its_parts(folder: Path) -> None:
-    import my_labels  # the fixture's module, in the current folder
+def test_config_of_a_registered_task_names_its_parts(folder: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.syspath_prepend(str(folder))
+    import my_labels  # the fixture's module
 
     try:
         register_task("lake-gift", env="FrozenLake-v1", env_kwargs={"is_slippery": False},
