@@ -78,7 +78,12 @@ def _reachable(transitions: np.ndarray, start: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class TabularModel:
-    """The full deterministic model of a discrete environment, as arrays.
+    """The full model of a discrete environment, as arrays.
+
+    A stochastic model (an enumerated user env, :mod:`rlaf_learn.tasks.enumerate`)
+    has ``transitions[s, a, k]``, the possible next states, and ``probs[s, a, k]``
+    their probabilities; ``probs`` is ``None`` for a deterministic model (all
+    the rlaf environments), whose arrays are as follows.
 
     ``transitions[s, a]`` is the next state; ``label_ids[s]`` indexes
     ``label_sets`` (``label_sets[0]`` is the empty set), so the labels of
@@ -98,6 +103,7 @@ class TabularModel:
     initial: int
     features: np.ndarray
     valid_states: np.ndarray
+    probs: np.ndarray | None = None
     distances: Mapping[str, np.ndarray] = field(default_factory=dict)
     positions: np.ndarray | None = None
 
@@ -189,6 +195,11 @@ class TabularModel:
     def n_actions(self) -> int:
         """Number of actions."""
         return int(self.transitions.shape[1])
+
+    @property
+    def stochastic(self) -> bool:
+        """Whether a (state, action) can lead to more than one state (:attr:`probs`)."""
+        return self.probs is not None
 
     def labels(self, s: int) -> frozenset[str]:
         """The propositions true in state ``s``."""

@@ -13,9 +13,11 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig
-from rlaf_learn.envs.registry import ENVS, entry
+from rlaf_learn.envs.registry import ENVS, EnvEntry, entry
 from rlaf_learn.methods import get_method
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
+from rlaf_learn.tasks.enumerate import NEURAL_HINT
+from rlaf_learn.tasks.task import get_task, is_user_env, portable_fields
 from rlaf_spec.errors import RlafError
 
 __all__ = ["BUDGETS", "DEFAULT_BUDGET", "EvalConfig", "MAX_SEED", "TrainConfig", "resolve"]
@@ -95,11 +97,25 @@ class TrainConfig:
     """
 
     env: str
-    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0."""
+    """A discrete rlaf environment id, e.g. rlaf/DungeonQuest-v0; or your own env: a
+    gymnasium id, package.module:Class, or a name given to register_task (with labeller
+    and spec; docs/your-environment.md)."""
     method: str = "dynamic"
     """A name of rlaf_learn.methods.METHODS."""
     spec: str | None = None
     """A .ltl file; None: the env's shipped spec."""
+    labeller: str | None = None
+    """Your env's labelling function, package.module:function, (env, obs, info) -> set of
+    propositions (env is the unwrapped env)."""
+    distance_function: str | None = None
+    """Your env's distance, package.module:function, (env, prop) -> float, from the env's
+    state to the nearest one where prop holds; it replaces the shortest paths of the
+    enumerated model (the subtask score's graph distance). None: those shortest paths."""
+    state_key: str | None = None
+    """What identifies your env's state for the tabular route, package.module:function,
+    env -> hashable; None: the observation (a Discrete one)."""
+    env_kwargs: str | None = None
+    """Keyword arguments of your env, a JSON object, e.g. '{"is_slippery": false}'."""
     seed: int = 0
     """Seeds everything (training, evaluation, reward model)."""
     steps: int | None = None
@@ -154,16 +170,37 @@ class TrainConfig:
         return config
 
 
+def _env_entry(config: TrainConfig) -> EnvEntry:
+    """The registry entry of an rlaf env; for a user's env, one with its step limit, which
+    it must have (registered with gymnasium, given to its task, or --max-episode-steps)."""
+    if is_user_env(config.env):
+        task = get_task(config.env, config.labeller, config.spec, config.distance_function,
+                        config.state_key, config.env_kwargs)
+        limit = config.agent.max_episode_steps or task.step_limit()
+        if limit is None:
+            raise RlafError(f"{config.env} has no registered step limit; give "
+                            "--max-episode-steps N (the episode length at which to truncate)")
+        return EnvEntry(config.env, task.env_name, "", limit, True, "your env")
+    e = entry(config.env)
+    given = [f for f in ("labeller", "distance_function", "state_key", "env_kwargs")
+             if getattr(config, f) is not None]
+    if given:
+        raise RlafError(f"--{given[0].replace('_', '-')} is for your own env; {config.env} "
+                        "labels its own states (drop the flag)")
+    if not e.discrete:
+        raise RlafError(f"{config.env} is continuous: it has no tabular model, and "
+                        f"{NEURAL_HINT}; the discrete envs: "
+                        + ", ".join(i for i, x in ENVS.items() if x.discrete))
+    return e
+
+
 def resolve(config: TrainConfig) -> TrainConfig:
     """``config`` with every ``None`` replaced by its default for the env, and checked.
 
     Errors say which setting to change; they do not need the env built.
     """
-    e = entry(config.env)  # an unknown id raises, listing the known ones
-    if not e.discrete:
-        raise RlafError(f"{config.env} is continuous; `rlaf train` trains tabular agents on "
-                        "the discrete envs: " + ", ".join(i for i, x in ENVS.items()
-                                                          if x.discrete))
+    e = _env_entry(config)  # an unknown id raises, listing the known ones
+    config = replace(config, **portable_fields(config.env))  # a registered task's parts
     agent = config.agent
     if agent.max_episode_steps is None:
         agent = replace(agent, max_episode_steps=e.max_episode_steps)

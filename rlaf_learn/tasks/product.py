@@ -19,6 +19,7 @@ environment, stepping a batch of ``B`` product states at once in numpy.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Collection
 from functools import cached_property
@@ -35,12 +36,19 @@ from rlaf_spec import DFA, Spec, load_spec
 from rlaf_spec.analysis import distances, rejecting_sinks
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "TabularProduct",
-           "resolve_dfa"]
+__all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "STOCHASTIC_METHODS",
+           "TabularProduct", "resolve_dfa"]
+
+#: The methods that train on a stochastic tabular model (a slippery FrozenLake): rewards
+#: keyed by (p, a) are expectations over the next state, segments and Q-learning sample
+#: it. ``online`` needs a deterministic model (its potential reads ``flat_next``).
+STOCHASTIC_METHODS = ("known", "shaping", "rm", "crm", "lpopl", "static", "dynamic")
 
 #: ``labeller(obs, info) -> the set of true propositions``.
 Labeller = Callable[[Any, dict[str, Any]], Collection[str]]
 SpecLike = DFA | Spec | str | os.PathLike[str] | None
+
+log = logging.getLogger(__name__)
 
 
 def _info_labels(obs: Any, info: dict[str, Any]) -> Collection[str]:
@@ -69,6 +77,55 @@ def resolve_dfa(spec: SpecLike, env: gym.Env[Any, Any] | str | None = None) -> D
         raise RlafError(f"no default spec for {env_id or type(env).__name__}; pass spec= "
                         "(a DFA, a Spec or the path of a .ltl file)")
     return load_spec(spec_path(env_id)).dfa
+
+
+#: Spaces gymnasium cannot flatten into a Box; the ``"flat"`` observation drops them.
+UNFLATTENABLE = (spaces.Text, spaces.Graph, spaces.Sequence)
+
+
+def flattenable(space: gym.Space[Any], path: str = "") -> tuple[gym.Space[Any] | None, list[str]]:
+    """``space`` without its parts that gymnasium cannot flatten (``Text``, ``Graph``,
+    ``Sequence``), and the names of the parts dropped (``None``: nothing is left).
+
+    >>> keep, dropped = flattenable(spaces.Dict({"pos": spaces.Discrete(4),
+    ...                                          "mission": spaces.Text(20)}))
+    >>> list(keep.spaces), dropped
+    (['pos'], ['mission (Text)'])
+    """
+    if isinstance(space, UNFLATTENABLE):
+        return None, [f"{path or 'the observation'} ({type(space).__name__})"]
+    if isinstance(space, spaces.Dict | spaces.Tuple):
+        items = (space.spaces.items() if isinstance(space, spaces.Dict)
+                 else enumerate(space.spaces))
+        kept: dict[Any, gym.Space[Any]] = {}
+        dropped: list[str] = []
+        for key, sub in items:
+            name = f"{path}.{key}" if path and isinstance(key, str) else (
+                f"{path}[{key}]" if isinstance(key, int) else str(key))
+            part, lost = flattenable(sub, name)
+            dropped += lost
+            if part is not None:
+                kept[key] = part
+        if not dropped:
+            return space, []
+        if not kept:
+            return None, dropped
+        if isinstance(space, spaces.Dict):
+            return spaces.Dict(kept), dropped
+        return spaces.Tuple(tuple(kept.values())), dropped
+    return space, []
+
+
+def _select(space: gym.Space[Any], kept: gym.Space[Any], obs: Any) -> Any:
+    """The parts of ``obs`` (of ``space``) that ``kept`` (from :func:`flattenable`) keeps."""
+    if kept is space:
+        return obs
+    if isinstance(space, spaces.Dict):
+        assert isinstance(kept, spaces.Dict)
+        return {k: _select(space[k], kept[k], obs[k]) for k in kept.spaces}
+    assert isinstance(space, spaces.Tuple) and isinstance(kept, spaces.Tuple)
+    parts = [i for i, sub in enumerate(space.spaces) if flattenable(sub)[0] is not None]
+    return tuple(_select(space[i], k, obs[i]) for i, k in zip(parts, kept.spaces, strict=True))
 
 
 #: How :class:`ProductWrapper` shows the DFA state beside the env observation.
@@ -120,6 +177,7 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
             observation = "pair" if isinstance(base, spaces.Discrete) else "flat"
         n_q = self.dfa.states
         self._tabular = env.unwrapped if isinstance(env.unwrapped, TabularEnv) else None
+        self._kept: gym.Space[Any] = base
         if observation == "pair":
             if not isinstance(base, spaces.Discrete):
                 raise ValueError("observation='pair' needs a Discrete env observation; "
@@ -130,7 +188,15 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
                 feats = self._tabular.model.features
                 low, high = feats.min(axis=0), feats.max(axis=0)
             else:
-                flat = spaces.flatten_space(base)
+                kept, dropped = flattenable(base)
+                if kept is None:
+                    raise RlafError(f"the observation space {base} has nothing gymnasium can "
+                                    f"flatten ({', '.join(dropped)}); use observation='dict'")
+                if dropped:
+                    log.warning("the flat observation drops what gymnasium cannot flatten: %s",
+                                ", ".join(dropped))
+                self._kept = kept
+                flat = spaces.flatten_space(kept)
                 if not isinstance(flat, spaces.Box):
                     raise ValueError(f"cannot flatten {base} into a Box; use 'dict'")
                 low, high = flat.low, flat.high
@@ -153,7 +219,8 @@ class ProductWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructo
         if self._tabular is not None:
             env_part = self._tabular.model.features[int(obs)]
         else:
-            env_part = spaces.flatten(self.env.observation_space, obs)
+            base = self.env.observation_space
+            env_part = spaces.flatten(self._kept, _select(base, self._kept, obs))
         onehot = np.zeros(self.dfa.states, dtype=np.float32)
         onehot[q] = 1.0
         return np.concatenate([np.asarray(env_part, dtype=np.float32), onehot])
@@ -230,7 +297,14 @@ class TabularProduct:
         self.model, self.dfa = model, dfa
         #: The env's episode step limit (from its gymnasium registration), if it has one.
         self.max_episode_steps = max_episode_steps
-        self.env_next = model.transitions
+        #: Whether a (state, action) can lead to more than one env state (``model.probs``).
+        self.stochastic = model.stochastic
+        #: ``(S, A, K)``: the possible next env states and their probabilities (``K = 1``
+        #: and probability 1 for a deterministic model).
+        self.env_outcomes = (model.transitions if model.stochastic
+                             else model.transitions[:, :, None])
+        self.env_probs = (model.probs if model.probs is not None
+                          else np.ones(self.env_outcomes.shape))
         self.label_ids = model.label_ids
         self.delta = np.array(dfa.step_table(model.label_sets), dtype=np.int64).reshape(
             dfa.states, len(model.label_sets))
@@ -265,6 +339,65 @@ class TabularProduct:
                    weights, limit)
 
     @property
+    def env_next(self) -> np.ndarray:
+        """``(S, A)``: the next env state of a deterministic model.
+
+        A stochastic model has none: code that needs it raises a
+        :class:`RlafError` naming the computation, instead of treating the env as
+        deterministic; use :meth:`sample_env_next` or :meth:`expected`.
+        """
+        if self.stochastic:
+            raise RlafError("this computation needs a deterministic env model, and this env "
+                            "is stochastic (e.g. a slippery FrozenLake); the methods that train "
+                            "on stochastic envs: " + ", ".join(STOCHASTIC_METHODS))
+        return self.model.transitions
+
+    def sample_env_next(self, states: np.ndarray, actions: np.ndarray,
+                        rng: np.random.Generator | None) -> np.ndarray:
+        """The next env states of ``(states, actions)``: drawn from ``rng`` if stochastic."""
+        if not self.stochastic:
+            return self.model.transitions[states, actions]
+        if rng is None:
+            raise ValueError("stepping a stochastic product needs rng, a numpy Generator")
+        cum = self.env_probs[states, actions].cumsum(axis=-1)
+        u = rng.random(np.shape(states))[..., None]
+        k = np.minimum((u >= cum).sum(axis=-1), cum.shape[-1] - 1)
+        return np.take_along_axis(self.env_outcomes[states, actions], k[..., None],
+                                  axis=-1)[..., 0]
+
+    def sample_flat_next(self, p: np.ndarray, actions: np.ndarray,
+                         rng: np.random.Generator | None) -> np.ndarray:
+        """The next flat product states of flat states ``p`` under ``actions``."""
+        if not self.stochastic:
+            return self.flat_next[p, actions]
+        n_q = self.dfa.states
+        s2 = self.sample_env_next(p // n_q, actions, rng)
+        return s2 * n_q + self.delta[p % n_q, self.label_ids[s2]]
+
+    @cached_property
+    def flat_outcomes(self) -> np.ndarray:
+        """``(S*Q, A, K)``: the possible next flat product states (probabilities:
+        :attr:`flat_probs`)."""
+        s2 = self.env_outcomes  # (S, A, K)
+        q2 = self.delta[:, self.label_ids[s2]]  # (Q, S, A, K)
+        n_q = self.dfa.states
+        return (s2[None] * n_q + q2).transpose(1, 0, 2, 3).reshape(
+            -1, self.n_actions, s2.shape[-1])
+
+    @cached_property
+    def flat_probs(self) -> np.ndarray:
+        """``(S*Q, A, K)``: probabilities of :attr:`flat_outcomes`."""
+        return np.repeat(self.env_probs, self.dfa.states, axis=0)
+
+    def expected(self, values: np.ndarray) -> np.ndarray:
+        """``E[values[p']]`` for every flat product state and action, ``(S*Q, A)``
+        (``values`` over flat product states); for a deterministic model
+        ``values[flat_next]``."""
+        if not self.stochastic:
+            return np.asarray(values)[self.flat_next]
+        return (np.asarray(values)[self.flat_outcomes] * self.flat_probs).sum(axis=-1)
+
+    @property
     def n_env_states(self) -> int:
         return self.model.n_states
 
@@ -288,9 +421,13 @@ class TabularProduct:
         live = np.flatnonzero(~self.done)
         return rng.choice(self.model.valid_states, batch), rng.choice(live, batch)
 
-    def step(self, states: np.ndarray, dfa_states: np.ndarray, actions: np.ndarray) -> ProductStep:
-        """Step ``B`` product states at once (no auto-reset: the caller decides)."""
-        s2 = self.env_next[states, actions]
+    def step(self, states: np.ndarray, dfa_states: np.ndarray, actions: np.ndarray,
+             rng: np.random.Generator | None = None) -> ProductStep:
+        """Step ``B`` product states at once (no auto-reset: the caller decides).
+
+        A stochastic model draws the next env states from ``rng``.
+        """
+        s2 = self.sample_env_next(states, actions, rng)
         lab = self.label_ids[s2]
         return ProductStep(s2, self.delta[dfa_states, lab], self.reward[dfa_states, lab],
                            self.done[self.delta[dfa_states, lab]], self.progress[dfa_states, lab])
@@ -317,9 +454,12 @@ class TabularProduct:
         """A value keyed by ``(q, label id of s')``, ``(Q, L)``, as a flat ``(S*Q, A)`` table.
 
         Automaton rewards are keyed by the DFA state and the letter read, never
-        by ``(q, q')`` (parallel edges would lose rewards).
+        by ``(q, q')`` (parallel edges would lose rewards). For a stochastic model
+        it is the expected value over the next env state (Q-learning from sampled
+        transitions needs only the expected reward).
         """
-        r = np.asarray(by_label)[:, self.label_ids[self.env_next]]  # (Q, S, A)
+        r = (np.asarray(by_label)[:, self.label_ids[self.env_outcomes]]
+             * self.env_probs[None]).sum(axis=-1)  # (Q, S, A)
         return np.ascontiguousarray(r.transpose(1, 0, 2).reshape(-1, self.n_actions),
                                     dtype=np.float64)
 
