@@ -30,6 +30,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rlaf_spec.errors import RlafError
+
 __all__ = ["DISTANCES", "LabelledEnv", "TabularEnv", "TabularModel", "graph_distances"]
 
 #: The kinds of distance a subtask score can use (DESIGN 5): shortest paths on the env's
@@ -169,10 +171,10 @@ class TabularModel:
         if kind == "none":
             return {p: np.zeros(self.n_states) for p in self.props}
         if kind not in DISTANCES:
-            raise ValueError(f"unknown distance {kind!r}; choose one of {', '.join(DISTANCES)}")
+            raise RlafError(f"unknown distance {kind!r}; choose one of {', '.join(DISTANCES)}")
         if self.positions is None:
-            raise ValueError(f"{kind} distances need the states' positions, which this "
-                             "model does not have; use graph or none")
+            raise RlafError(f"--distance {kind} needs the states' positions, which this env's "
+                            "model does not have; use --distance graph or none")
         pos = self.positions
         out = {}
         for p in self.props:
