@@ -253,6 +253,7 @@ ABLATIONS: tuple[Ablation, ...] = (
             "no relabelling": _online(relabel=False),
             "no potential form": _online(shaping="arrival"),
             "no Q correction": _online(correct_q=False),
+            "q_init 0": _online(q_init=0.0),
             "no fit (prior only)": _online(fit_iterations=0),
             "prior: DFA level": _online(prior="level"),
             "distance: euclidean": _online(distance="euclidean"),
@@ -266,8 +267,9 @@ ABLATIONS: tuple[Ablation, ...] = (
              "relabelling*); the learned potential given as a reward on arrival, "
              "`r = -c + phi(s', q')`, instead of `gamma phi(s', q') - phi(s, q)` (*no "
              "potential form*, which no longer keeps the optimal policy); no shift of the "
-             "Q-values at refits (*no Q correction*); the prior alone, never refitted "
-             "(*no fit*); the DFA's progress level as the prior, without distances; and "
+             "Q-values at refits (*no Q correction*); a zero-initialised Q-table (*q_init 0*); "
+             "the prior alone, never refitted (*no fit*); the DFA's progress level as the "
+             "prior, without distances; and "
              "the subtask score's distance (the prior's and the windows') as straight "
              "lines, city blocks, or none. `crm` for reference.",
     ),

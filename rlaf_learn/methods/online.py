@@ -21,8 +21,9 @@ env step is spent on separate data collection:
    reward of its steps), so ``phi`` is fitted
    with the hinge loss of DESIGN 5 on those endpoint returns: full-batch Adam
    on the ``(S*Q,)`` table in numpy, no torch.
-5. **Refits without restarts.** ``phi`` is refitted every ``refit_steps``
-   agent steps from all windows so far (the newest ``max_windows``); the
+5. **Refits without restarts.** ``phi`` is refitted at growing intervals
+   (``refit_steps``, then gaps of ``refit_growth`` times the steps so far)
+   from a sample of the windows kept (the newest ``max_windows``); the
    Q-values the agent has already updated are shifted by the change of
    potential, ``Q += phi_old - phi_new``, since the shaped values are the
    unshaped ones minus ``phi``. Only those: shifting every entry would keep
@@ -32,21 +33,21 @@ env step is spent on separate data collection:
 6. **Counterfactual replay.** Each real transition updates Q for every live
    DFA state, as ``crm`` does, with the learned reward.
 
-Before the first fit ``phi`` is the DFA's own progress, ``w_s * level(q)``
-(:mod:`rlaf_learn.feedback.scoring`): the automaton's coarse structure is
-known from the start and the windows add what only experience shows, the
-distances in the env (``prior="zero"`` starts from nothing instead).
+Before the first fit ``phi`` is read off the automaton and the subtask
+score's own parts (``prior="value"``): minus the discounted cost of the steps
+they predict to acceptance, the distance ``d(s, q)`` to the next subgoal and
+then the env's typical gap between subgoals for each further DFA level. That
+is the base reward's value if the prediction were exact, so shaped Q-values
+of the predicted way are near 0; the agent's Q-table starts below that
+(``q_init``), so it follows the potential rather than trying every untried
+action everywhere first, which is what a zero-initialised table does under
+a negative base reward. The windows then correct ``phi`` where experience
+disagrees.
 
-Status, measured (``solved_env_steps``: env steps until the greedy policy
-succeeds in >= 95% of 10 episodes at <= 1.1x the optimal length, greedy
-evaluation every 640 env steps, 64 copies, seeds 0-2): on DungeonQuest
-``online`` needs 7,040-24,320 env steps and ``crm`` 5,120-6,400; on
-BlindCraftsman 7,040-9,216 against 2,560-3,200. The potential of the prior
-alone (``fit_iterations=0``) does better than the fitted one (5,760-8,320
-and 4,480-6,144), and the hand-written potential ``w_s level - w_d d`` with
-the env's true distances better still (4,096-5,120 and 3,072-4,480): the
-fit from a few thousand steps of random-policy windows does not yet recover
-the distances well enough. This method does not beat ``crm`` yet.
+What each part is worth is measured in docs/results.md (the ablation of
+``online``): the prior and ``q_init`` carry most of the gain over ``crm``;
+refits at a small learning rate are within the seeds' spread, at a large one
+they undo much of the prior.
 """
 
 from __future__ import annotations
@@ -127,8 +128,10 @@ class OnlineSettings:
     """Hinge margin on the endpoint returns of a strict pair."""
     fit_iterations: int = 50
     """Full-batch Adam steps per refit (the potential is warm-started)."""
-    fit_lr: float = 0.5
-    """Adam learning rate on the potential table."""
+    fit_lr: float = 0.05
+    """Adam learning rate on the potential table: small, so that a refit corrects the prior
+    where the windows disagree with it rather than replacing it (at 0.5 the refits undid
+    much of what the prior gives; docs/results.md has the ablation)."""
 
     def __post_init__(self) -> None:
         require_fields(self, {
