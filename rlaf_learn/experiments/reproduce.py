@@ -248,6 +248,7 @@ ABLATIONS: tuple[Ablation, ...] = (
         title="What each part of `online` is worth",
         envs=TEACHERS,
         steps=200_000,  # every variant that converges at all does so well before
+        seeds=5,
         variants={
             "online": ("online", None),
             "no relabelling": _online(relabel=False),
