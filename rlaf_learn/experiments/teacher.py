@@ -1,0 +1,109 @@
+"""The teacher of a transfer: a finished ``rlaf train`` run folder, read back or trained.
+
+Shared by ``rlaf transfer`` (:mod:`rlaf_learn.experiments.transfer`) and
+``rlaf validate-scoring`` (:mod:`rlaf_learn.experiments.validate_scoring`):
+:func:`train_teacher` trains one into a run folder with :func:`rlaf_learn.train`,
+:func:`load_teacher` reads the Q-table of a finished one from its checkpoint,
+and :func:`distil_teacher` turns it into the transition-value table of
+:mod:`rlaf_learn.feedback.transition_values`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlaf_learn.experiments.checkpoint import load_checkpoint
+from rlaf_learn.experiments.config import TrainConfig, resolve
+from rlaf_learn.experiments.run_folder import CONFIG_FILE, SUMMARY_FILE, read_config
+from rlaf_learn.experiments.train import Progress, train
+from rlaf_learn.feedback.transition_values import TransitionValues, distil, teacher_experience
+from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec.errors import RlafError
+
+__all__ = ["DistilSettings", "Teacher", "distil_teacher", "load_teacher", "train_teacher"]
+
+
+@dataclass(frozen=True)
+class DistilSettings:
+    """How the teacher's experience is drawn for distillation (see transition_values)."""
+
+    experience_rollouts: int = 1000
+    """Teacher rollouts from the start state whose steps are averaged into Q_dfa."""
+    experience_levels: int = 20
+    """Groups of rollouts, epsilon evenly spaced over the teacher's training range."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "experience_rollouts": (1 <= self.experience_rollouts <= 10**7,
+                                    "must be in [1, 10**7]"),
+            "experience_levels": (1 <= self.experience_levels <= 10_000,
+                                  "must be in [1, 10000]"),
+        })
+
+
+@dataclass(frozen=True, eq=False)
+class Teacher:
+    """A trained tabular teacher: its run's config, product and final Q-table ``(S*Q, A)``."""
+
+    config: TrainConfig
+    product: TabularProduct
+    q: np.ndarray
+    run_dir: Path
+
+
+def load_teacher(run_dir: str | os.PathLike[str]) -> Teacher:
+    """The teacher of the finished run in ``run_dir`` (an ``rlaf train --out`` folder)."""
+    out = Path(run_dir)
+    fix = "give --teacher-run the --out folder of a finished `rlaf train`"
+    if not (out / CONFIG_FILE).is_file():
+        what = "holds no rlaf run (no config.json)" if out.is_dir() else "is not a folder"
+        raise RlafError(f"teacher run {out} {what}; {fix}")
+    if not (out / SUMMARY_FILE).is_file():
+        raise RlafError(f"teacher run {out} has not finished (no summary.json); finish it with "
+                        f"`rlaf train --resume {out}`, or {fix}")
+    config = read_config(out, fix)
+    product = TabularProduct.from_env(config.env, config.spec)
+    q = load_checkpoint(out).arrays.get("learner.q")
+    want = (product.n_env_states * product.n_dfa_states, product.n_actions)
+    if q is None or q.shape != want or not np.isfinite(q).all():
+        raise RlafError(f"teacher run {out}: its checkpoint holds no finite Q-table of shape "
+                        f"{want}; {fix}")
+    return Teacher(config, product, np.asarray(q, dtype=np.float64), out)
+
+
+def train_teacher(config: TrainConfig, out: str | os.PathLike[str],
+                  progress: Callable[[Progress], None] | None = None,
+                  should_stop: Callable[[], bool] | None = None) -> Teacher:
+    """Train (or resume, or find finished) the teacher run ``config`` in ``out``."""
+    train(config, out, progress, should_stop)
+    return load_teacher(out)
+
+
+def distil_teacher(teacher: Teacher, settings: DistilSettings, seed: int) -> TransitionValues:
+    """``Q_dfa`` of ``teacher`` from its experience, drawn with the generator of ``seed``."""
+    agent = resolve(teacher.config).agent
+    rng = np.random.default_rng([seed, 3])
+    segments = teacher_experience(teacher.product, teacher.q, rng,
+                                  n_rollouts=settings.experience_rollouts,
+                                  length=agent.max_episode_steps,
+                                  epsilon=(agent.epsilon_end, agent.epsilon_start),
+                                  levels=settings.experience_levels)
+    source: dict[str, Any] = {
+        "env": teacher.config.env, "spec": teacher.config.spec,
+        "method": teacher.config.method, "seed": teacher.config.seed,
+        "run": str(teacher.run_dir),
+        "experience": {"rollouts": settings.experience_rollouts,
+                       "levels": settings.experience_levels,
+                       "length": agent.max_episode_steps,
+                       "epsilon": [agent.epsilon_end, agent.epsilon_start],
+                       "start": "initial state", "seed": seed},
+        "q_value": "mean teacher Q(s, q, a) over the steps that fire the edge",
+    }
+    return distil(teacher.product, teacher.q, segments, source)
