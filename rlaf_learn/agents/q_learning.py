@@ -47,7 +47,7 @@ MAX_COPIES = 1_000_000
 
 __all__ = [
     "EpisodeBatch", "EvalResult", "Observer", "QConfig", "QLearner", "RewardTable",
-    "absorbing_values", "evaluate", "greedy_actions", "optimal_q",
+    "TransitionPrior", "absorbing_values", "evaluate", "greedy_actions", "optimal_q",
 ]
 
 
@@ -94,6 +94,50 @@ class QConfig:
         })
 
 
+@dataclass(frozen=True, eq=False)
+class TransitionPrior:
+    """The annealed TD target of the ``-plan`` transfer methods (DESIGN 5, transfer).
+
+    The target of pair ``(p, a)`` reaching ``p' = (s', q')`` from DFA state ``q``
+    becomes ``beta * value[q, L(s')] + (1 - beta) * (r + gamma * max Q(p'))`` with
+    ``beta = rho ** count[q, L(s')]``, the number of earlier updates of that
+    automaton transition (updates within one batch all see the count before it).
+    ``key[pair]`` is the flat index ``q * L + L(s')`` of each pair; ``count`` is
+    updated in place (the method that owns the prior checkpoints it).
+    """
+
+    value: np.ndarray
+    count: np.ndarray
+    key: np.ndarray
+    rho: float
+
+    @classmethod
+    def for_product(cls, product: TabularProduct, value: np.ndarray, rho: float
+                    ) -> TransitionPrior:
+        """The prior of ``value[q, l]`` (``(Q, L)``, e.g. distilled ``Q_dfa``) on ``product``."""
+        n_q, n_l = product.n_dfa_states, len(product.model.label_sets)
+        value = np.asarray(value, dtype=np.float64)
+        if value.shape != (n_q, n_l):
+            raise ValueError(f"value has shape {value.shape}; expected (Q, L) = {(n_q, n_l)}")
+        if not 0.0 <= rho <= 1.0:
+            raise ValueError(f"rho={rho} must be in [0, 1]")
+        q = np.tile(np.arange(n_q), product.n_env_states)[:, None]  # (S*Q, 1)
+        key = q * n_l + product.label_ids[product.flat_next // n_q]  # (S*Q, A)
+        return cls(value.reshape(-1), np.zeros(n_q * n_l, dtype=np.int64),
+                   np.ascontiguousarray(key.reshape(-1)), float(rho))
+
+    def beta(self, pair: np.ndarray) -> np.ndarray:
+        """``rho ** n`` of the transition each pair fires."""
+        return np.asarray(self.rho ** self.count[self.key[pair]], dtype=np.float64)
+
+    def blend(self, pair: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The annealed target of each pair; counts the update."""
+        k = self.key[pair]
+        beta = self.beta(pair)
+        np.add.at(self.count, k, 1)
+        return np.asarray(beta * self.value[k] + (1.0 - beta) * target)
+
+
 @dataclass(frozen=True)
 class RewardTable:
     """What a method hands the Q-learner: a reward per product transition.
@@ -101,11 +145,13 @@ class RewardTable:
     ``reward[p, a]`` is the reward of action ``a`` in flat product state
     ``p = s * Q + q`` (shape ``(S*Q, A)``); ``terminal_value[p]`` the value of
     arriving in a done product state ``p`` (shape ``(S*Q,)``, read only where
-    the product state is done).
+    the product state is done); ``prior``, if any, anneals the TD target
+    towards a teacher's transition values (:class:`TransitionPrior`).
     """
 
     reward: np.ndarray
     terminal_value: np.ndarray
+    prior: TransitionPrior | None = None
 
     @classmethod
     def ending(cls, reward: np.ndarray) -> RewardTable:
@@ -307,7 +353,10 @@ class QLearner:
             self._index = np.arange(pair.size)
         # argmax then gather: numpy is much faster at that than at max over a short axis.
         v2 = rows[self._index[:pair.size], rows.argmax(axis=1)]
-        td = self._reward[pair] + self.config.gamma * v2 - flat[pair]
+        target = self._reward[pair] + self.config.gamma * v2
+        if self.table.prior is not None:
+            target = self.table.prior.blend(pair, target)
+        td = target - flat[pair]
         if pair.size == 1:
             flat[pair] += self.config.lr * td
             return

@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "rlaf_learn.cli.envs",
     "rlaf_learn.cli.train",
     "rlaf_learn.cli.compare",
+    "rlaf_learn.cli.transfer",
     "rlaf_learn.cli.validate",
 )
 

@@ -92,7 +92,8 @@ def jobs_from_args(args: argparse.Namespace) -> list[Job]:
     envs = parse_list(args.env) if args.env else None
     if not envs and not (base and base.get("env")):
         raise RlafError("`rlaf compare` needs --env ENV_ID[,ENV_ID...] (or --config FILE)")
-    methods = list(METHODS) if args.methods.strip() == "all" else parse_list(args.methods)
+    methods = ([m for m in METHODS if not getattr(METHODS[m], "transfer", False)]
+               if args.methods.strip() == "all" else parse_list(args.methods))
     if not methods:
         raise RlafError("--methods is empty; give comma-separated methods, or all")
     for o in values:

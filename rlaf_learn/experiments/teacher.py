@@ -82,7 +82,9 @@ def train_teacher(config: TrainConfig, out: str | os.PathLike[str],
                   progress: Callable[[Progress], None] | None = None,
                   should_stop: Callable[[], bool] | None = None) -> Teacher:
     """Train (or resume, or find finished) the teacher run ``config`` in ``out``."""
-    train(config, out, progress, should_stop)
+    done = Path(out) / SUMMARY_FILE
+    if not (done.is_file() and read_config(Path(out), "") == resolve(config)):
+        train(config, out, progress, should_stop)
     return load_teacher(out)
 
 

@@ -200,7 +200,8 @@ class _Run:
         a, s = ck.arrays, ck.state
         self.method.load_state(s["method"], {k[7:]: v for k, v in a.items()
                                              if k.startswith("method.")}, dict(ck.tensors))
-        table = RewardTable(a["table.reward"], a["table.terminal_value"])
+        table = self.method.restore_table(RewardTable(a["table.reward"],
+                                                      a["table.terminal_value"]))
         self.learner = QLearner(self.product, self.q_config, table)
         self.learner.load_arrays({k[8:]: v for k, v in a.items() if k.startswith("learner.")})
         _check_learner(self.learner)

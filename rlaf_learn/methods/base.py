@@ -83,6 +83,11 @@ class Method:
         """Called every :attr:`round_steps` agent steps; a new table or ``None``."""
         return None
 
+    def restore_table(self, table: RewardTable) -> RewardTable:
+        """The table a resumed agent learns from, given the one its checkpoint saved (a
+        method whose tables carry more than arrays, e.g. a transfer prior, adds it back)."""
+        return table
+
     def finished(self, evals: list[dict[str, float]]) -> bool:
         """Whether to stop before the budget, given the greedy evaluations so far."""
         return False

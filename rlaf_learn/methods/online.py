@@ -302,13 +302,17 @@ class OnlineMethod(Method):
             states, start_q = self.windows, self.window_q
         return states, relabel_windows(p, states, start_q)
 
+    def window_scores(self, states: np.ndarray, dfa: np.ndarray) -> np.ndarray:
+        """The DFA's score of each relabelled window (env states and DFA run, ``(N, T+1)``)."""
+        return endpoint_scores(self.product, dfa[:, 0], dfa[:, -1], states[:, -1])
+
     def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
         if self.windows.shape[0] < 2:
             return None
         t0 = time.perf_counter()
         p, s = self.product, self.settings
         states, dfa = self._segments()
-        scores = endpoint_scores(p, dfa[:, 0], dfa[:, -1], states[:, -1])
+        scores = self.window_scores(states, dfa)
         prefs = preferences(scores, s.pairs_per_window * states.shape[0], rng)
         n_q = p.n_dfa_states
         start, end = states[:, 0] * n_q + dfa[:, 0], states[:, -1] * n_q + dfa[:, -1]

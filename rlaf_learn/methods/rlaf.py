@@ -30,7 +30,7 @@ import numpy as np
 from rlaf_learn.agents.q_learning import QLearner, RewardTable, absorbing_values
 from rlaf_learn.feedback.preferences import Preferences, preferences
 from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
-from rlaf_learn.feedback.scoring import ScoreWeights, subtask_scores
+from rlaf_learn.feedback.scoring import ScoreWeights, combined_scores, subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
 from rlaf_learn.methods.base import Method, register_method
 from rlaf_learn.settings import require_fields
@@ -168,6 +168,10 @@ class _Learned(Method):
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
         super().__init__(product, settings, gamma=gamma, seed=seed)
+        #: ``Q_dfa`` as ``(Q, L)`` for the combined score (the transfer methods); None:
+        #: the subtask score alone.
+        self.q_dfa: np.ndarray | None = None
+        self.weights = ScoreWeights()
         self.model: Any = None
         self.accuracy = math.nan
         self.scale = 1.0
@@ -184,6 +188,12 @@ class _Learned(Method):
             raise RlafError(f"{exc} (from the command line: a smaller --reward-lr; now "
                             f"{self.settings.reward.lr})") from None
         return table
+
+    def score(self, segments: Segments) -> np.ndarray:
+        """The DFA's score of each segment: subtask, or combined where ``q_dfa`` is set."""
+        if self.q_dfa is None:
+            return subtask_scores(self.product, segments, self.weights)
+        return combined_scores(self.product, segments, self.q_dfa, self.weights)
 
     def info(self) -> dict[str, Any]:
         return {"heldout_accuracy": self.accuracy, "reward_fits": self.fits}
@@ -229,6 +239,7 @@ class StaticMethod(_Learned):
         table = self._fit(lambda: learn_reward(
             self.product, rng, n_segments=n, length=s.segment_length,
             n_pairs=s.pairs_per_segment * n, config=s.reward, coverage=True,
+            q_dfa=self.q_dfa, weights=self.weights,
             gamma=self.gamma, seed=self.seed)[0])
         self.env_steps += n * s.segment_length
         self.reward_seconds += time.perf_counter() - t0
@@ -276,7 +287,7 @@ class DynamicMethod(_Learned):
                                policy=policy, coverage=False, epsilon=epsilon)
         self.env_steps += s.round_segments * s.round_length
         segments = new if self.segments is None else concat(self.segments, new)
-        scores = subtask_scores(self.product, segments, ScoreWeights())
+        scores = self.score(segments)
         # New pairs are drawn among all segments so far, so old and new get compared.
         fresh = preferences(scores, s.round_pairs * s.round_segments, rng)
         prefs = fresh if self.prefs is None else Preferences(
