@@ -191,8 +191,9 @@ def test_transition_values_sum_q_dfa_over_the_steps(iron: TabularProduct) -> Non
     for t in range(seg.length):
         out_rewards += p.step(seg.states[:, t], seg.dfa_states[:, t], seg.actions[:, t]).rewards
     assert np.allclose(transition_value_scores(p.reward, seg), out_rewards)
-    combined = combined_scores(p, seg, q_dfa, ScoreWeights(w_q=0.5))
-    assert np.allclose(combined, subtask_scores(p, seg) + 0.5 * got)
+    absolute = ScoreWeights(w_q=0.5, relative=False)  # relative: tests/test_transfer.py
+    combined = combined_scores(p, seg, q_dfa, absolute)
+    assert np.allclose(combined, subtask_scores(p, seg, absolute) + 0.5 * got)
     with pytest.raises(ValueError, match="label_sets"):
         transition_value_scores(q_dfa[:, :-1], seg, p)
 

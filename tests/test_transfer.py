@@ -207,11 +207,19 @@ def test_combined_score_adds_the_weighted_transition_values(
     p = tabular(DQ)
     seg = rollout_segments(p, 50, 20, np.random.default_rng(1))
     q_dfa = np.random.default_rng(2).uniform(size=(p.n_dfa_states, len(p.model.label_sets)))
-    w = ScoreWeights(w_q=0.5)
     by_hand = np.array([sum(q_dfa[seg.dfa_states[i, t], seg.label_ids[i, t + 1]]
                             for t in range(seg.length)) for i in range(seg.n)])
-    np.testing.assert_allclose(combined_scores(p, seg, q_dfa, w),
-                               subtask_scores(p, seg, w) + 0.5 * by_hand)
+    absolute = ScoreWeights(w_q=0.5, relative=False)
+    np.testing.assert_allclose(combined_scores(p, seg, q_dfa, absolute),
+                               subtask_scores(p, seg, absolute) + 0.5 * by_hand)
+    # Relative (the default): minus T times the value of the start state's self-loop.
+    stay = [max(q_dfa[q, lab] for lab in range(q_dfa.shape[1]) if p.delta[q, lab] == q)
+            for q in range(p.n_dfa_states)]
+    relative = ScoreWeights(w_q=0.5)
+    start = seg.dfa_states[:, 0]
+    np.testing.assert_allclose(combined_scores(p, seg, q_dfa, relative),
+                               subtask_scores(p, seg, relative)
+                               + 0.5 * (by_hand - seg.length * np.array(stay)[start]))
 
 
 # ---- statistics of the validation study (scipy is not installed: values by hand, the

@@ -183,12 +183,23 @@ def combined_scores(product: TabularProduct, segments: Segments, q_dfa: np.ndarr
                     weights: ScoreWeights | None = None) -> np.ndarray:
     """``(N,)``: subtask score plus ``w_q`` times the transition-value score.
 
-    The transition values are unbounded, so here one more subgoal outranks
-    any distance only as far as ``w_s`` outweighs ``w_q`` times their spread.
+    With ``relative`` weights (the default) the transition-value term is
+    relative too, as ``N_s`` is: ``T`` times the value of staying in the start
+    DFA state (its self-loop; the smallest value of the state where it has
+    none) is subtracted, so that a coverage segment that starts near the goal
+    and idles does not outrank one that makes progress from further back. The
+    transition values are unbounded, so here one more subgoal outranks any
+    distance only as far as ``w_s`` outweighs ``w_q`` times their spread.
     """
     w = weights or ScoreWeights()
-    return (subtask_scores(product, segments, w)
-            + w.w_q * transition_value_scores(q_dfa, segments, product))
+    tv = transition_value_scores(q_dfa, segments, product)
+    if w.relative:
+        q_dfa = np.asarray(q_dfa, dtype=np.float64)
+        loop = product.delta == np.arange(product.n_dfa_states)[:, None]
+        stay = np.where(loop.any(axis=1), np.where(loop, q_dfa, -np.inf).max(axis=1),
+                        q_dfa.min(axis=1))
+        tv = tv - segments.length * stay[segments.dfa_states[:, 0]]
+    return subtask_scores(product, segments, w) + w.w_q * tv
 
 
 def reindex_labels(q_dfa: np.ndarray, from_labels: Sequence[frozenset[str]],
