@@ -383,3 +383,26 @@ def test_a_teacher_of_another_task_is_refused(tmp_path: Path,
                  "--out", str(tmp_path / "tx")]) == 2
     err = capsys.readouterr().err
     assert "distilled for another task" in err and err.count("\n") == 1
+
+
+def test_online_pref_ranks_windows_by_the_combined_score(tmp_path: Path,
+                                                         tabular: Callable[[str], TabularProduct]
+                                                         ) -> None:
+    from rlaf_learn.feedback.trajectories import rollout_segments
+    from rlaf_learn.methods.transfer import OnlinePref, OnlinePrefSettings
+
+    p = tabular(DQ)
+    tv = distil_steps(p.dfa, [0, 0, 2, 5], [0, 2, 2, 6], [-9.0, -7.0, -6.0, -1.0])
+    path = tv.save(tmp_path / "tv.json")
+    seg = rollout_segments(p, 40, 10, np.random.default_rng(3))
+    scores = {}
+    for w_q in (0.0, 2.0):
+        m = OnlinePref(p, OnlinePrefSettings(transition_values=str(path), w_q=w_q), gamma=0.99,
+                       seed=0)
+        scores[w_q] = m.window_scores(seg.states, seg.dfa_states)
+    np.testing.assert_allclose(scores[0.0], subtask_scores(p, seg))
+    from rlaf_learn.feedback.scoring import ScoreWeights
+
+    np.testing.assert_allclose(scores[2.0], combined_scores(p, seg, m.q_dfa,
+                                                            ScoreWeights(w_q=2.0)))
+    assert m.q_dfa.min() == 0.0 and m.q_dfa.max() == 1.0  # the values mapped onto [0, 1]

@@ -30,7 +30,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from rlaf_learn.agents.q_learning import RewardTable, TransitionPrior
-from rlaf_learn.feedback.scoring import ScoreWeights
+from rlaf_learn.feedback.scoring import ScoreWeights, combined_scores
+from rlaf_learn.feedback.trajectories import Segments
 from rlaf_learn.feedback.transition_values import letter_values, load_transition_values
 from rlaf_learn.methods.base import Method, register_method
 from rlaf_learn.methods.online import OnlineMethod, OnlineSettings
@@ -140,12 +141,6 @@ def teacher_values(product: TabularProduct, settings: Any, method: str
     return raw, (raw - lo) / (hi - lo if hi - lo > 1e-12 else 1.0)
 
 
-def _window_values(product: TabularProduct, q_dfa: np.ndarray, states: np.ndarray,
-                   dfa: np.ndarray) -> np.ndarray:
-    """``sum_t q_dfa[q_t, L(s_{t+1})]`` of windows of env states and their DFA runs."""
-    return np.asarray(q_dfa[dfa[:, :-1], product.label_ids[states[:, 1:]]].sum(axis=1))
-
-
 class _Plan(Method):
     """What the ``-plan`` methods add to their ``-pref`` method (a mixin, first in the bases):
     the :class:`TransitionPrior` on every table they hand out, and its counts checkpointed."""
@@ -222,8 +217,11 @@ class OnlinePref(OnlineMethod):
         self.q_dfa_raw, self.q_dfa = teacher_values(product, settings, self.name)
 
     def window_scores(self, states: np.ndarray, dfa: np.ndarray) -> np.ndarray:
-        return np.asarray(super().window_scores(states, dfa) + self.settings.w_q
-                          * _window_values(self.product, self.q_dfa, states, dfa))
+        # A window is a segment whose actions the score does not read.
+        p = self.product
+        windows = Segments(states, dfa, np.zeros((states.shape[0], states.shape[1] - 1),
+                                                 dtype=np.int64), p.label_ids[states])
+        return combined_scores(p, windows, self.q_dfa, ScoreWeights(w_q=self.settings.w_q))
 
 
 @register_method
