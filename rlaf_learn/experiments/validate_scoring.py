@@ -134,7 +134,7 @@ def pearson(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray) ->
     """Pearson's correlation coefficient; NaN when either sample is constant.
 
     >>> round(pearson([1, 2, 3, 4], [2, 4, 5, 9]), 4)
-    0.9562
+    0.9648
     """
     a, b = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     a, b = a - a.mean(), b - b.mean()
