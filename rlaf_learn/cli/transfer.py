@@ -17,6 +17,7 @@ import json
 import sys
 from collections.abc import Callable
 
+from rlaf_learn.agents.q_learning import MAX_STEPS
 from rlaf_learn.cli.options import (
     Option,
     _nest,
@@ -104,8 +105,14 @@ def _transfer(args: argparse.Namespace) -> int:
                        "command line")
     teacher = None
     if not args.teacher_run:
-        teacher = TrainConfig(env=args.teacher, method=args.teacher_method or "static",
-                              spec=student.spec, seed=student.seed, steps=args.teacher_steps)
+        if args.teacher_steps is not None and not 1 <= args.teacher_steps <= MAX_STEPS:
+            raise RlafError(f"--teacher-steps {args.teacher_steps} must be in [1, {MAX_STEPS}]")
+        try:
+            teacher = TrainConfig(env=args.teacher, method=args.teacher_method or "static",
+                                  spec=student.spec, seed=student.seed,
+                                  steps=args.teacher_steps)
+        except RlafError as exc:
+            raise RlafError(f"the teacher (--teacher-method): {exc}") from None
     elif args.teacher:
         raise RlafError("give --teacher ENV_ID (to train a teacher) or --teacher-run DIR, "
                         "not both")
