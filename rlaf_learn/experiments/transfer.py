@@ -94,7 +94,3 @@ def transfer(student: TrainConfig, out_dir: str | os.PathLike[str], *,
     return {**summary, "teacher_run": str(t.run_dir), "teacher_method": t.config.method,
             "teacher_env": t.config.env, "transition_values": str(table)}
 
-
-def student_dir(out_dir: str | os.PathLike[str]) -> Path:
-    """The student's run folder inside a transfer folder."""
-    return Path(out_dir) / STUDENT_DIR
