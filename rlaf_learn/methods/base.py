@@ -94,6 +94,11 @@ class Method:
         r = self.round_steps
         return None if r is None else (agent_steps // r + 1) * r
 
+    def restore_table(self, table: RewardTable) -> RewardTable:
+        """The table a resumed agent learns from, given the one its checkpoint saved (a
+        method whose tables carry more than arrays, e.g. a transfer prior, adds it back)."""
+        return table
+
     def finished(self, evals: list[dict[str, float]]) -> bool:
         """Whether to stop before the budget, given the greedy evaluations so far."""
         return False

@@ -413,13 +413,18 @@ class OnlineMethod(Method):
             states, start_q = windows, window_q
         return states, relabel_windows(p, states, start_q)
 
+    def window_scores(self, states: np.ndarray, dfa: np.ndarray) -> np.ndarray:
+        """The DFA's score of each relabelled window (env states and DFA run, ``(N, T+1)``)."""
+        return endpoint_scores(self.product, dfa[:, 0], dfa[:, -1], states[:, -1],
+                               self.settings.weights)
+
     def update(self, learner: QLearner, rng: np.random.Generator) -> RewardTable | None:
         if min(self._written, self.settings.max_windows) < 2:
             return None
         t0 = time.perf_counter()
         p, s = self.product, self.settings
         states, dfa = self._segments(rng)
-        scores = endpoint_scores(p, dfa[:, 0], dfa[:, -1], states[:, -1], s.weights)
+        scores = self.window_scores(states, dfa)
         prefs = preferences(scores, s.pairs_per_window * states.shape[0], rng)
         n_q = p.n_dfa_states
         start, end = states[:, 0] * n_q + dfa[:, 0], states[:, -1] * n_q + dfa[:, -1]
