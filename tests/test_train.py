@@ -168,3 +168,26 @@ def test_a_short_dynamic_run_learns_the_optimal_policy(tmp_path: Path) -> None:
     assert s["success_rate"] == 1.0 and s["mean_length"] == 23
     # collect=own: the rounds learn from the agent's own episodes, no env step of their own
     assert s["reward_env_steps"] == 0 and s["rounds"] >= 2 and s["heldout_accuracy"] > 0.8
+
+
+def test_every_method_is_evaluated_at_the_same_env_step_points(tmp_path: Path) -> None:
+    """The fair clock (DESIGN 5.2): evaluations at the first batch at or past each point of
+    the schedule, in env steps of any kind; static's reward data moves its first one."""
+    from rlaf_learn import EvalConfig, QConfig, TrainConfig, train
+    from rlaf_learn.methods.rlaf import StaticSettings
+
+    ev = EvalConfig(eval_every=640, dense_until=3200, sparse_every=1600)
+    points = [640 * k for k in range(1, 6)] + [3200 + 1600 * k for k in range(1, 5)]
+    got = {}
+    for method, settings in (("known", None), ("static", StaticSettings(n_segments=50))):
+        config = TrainConfig(env=IRON, method=method, steps=9600, agent=QConfig(n_envs=48),
+                             evaluation=ev, settings=settings)
+        train(config, tmp_path / method)
+        with open(tmp_path / method / "eval.csv") as f:
+            got[method] = [int(r["env_steps"]) for r in csv.DictReader(f)]
+    for method, steps in got.items():
+        first = 50 * 30 if method == "static" else 0  # the reward data's env steps
+        due = [p for p in points if p > first]
+        assert len(steps) == len(due), (method, steps)
+        for p, s in zip(due, steps, strict=True):
+            assert p <= s < p + 48, (method, p, s)  # the first whole batch at or past it
