@@ -1,0 +1,285 @@
+"""What DQN and TD3 share: settings, the env loop on the product, evaluation, checkpoints.
+
+An :class:`OffPolicyAgent` acts in a :class:`~rlaf_learn.tasks.product.ProductWrapper`
+made with ``observation="dict"`` (``{"env": obs, "dfa": q}``), stores every
+step in its :class:`~rlaf_learn.agents.replay.ReplayBuffer` with the reward the
+method's :data:`~rlaf_learn.agents.replay.RewardFn` gives it, and after
+``learning_starts`` env steps makes ``gradient_steps`` updates every
+``train_freq`` env steps on mini-batches from the buffer (counterfactual ones
+across every live DFA state when ``counterfactual``, as CRM does). The
+wrapper's own reward is ignored; its ``info`` gives the labels, whether the DFA
+accepted (success) and the ``known`` reward (the true return).
+
+Exact resume: :meth:`OffPolicyAgent.run` returns only between episodes, and
+every reset seeds the env from the agent's generator, so the agent's arrays,
+tensors and generator states (:meth:`~OffPolicyAgent.arrays`,
+:meth:`~OffPolicyAgent.tensors`, :meth:`~OffPolicyAgent.state`) are the whole
+state of a run: a run restored from them continues the uninterrupted one bit
+for bit (CPU torch is deterministic for a fixed number of threads).
+
+An env step that ends the episode because the *env* terminated is told from
+one where the DFA accepted or hit a sink by the wrapper's ``info``; where both
+happen at once it counts as the DFA's (the wrapper does not say more), which
+matters only for counterfactual replay from another DFA state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from rlaf_learn.agents.observations import ObsParts, obs_parts
+from rlaf_learn.agents.q_learning import MAX_STEPS, EpisodeBatch, EvalResult
+from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, RewardFn, encode_letter
+from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_spec.errors import RlafError
+
+__all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_optimizer_state"]
+
+#: Upper bound of the replay capacity (each transition costs two observations).
+MAX_CAPACITY = 100_000_000
+
+
+@dataclass(frozen=True)
+class OffPolicyConfig:
+    """Settings every neural agent has (DQN and TD3 add their own)."""
+
+    buffer_size: int = 500_000
+    """Replay capacity in transitions; the default holds a whole default-length run, so
+    relabelling reaches every transition the agent has seen."""
+    batch_size: int = 256
+    """Transitions per gradient update."""
+    learning_starts: int = 1_000
+    """Env steps before the first update (actions meanwhile: uniformly random)."""
+    train_freq: int = 1
+    """Env steps between rounds of updates."""
+    gradient_steps: int = 1
+    """Updates per round; the update-to-data ratio is gradient_steps / train_freq."""
+    gamma: float = 0.99
+    """Discount factor."""
+    lr: float = 1e-3
+    """Adam learning rate of every network."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of each MLP head: two layers of 128 give 2-3x the updates per
+    second of 256 on a 2-core CPU (benchmarks/td3_bench.py) and are ample for observations
+    of a few dozen features."""
+    counterfactual: bool = False
+    """Sample each update's transitions across every live DFA state (as crm does)."""
+    max_episode_steps: int | None = None
+    """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
+    torch_threads: int = 1
+    """torch intra-op threads (set process-wide when the agent is made): one thread is faster
+    than two for these small networks on a 2-core machine (benchmarks/td3_bench.py)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "buffer_size": (1 <= self.buffer_size <= MAX_CAPACITY,
+                            f"must be in [1, {MAX_CAPACITY}]"),
+            "batch_size": (1 <= self.batch_size <= 1_000_000, "must be in [1, 1000000]"),
+            "learning_starts": (0 <= self.learning_starts <= MAX_STEPS,
+                                f"must be in [0, {MAX_STEPS}]"),
+            "train_freq": (1 <= self.train_freq <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
+            "gradient_steps": (0 <= self.gradient_steps <= 10_000, "must be in [0, 10000]"),
+            "gamma": (0.0 < self.gamma < 1.0, "must be in (0, 1)"),
+            "lr": (0.0 < self.lr < 1.0 and math.isfinite(self.lr), "must be in (0, 1)"),
+            "hidden": (len(self.hidden) >= 1 and all(1 <= h <= 65_536 for h in self.hidden),
+                       "must be one or more widths in [1, 65536]"),
+            "max_episode_steps": (self.max_episode_steps is None
+                                  or 1 <= self.max_episode_steps <= MAX_STEPS,
+                                  f"must be in [1, {MAX_STEPS}]"),
+            "torch_threads": (1 <= self.torch_threads <= 256, "must be in [1, 256]"),
+        })
+
+
+def flat_optimizer_state(name: str, opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    """An optimiser's per-parameter state as flat ``name.index.key`` tensors (its
+    hyper-parameters come from the settings, so they need no saving)."""
+    out = {}
+    for i, st in opt.state_dict()["state"].items():
+        for k, v in st.items():
+            out[f"{name}.{i}.{k}"] = v if isinstance(v, torch.Tensor) else torch.tensor(v)
+    return out
+
+
+def load_optimizer_state(name: str, opt: torch.optim.Optimizer,
+                         tensors: dict[str, torch.Tensor]) -> None:
+    """Restore what :func:`flat_optimizer_state` gave."""
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    prefix = name + "."
+    for key, v in tensors.items():
+        if key.startswith(prefix):
+            i, k = key[len(prefix):].split(".", 1)
+            state.setdefault(int(i), {})[k] = v.clone()
+    opt.load_state_dict({"state": state, "param_groups": opt.state_dict()["param_groups"]})
+
+
+class OffPolicyAgent:
+    """The shared part of :class:`~rlaf_learn.agents.dqn.DQN` and :class:`~rlaf_learn.agents.td3.TD3`.
+
+    Subclasses build their networks in :meth:`_build` and define :meth:`_act`
+    (one action for one observation), :meth:`_update` (one gradient update
+    on a batch), :meth:`_modules` and :meth:`_optimizers` (what a checkpoint
+    holds). ``rng`` is the agent's generator: it seeds the networks once, then
+    draws every random number of the run (exploration, mini-batches, env resets).
+    """
+
+    def __init__(self, product: ProductWrapper, config: OffPolicyConfig, reward_fn: RewardFn,
+                 rng: np.random.Generator) -> None:
+        space = product.observation_space
+        if not (isinstance(space, spaces.Dict) and set(space.spaces) == {"env", "dfa"}):
+            raise RlafError("the neural agents need ProductWrapper(..., observation='dict'); "
+                            f"got an observation space {space}")
+        limit = config.max_episode_steps or getattr(product.spec, "max_episode_steps", None)
+        if limit is None:
+            raise RlafError("no episode step limit: set max_episode_steps, or wrap an env "
+                            "registered with one")
+        self.max_episode_steps: int = int(limit)
+        self.config, self.rng = config, rng
+        self.dfa = product.dfa
+        self.automaton = DfaStepper(product.dfa)
+        self.parts: ObsParts = obs_parts(space["env"])
+        self.action_space = product.action_space
+        torch.set_num_threads(config.torch_threads)
+        self.torch_rng = torch.Generator().manual_seed(int(rng.integers(2**63)))
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(int(rng.integers(2**63)))
+            self._build()
+        shape, dtype = self._action_storage()
+        self.buffer = ReplayBuffer(config.buffer_size, self.parts, shape, dtype,
+                                   self.automaton, reward_fn)
+        self.env_steps = 0
+        self.n_updates = 0
+        self.episodes = 0
+
+    # -- subclass hooks --------------------------------------------------------
+    def _build(self) -> None:
+        raise NotImplementedError
+
+    def _action_storage(self) -> tuple[tuple[int, ...], Any]:
+        raise NotImplementedError
+
+    def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> Any:
+        raise NotImplementedError
+
+    def _update(self) -> None:
+        raise NotImplementedError
+
+    def _modules(self) -> dict[str, nn.Module]:
+        raise NotImplementedError
+
+    def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        raise NotImplementedError
+
+    # -- acting ------------------------------------------------------------------
+    def act(self, obs: Any, explore: bool = False) -> Any:
+        """The action for a product observation ``{"env": obs, "dfa": q}`` (greedy unless
+        ``explore``; exploration draws from the agent's generator)."""
+        return self._act(self.parts.split(obs["env"]), int(obs["dfa"]), explore)
+
+    def _tensors(self, obs: dict[str, np.ndarray], batch: bool) -> dict[str, torch.Tensor]:
+        if batch:
+            return {k: torch.from_numpy(v) for k, v in obs.items()}
+        return {k: torch.from_numpy(v[None]) for k, v in obs.items()}
+
+    def run(self, product: ProductWrapper, env_steps: int) -> EpisodeBatch:
+        """Act, store and learn for whole episodes until at least ``env_steps`` more env
+        steps are done; returns the episodes finished (success, length, true return)."""
+        c = self.config
+        target = self.env_steps + env_steps
+        steps_at, lengths, successes, returns = [], [], [], []
+        while self.env_steps < target:
+            obs, info = product.reset(seed=int(self.rng.integers(2**31)))
+            parts, q = self.parts.split(obs["env"]), int(obs["dfa"])
+            length, ret, accepted = 0, 0.0, bool(info["accepted"])
+            ended = accepted or bool(info["rejected"])
+            while not ended:
+                random_phase = self.env_steps < c.learning_starts
+                a = (self._random_action() if random_phase else self._act(parts, q, True))
+                obs2, _, terminated, truncated, info = product.step(a)
+                parts2, q2 = self.parts.split(obs2["env"]), int(obs2["dfa"])
+                accepted = bool(info["accepted"])
+                env_term = terminated and not (accepted or info["rejected"])
+                self.buffer.add(parts, q, a, parts2, q2, encode_letter(self.dfa, info["labels"]),
+                                env_term)
+                self.env_steps += 1
+                length += 1
+                ret += float(info["known_reward"])
+                if (self.env_steps >= c.learning_starts
+                        and self.env_steps % c.train_freq == 0):
+                    for _ in range(c.gradient_steps):
+                        self._update()
+                        self.n_updates += 1
+                ended = terminated or truncated or length >= self.max_episode_steps
+                parts, q = parts2, q2
+            self.episodes += 1
+            steps_at.append(self.env_steps)
+            lengths.append(length)
+            successes.append(accepted)
+            returns.append(ret)
+        return EpisodeBatch(np.array(steps_at, np.int64), np.array(lengths, np.int64),
+                            np.array(successes, bool), np.array(returns, np.float64))
+
+    def _random_action(self) -> Any:
+        raise NotImplementedError
+
+    def evaluate(self, product: ProductWrapper, n_episodes: int, rng: np.random.Generator
+                 ) -> EvalResult:
+        """Greedy episodes from the start state (resets seeded from ``rng``, not the agent's)."""
+        success, length, ret = [], [], []
+        for _ in range(n_episodes):
+            obs, info = product.reset(seed=int(rng.integers(2**31)))
+            n, total, accepted = 0, 0.0, bool(info["accepted"])
+            ended = accepted or bool(info["rejected"])
+            while not ended:
+                obs, _, terminated, truncated, info = product.step(self.act(obs))
+                n += 1
+                total += float(info["known_reward"])
+                accepted = bool(info["accepted"])
+                ended = terminated or truncated or n >= self.max_episode_steps
+            success.append(accepted)
+            length.append(n)
+            ret.append(total)
+        return EvalResult(np.array(success, bool), np.array(length, np.int64),
+                          np.array(ret, np.float64))
+
+    # -- checkpoints -------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        """Counters and the generator state, JSON-able."""
+        return {"rng": dict(self.rng.bit_generator.state), "env_steps": self.env_steps,
+                "n_updates": self.n_updates, "episodes": self.episodes}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The replay buffer as named numpy arrays."""
+        return {f"replay.{k}": v for k, v in self.buffer.arrays().items()}
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """Networks, optimiser states and the torch generator, as flat named tensors."""
+        out: dict[str, torch.Tensor] = {"torch_rng": self.torch_rng.get_state()}
+        for name, module in self._modules().items():
+            out |= {f"{name}.{k}": v.detach().clone() for k, v in module.state_dict().items()}
+        for name, opt in self._optimizers().items():
+            out |= flat_optimizer_state(f"opt_{name}", opt)
+        return out
+
+    def load(self, state: dict[str, Any], arrays: dict[str, np.ndarray],
+             tensors: dict[str, torch.Tensor]) -> None:
+        """Restore what :meth:`state`, :meth:`arrays` and :meth:`tensors` gave."""
+        self.rng.bit_generator.state = state["rng"]
+        self.env_steps, self.n_updates = int(state["env_steps"]), int(state["n_updates"])
+        self.episodes = int(state["episodes"])
+        self.buffer.load_arrays({k[len("replay."):]: v for k, v in arrays.items()
+                                 if k.startswith("replay.")})
+        self.torch_rng.set_state(tensors["torch_rng"])
+        for name, module in self._modules().items():
+            prefix = name + "."
+            module.load_state_dict({k[len(prefix):]: v for k, v in tensors.items()
+                                    if k.startswith(prefix)})
+        for name, opt in self._optimizers().items():
+            load_optimizer_state(f"opt_{name}", opt, tensors)

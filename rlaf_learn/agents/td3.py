@@ -1,0 +1,203 @@
+"""TD3 (Fujimoto, van Hoof and Meger 2018) on the product MDP, for ``Box`` actions.
+
+The continuous-action agent (DESIGN 5, issue 11), written for this project
+from the paper:
+
+- *twin critics* ``Q1, Q2(obs, q, a)``; the target is the smaller of the two
+  target critics, ``y = r + gamma * (1 - done) * min_i Q_i'(s', q', a')``;
+- *target policy smoothing*: ``a' = clip(mu'(s', q') + clip(N(0, policy_noise),
+  -noise_clip, noise_clip), -1, 1)``;
+- *delayed policy updates*: the actor and both target networks move once
+  every ``policy_delay`` critic updates, the actor by ascending ``Q1(s, q,
+  mu(s, q))``, the targets by Polyak averaging with weight ``tau``;
+- *exploration*: Gaussian noise ``N(0, exploration_noise)`` on the actor's
+  action, and uniformly random actions for the first ``learning_starts`` steps.
+
+Actions are handled in the normalised box ``[-1, 1]^n`` (the actor ends in
+``tanh``; noise scales are in those units, as in the paper, whose actions were
+in [-1, 1]) and mapped to the env's ``Box`` bounds only when acting; the
+replay buffer stores the env action. The two critics are one
+:class:`~rlaf_learn.agents.encoders.EnsembleMLP` (two independent MLPs run as
+one batched product), and the target updates are single ``_foreach_lerp_``
+calls: that, and a sampling path with no per-transition Python, is where the
+speed over stable-baselines3 comes from (``benchmarks/td3_bench.py``).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from rlaf_learn.agents.encoders import Encoder, EnsembleMLP, mlp
+from rlaf_learn.agents.off_policy import OffPolicyAgent, OffPolicyConfig
+from rlaf_learn.agents.replay import RewardFn
+from rlaf_learn.settings import require_fields
+from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_spec.errors import RlafError
+
+__all__ = ["TD3", "Actor", "TD3Config", "TwinCritic"]
+
+
+@dataclass(frozen=True)
+class TD3Config(OffPolicyConfig):
+    """Settings of :class:`TD3` (beside those of every neural agent); the defaults are the
+    paper's (Fujimoto et al. 2018, table 3), but for the smaller networks."""
+
+    actor_lr: float = 1e-4
+    """Adam learning rate of the actor (lr is the critics'). A tenth of the critics', as in
+    DDPG (Lillicrap et al. 2016): with a sparse automaton reward the critics' first
+    estimates have a random slope in the action, and an actor that follows it at the
+    critics' rate saturates its tanh within a few hundred updates, where its gradient
+    vanishes for good (measured on the 1-D toy of tests/test_neural_agents.py)."""
+    tau: float = 0.005
+    """Polyak weight of the target networks at each delayed update."""
+    policy_delay: int = 2
+    """Critic updates per actor (and target) update."""
+    policy_noise: float = 0.2
+    """Std of the target policy smoothing noise, in normalised action units."""
+    noise_clip: float = 0.5
+    """Bound of the target policy smoothing noise, in normalised action units."""
+    exploration_noise: float = 0.1
+    """Std of the Gaussian exploration noise, in normalised action units."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_fields(self, {
+            "actor_lr": (0.0 < self.actor_lr < 1.0, "must be in (0, 1)"),
+            "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),
+            "policy_delay": (self.policy_delay >= 1, "must be >= 1"),
+            "policy_noise": (self.policy_noise >= 0.0, "must be >= 0"),
+            "noise_clip": (self.noise_clip >= 0.0, "must be >= 0"),
+            "exploration_noise": (self.exploration_noise >= 0.0, "must be >= 0"),
+        })
+
+
+class Actor(nn.Module):
+    """``mu(obs, q)`` in ``[-1, 1]^n``: encoder features, an MLP, ``tanh``."""
+
+    def __init__(self, encoder: Encoder, hidden: tuple[int, ...], n_actions: int) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.head = mlp([encoder.out_dim, *hidden, n_actions], nn.Tanh())
+
+    def forward(self, obs: dict[str, torch.Tensor], q: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(obs, q))
+
+
+class TwinCritic(nn.Module):
+    """``(Q1, Q2)(obs, q, a)`` as ``(2, B)``: one encoder, two independent MLP heads."""
+
+    def __init__(self, encoder: Encoder, hidden: tuple[int, ...], n_actions: int) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.heads = EnsembleMLP(2, [encoder.out_dim + n_actions, *hidden, 1])
+
+    def forward(self, obs: dict[str, torch.Tensor], q: torch.Tensor, a: torch.Tensor
+                ) -> torch.Tensor:
+        return self.heads(torch.cat([self.encoder(obs, q), a], dim=1)).squeeze(-1)
+
+    def q1(self, obs: dict[str, torch.Tensor], q: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """The first critic alone, ``(B,)``."""
+        return self.heads.member(0, torch.cat([self.encoder(obs, q), a], dim=1)).squeeze(-1)
+
+
+class TD3(OffPolicyAgent):
+    """TD3 over a :class:`~rlaf_learn.agents.replay.ReplayBuffer` of product transitions.
+
+    ``product`` is a ``ProductWrapper(..., observation="dict")`` with a
+    bounded ``Box`` action space; ``reward_fn`` the method's reward.
+    """
+
+    config: TD3Config
+
+    def __init__(self, product: ProductWrapper, config: TD3Config, reward_fn: RewardFn,
+                 rng: np.random.Generator) -> None:
+        space = product.action_space
+        if not isinstance(space, spaces.Box) or not space.is_bounded("both"):
+            raise RlafError(f"TD3 needs a bounded Box action space; got {space} "
+                            "(use DQN for Discrete actions)")
+        self._low = space.low.astype(np.float64).ravel()
+        self._high = space.high.astype(np.float64).ravel()
+        self._shape = tuple(space.shape)
+        self._dtype = space.dtype
+        self.n_actions = self._low.size
+        super().__init__(product, config, reward_fn, rng)
+        mid, half = (self._low + self._high) / 2, (self._high - self._low) / 2
+        self._mid_t = torch.tensor(mid, dtype=torch.float32)
+        self._inv_half_t = torch.tensor(1 / np.where(half > 0, half, 1.0), dtype=torch.float32)
+        self._mid, self._half = mid, half
+
+    def _build(self) -> None:
+        c = self.config
+        self.actor = Actor(Encoder(self.parts, self.dfa.states), c.hidden, self.n_actions)
+        self.critic = TwinCritic(Encoder(self.parts, self.dfa.states), c.hidden, self.n_actions)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr)
+        self._online = list(self.actor.parameters()) + list(self.critic.parameters())
+        self._target = (list(self.actor_target.parameters())
+                        + list(self.critic_target.parameters()))
+
+    def _action_storage(self) -> tuple[tuple[int, ...], Any]:
+        return self._shape, np.float32
+
+    def _modules(self) -> dict[str, nn.Module]:
+        return {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
+                "critic_target": self.critic_target}
+
+    def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"actor": self.actor_opt, "critic": self.critic_opt}
+
+    def _to_env(self, u: np.ndarray) -> np.ndarray:
+        return np.asarray(self._mid + self._half * u, dtype=self._dtype).reshape(self._shape)
+
+    def _random_action(self) -> np.ndarray:
+        return self._to_env(self.rng.uniform(-1.0, 1.0, self.n_actions))
+
+    def policy(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+        """The deterministic actions ``mu(obs, q)`` of a batch, in env units ``(B, n)``."""
+        with torch.no_grad():
+            u = self.actor(self._tensors(obs, True), torch.from_numpy(q)).numpy()
+        return self._mid + self._half * u
+
+    def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> np.ndarray:
+        with torch.no_grad():
+            u = self.actor(self._tensors(obs, False), torch.tensor([q])).numpy()[0]
+        if explore and self.config.exploration_noise > 0:
+            u = np.clip(u + self.rng.normal(0.0, self.config.exploration_noise, u.shape),
+                        -1.0, 1.0)
+        return self._to_env(u)
+
+    def _update(self) -> None:
+        c = self.config
+        b = self.buffer.sample(c.batch_size, self.rng, c.counterfactual)
+        obs, nxt = self._tensors(b.obs, True), self._tensors(b.next_obs, True)
+        q, q2 = torch.from_numpy(b.q), torch.from_numpy(b.next_q)
+        a = (torch.from_numpy(b.action).reshape(-1, self.n_actions) - self._mid_t) \
+            * self._inv_half_t
+        reward = torch.from_numpy(b.reward).float()
+        not_done = torch.from_numpy(~b.done).float()
+        with torch.no_grad():
+            noise = (torch.randn(a.shape, generator=self.torch_rng) * c.policy_noise).clamp_(
+                -c.noise_clip, c.noise_clip)
+            a2 = (self.actor_target(nxt, q2) + noise).clamp_(-1.0, 1.0)
+            v2 = self.critic_target(nxt, q2, a2).min(dim=0).values
+            y = reward + c.gamma * not_done * v2
+        critic_loss = (self.critic(obs, q, a) - y).pow(2).mean(dim=1).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        if (self.n_updates + 1) % c.policy_delay == 0:
+            actor_loss = -self.critic.q1(obs, q, self.actor(obs, q)).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            with torch.no_grad():
+                torch._foreach_lerp_(self._target, self._online, c.tau)

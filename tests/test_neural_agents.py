@@ -1,0 +1,371 @@
+"""The neural agents: replay relabelling, counterfactual replay, encoders, DQN, TD3, resume.
+
+The learning tests use two toys whose optimum is known in closed form: a point
+on a line that must reach the disc ``|x| <= 0.1`` (``F goal``) moving at most
+0.2 a step, and a 5x5 grid seen only as a uint8 image. Both start anywhere, so
+the greedy policy is judged from every kind of start.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+import rlaf_spec
+from rlaf_learn.agents.dqn import DQN, DQNConfig
+from rlaf_learn.agents.encoders import Encoder
+from rlaf_learn.agents.observations import DroppedPartsWarning, obs_parts
+from rlaf_learn.agents.replay import (
+    DfaStepper,
+    ReplayBuffer,
+    RewardFn,
+    Transitions,
+    encode_letter,
+    letter_reward,
+)
+from rlaf_learn.agents.td3 import TD3, TD3Config
+from rlaf_learn.experiments.checkpoint import load_checkpoint, save_checkpoint
+from rlaf_learn.settings import SettingError
+from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_spec.errors import RlafError
+
+
+# -- toys ---------------------------------------------------------------------------
+class Line(gym.Env[np.ndarray, np.ndarray]):
+    """A point on [-1, 1]; the action moves it by up to ``SPEED``; ``goal`` within ``RADIUS``
+    of 0. Starts uniformly anywhere."""
+
+    SPEED, RADIUS = 0.2, 0.1
+    observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.x = self.x0 = float(self.np_random.uniform(-1.0, 1.0))
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        move = self.SPEED * float(np.clip(action[0], -1.0, 1.0))
+        self.x = float(np.clip(self.x + move, -1.0, 1.0))
+        return np.array([self.x], np.float32), 0.0, False, False, {}
+
+    def optimum(self) -> int:
+        """Fewest steps from the start to the goal."""
+        return math.ceil(max(0.0, abs(self.x0) - self.RADIUS) / self.SPEED - 1e-9)
+
+
+class ImageGrid(gym.Env[np.ndarray, int]):
+    """A 5x5 grid seen as a (5, 5, 2) uint8 image (agent, goal); the goal is the corner
+    (4, 4); starts anywhere else; 4 moves."""
+
+    observation_space = spaces.Box(0, 255, (5, 5, 2), np.uint8)
+    action_space = spaces.Discrete(4)
+    MOVES = ((-1, 0), (0, 1), (1, 0), (0, -1))
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        cell = int(self.np_random.integers(24))  # every cell but the goal (24)
+        self.pos = self.start = (cell // 5, cell % 5)
+        return self._obs(), {}
+
+    def _obs(self) -> np.ndarray:
+        img = np.zeros((5, 5, 2), np.uint8)
+        img[self.pos[0], self.pos[1], 0] = 255
+        img[4, 4, 1] = 255
+        return img
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        dr, dc = self.MOVES[int(action)]
+        self.pos = (min(4, max(0, self.pos[0] + dr)), min(4, max(0, self.pos[1] + dc)))
+        return self._obs(), 0.0, False, False, {}
+
+    def optimum(self) -> int:
+        return 8 - self.start[0] - self.start[1]
+
+
+class MissionLine(Line):
+    """The line with a text mission beside the position (a Dict observation)."""
+
+    observation_space = spaces.Dict(  # type: ignore[assignment]
+        {"pos": spaces.Box(-1.0, 1.0, (1,), np.float32), "mission": spaces.Text(20)})
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        obs, info = super().reset(seed=seed)
+        return {"pos": obs, "mission": "reach zero"}, info
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, *rest = super().step(action)
+        return ({"pos": obs, "mission": "reach zero"}, *rest)  # type: ignore[return-value]
+
+
+F_GOAL = rlaf_spec.compile("F goal")
+
+
+def line_product(env: Line | None = None) -> ProductWrapper:
+    def labels(obs: Any, info: dict[str, Any]) -> set[str]:
+        x = obs["pos"] if isinstance(obs, dict) else obs
+        return {"goal"} if abs(float(x[0])) <= Line.RADIUS else set()
+    return ProductWrapper(env or Line(), F_GOAL, labels, observation="dict")
+
+
+def grid_product() -> ProductWrapper:
+    return ProductWrapper(ImageGrid(), F_GOAL,
+                          lambda obs, info: {"goal"} if obs[4, 4, 0] == 255 else set(),
+                          observation="dict")
+
+
+def sparse(dfa: rlaf_spec.DFA) -> RewardFn:
+    """+10 on acceptance, -0.1 a step (the reward machine's acceptance and step terms)."""
+    return letter_reward(dfa, lambda q, letter, q2: 10.0 if q2 in dfa.accepting else -0.1)
+
+
+def optimal_lengths(product: ProductWrapper, n: int, seed: int) -> np.ndarray:
+    """The optimum of each start that ``evaluate(product, n, default_rng(seed))`` sees."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        product.reset(seed=int(rng.integers(2**31)))
+        out.append(product.unwrapped.optimum())  # type: ignore[attr-defined]
+    return np.array(out)
+
+
+# -- replay: relabelling and counterfactual expansion ----------------------------
+SEQ_AB = rlaf_spec.compile("seq(a, b)")  # 0 --a--> 1 --b--> 2 (accepting)
+
+
+def seq_reward(q: int, letter: frozenset[str], q2: int) -> float:
+    """A hand-checkable automaton reward: +10 accepting, +1 any other move forward, -0.1."""
+    return 10.0 * (q2 == 2) + 1.0 * (0 < q2 - q) * (q2 != 2) - 0.1
+
+
+def seq_buffer(reward_fn: RewardFn | None = None, capacity: int = 16) -> ReplayBuffer:
+    steps = DfaStepper(SEQ_AB)
+    return ReplayBuffer(capacity, obs_parts(spaces.Box(-5.0, 5.0, (2,), np.float32)), (),
+                        np.int64, steps, reward_fn or letter_reward(SEQ_AB, seq_reward))
+
+
+def test_dfa_stepper_matches_dfa_step() -> None:
+    steps = DfaStepper(SEQ_AB)
+    assert SEQ_AB.states == 3 and steps.live.tolist() == [0, 1]
+    assert steps.done.tolist() == [False, False, True]
+    letters = [set(), {"a"}, {"b"}, {"a", "b"}]
+    q = np.repeat(np.arange(3), 4)
+    masks = np.tile([encode_letter(SEQ_AB, x) for x in letters], 3)
+    expected = [SEQ_AB.step(int(a), letters[i % 4]) for i, a in enumerate(q)]
+    assert steps.step(q, masks).tolist() == expected
+
+
+def test_counterfactual_expansion_is_the_hand_computed_transitions() -> None:
+    buf = seq_buffer()
+    steps = buf.automaton
+    assert isinstance(steps, DfaStepper)
+    moves = [({"a"}, 0, False), ({"b"}, 1, True), (set(), 0, False), ({"a", "b"}, 1, False)]
+    for i, (letter, q, term) in enumerate(moves):
+        m = encode_letter(SEQ_AB, letter)
+        buf.add({"": np.array([i, -i], np.float32)}, q, i % 4,
+                {"": np.array([i + 1, -i - 1], np.float32)}, steps.step_one(q, m), m, term)
+    ex = buf.expand(np.array([0, 1, 2, 3]))
+    # For each stored move (idx major), the live states 0 and 1 in turn:
+    #   {a}:    0 -> 1 (+1),  1 -> 1
+    #   {b}:    0 -> 0,       1 -> 2 (accept, +10)       the env ended here: done both
+    #   {}:     0 -> 0,       1 -> 1
+    #   {a,b}:  0 -> 1 (+1),  1 -> 2 (accept, +10)
+    assert ex.q.tolist() == [0, 1, 0, 1, 0, 1, 0, 1]
+    assert ex.next_q.tolist() == [1, 1, 0, 2, 0, 1, 1, 2]
+    assert np.allclose(ex.reward, [0.9, -0.1, -0.1, 9.9, -0.1, -0.1, 0.9, 9.9])
+    assert ex.done.tolist() == [False, False, True, True, False, False, False, True]
+    assert ex.action.tolist() == [0, 0, 1, 1, 2, 2, 3, 3]
+    assert ex.obs[""][:, 0].tolist() == [0, 0, 1, 1, 2, 2, 3, 3]
+    assert ex.next_obs[""][:, 1].tolist() == [-1, -1, -2, -2, -3, -3, -4, -4]
+    # The stored copies are the real DFA states, untouched.
+    st = buf.stored(np.arange(4))
+    assert st.q.tolist() == [0, 1, 0, 1] and st.next_q.tolist() == [1, 2, 0, 2]
+    assert np.allclose(st.reward, [0.9, 9.9, -0.1, 9.9])
+
+
+def test_counterfactual_sample_draws_live_states_with_their_relabelled_reward() -> None:
+    buf = seq_buffer()
+    m = encode_letter(SEQ_AB, {"b"})
+    buf.add({"": np.zeros(2, np.float32)}, 0, 0, {"": np.zeros(2, np.float32)}, 0, m, False)
+    b = buf.sample(400, np.random.default_rng(0), counterfactual=True)
+    assert set(b.q.tolist()) == {0, 1}  # both live states, never the accepting one
+    assert np.array_equal(b.next_q, np.where(b.q == 1, 2, 0))
+    assert np.allclose(b.reward, np.where(b.q == 1, 9.9, -0.1))
+    assert np.array_equal(b.done, b.q == 1)
+
+
+def _fill(buf: ReplayBuffer, n: int, rng: np.random.Generator) -> None:
+    letters = [set(), {"a"}, {"b"}]
+    for _ in range(n):
+        q = int(rng.integers(2))
+        m = encode_letter(SEQ_AB, letters[int(rng.integers(3))])
+        buf.add({"": rng.normal(size=2).astype(np.float32)}, q, int(rng.integers(4)),
+                {"": rng.normal(size=2).astype(np.float32)},
+                int(SEQ_AB.step(q, letters[0] if m == 0 else {"a"} if m == 1 else {"b"})),
+                m, bool(rng.random() < 0.1))
+
+
+def test_relabel_changes_exactly_the_stored_rewards() -> None:
+    buf = seq_buffer(capacity=64)
+    _fill(buf, 80, np.random.default_rng(1))  # wraps around: 64 stored, pos 16
+    before = {k: v.copy() for k, v in buf.arrays().items()}
+
+    def learned(t: Transitions) -> np.ndarray:  # reads obs, action and both DFA states
+        return (t.obs[""][:, 0] * 2 + t.next_obs[""][:, 1] + t.action + 10 * t.q
+                - t.next_q).astype(np.float64)
+
+    buf.relabel(learned)
+    after = buf.arrays()
+    assert set(after) == set(before)
+    for k in before:
+        if k != "reward":
+            assert np.array_equal(after[k], before[k]), k
+    expected = (before["obs[]"][:, 0] * 2 + before["next_obs[]"][:, 1] + before["action"]
+                + 10 * before["q"] - before["next_q"])
+    assert np.array_equal(after["reward"], expected)
+    assert not np.array_equal(before["reward"], expected)
+    # New transitions get the new reward too.
+    _fill(buf, 1, np.random.default_rng(2))
+    i = (buf.pos - 1) % buf.capacity
+    assert buf.reward[i] == learned(buf.stored(np.array([i])))[0]
+
+
+# -- observations and encoders --------------------------------------------------------
+def test_text_part_is_dropped_with_one_warning_naming_it() -> None:
+    space = spaces.Dict({"pos": spaces.Box(-1.0, 1.0, (1,), np.float32),
+                         "mission": spaces.Text(20),
+                         "extra": spaces.Tuple((spaces.Discrete(3), spaces.Text(5)))})
+    with pytest.warns(DroppedPartsWarning) as record:
+        parts = obs_parts(space)
+    assert len(record) == 1
+    message = str(record[0].message)
+    assert "mission (Text)" in message and "extra/1 (Text)" in message
+    assert [p.path for p in parts.parts] == ["extra/0", "pos"]
+    with pytest.raises(ValueError, match="mission"):
+        obs_parts(spaces.Dict({"mission": spaces.Text(20)}))
+
+
+def test_agent_on_env_with_text_mission_warns_once_and_acts() -> None:
+    product = line_product(MissionLine())
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        agent = TD3(product, TD3Config(max_episode_steps=10, learning_starts=20, batch_size=8,
+                                       hidden=(16,)), sparse(F_GOAL), np.random.default_rng(0))
+        episodes = agent.run(product, 40)
+    dropped = [w for w in record if issubclass(w.category, DroppedPartsWarning)]
+    assert len(dropped) == 1 and "mission (Text)" in str(dropped[0].message)
+    assert episodes.length.sum() >= 40 and agent.n_updates > 0
+
+
+def test_encoder_features() -> None:
+    space = spaces.Dict({"b": spaces.Box(np.array([0.0, -np.inf], np.float32),
+                                         np.array([4.0, np.inf], np.float32)),
+                         "d": spaces.Discrete(3, start=1),
+                         "m": spaces.MultiDiscrete([2, 3]),
+                         "img": spaces.Box(0, 255, (6, 6, 3), np.uint8)})
+    parts = obs_parts(space)
+    enc = Encoder(parts, n_dfa_states=4)
+    obs = {"b": np.array([[4.0, 7.0]], np.float32), "d": np.array([3]),
+           "m": np.array([[1, 2]]), "img": np.zeros((1, 6, 6, 3), np.uint8)}
+    out = enc({k: torch.from_numpy(v) for k, v in obs.items()}, torch.tensor([2]))
+    assert out.shape == (1, enc.out_dim) and enc.out_dim == 2 + 3 + 5 + 128 + 4
+    flat = out[0].detach().numpy()
+    # The MLP parts in the space's (sorted) key order, b (scaled where bounded), d, m;
+    # then the CNN features of img; then q.
+    assert flat[:2].tolist() == [1.0, 7.0]
+    assert flat[2:5].tolist() == [0, 0, 1]
+    assert flat[5:10].tolist() == [0, 1, 0, 0, 1]
+    assert flat[-4:].tolist() == [0, 0, 1, 0]
+
+
+def test_settings_are_checked() -> None:
+    with pytest.raises(SettingError, match=r"policy_delay=0 \(--policy-delay\)"):
+        TD3Config(policy_delay=0)
+    with pytest.raises(SettingError, match="epsilon_end"):
+        DQNConfig(epsilon_end=2.0)
+    with pytest.raises(RlafError, match="Discrete action space"):
+        DQN(line_product(), DQNConfig(max_episode_steps=5), sparse(F_GOAL),
+            np.random.default_rng(0))
+    with pytest.raises(RlafError, match="observation='dict'"):
+        TD3(ProductWrapper(Line(), F_GOAL, lambda o, i: set()), TD3Config(max_episode_steps=5),
+            sparse(F_GOAL), np.random.default_rng(0))
+
+
+# -- learning -----------------------------------------------------------------------
+def test_td3_reaches_the_goal_on_the_line_in_near_optimal_steps() -> None:
+    product = line_product()
+    config = TD3Config(max_episode_steps=30, learning_starts=500, batch_size=64,
+                       hidden=(64, 64))
+    agent = TD3(product, config, sparse(F_GOAL), np.random.default_rng(0))
+    agent.run(product, 3_000)
+    result = agent.evaluate(product, 50, np.random.default_rng(1))
+    optimum = optimal_lengths(product, 50, 1)
+    assert result.success_rate == 1.0
+    # Full speed towards 0 is optimal: at most one step more than the optimum anywhere.
+    assert np.all(result.length <= optimum + 1), (result.length, optimum)
+    assert result.mean_length <= optimum.mean() + 0.25
+
+
+def test_dqn_learns_the_image_grid() -> None:
+    product = grid_product()
+    config = DQNConfig(max_episode_steps=40, learning_starts=500, batch_size=64,
+                       hidden=(64,), epsilon_decay_steps=2_000, target_update_interval=200)
+    agent = DQN(product, config, sparse(F_GOAL), np.random.default_rng(0))
+    agent.run(product, 4_000)
+    result = agent.evaluate(product, 40, np.random.default_rng(1))
+    assert result.success_rate == 1.0
+    assert np.array_equal(result.length, optimal_lengths(product, 40, 1))
+
+
+# -- resume -----------------------------------------------------------------------
+def _snapshot(agent: TD3 | DQN) -> dict[str, np.ndarray]:
+    out = {k: v.copy() for k, v in agent.arrays().items()}
+    out |= {k: v.numpy().copy() for k, v in agent.tensors().items()}
+    return out
+
+
+@pytest.mark.parametrize("kind", ["td3", "dqn"])
+def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path) -> None:
+    def make(seed: int) -> tuple[TD3 | DQN, ProductWrapper]:
+        if kind == "td3":
+            p = line_product()
+            return TD3(p, TD3Config(max_episode_steps=30, learning_starts=100, batch_size=32,
+                                    hidden=(32, 32)), sparse(F_GOAL),
+                       np.random.default_rng(seed)), p
+        p = grid_product()
+        return DQN(p, DQNConfig(max_episode_steps=30, learning_starts=100, batch_size=32,
+                                hidden=(32,), counterfactual=True, tau=0.05),
+                   sparse(F_GOAL), np.random.default_rng(seed)), p
+
+    straight, p1 = make(7)
+    straight.run(p1, 300)
+    first = straight.run(p1, 300)
+
+    interrupted, p2 = make(7)
+    interrupted.run(p2, 300)
+    save_checkpoint(tmp_path, interrupted.state(), interrupted.arrays(), interrupted.tensors())
+    del interrupted
+    ck = load_checkpoint(tmp_path)  # torch.load(weights_only=True) inside
+    resumed, p3 = make(99)  # other seeds: everything must come from the checkpoint
+    resumed.load(ck.state, ck.arrays, ck.tensors)
+    second = resumed.run(p3, 300)
+
+    assert resumed.n_updates == straight.n_updates > 0
+    for field in ("env_steps", "length", "success", "true_return"):
+        assert np.array_equal(getattr(first, field), getattr(second, field)), field
+    a, b = _snapshot(straight), _snapshot(resumed)
+    assert a.keys() == b.keys()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    assert straight.rng.random() == resumed.rng.random()
