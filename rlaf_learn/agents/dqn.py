@@ -107,7 +107,7 @@ class DQN(OffPolicyAgent):
         c = self.config
         self.q_net = QNetwork(Encoder(self.parts, self.dfa.states), c.hidden, self.n_actions)
         self.q_target = copy.deepcopy(self.q_net).requires_grad_(False)
-        self.opt = torch.optim.Adam(self.q_net.parameters(), lr=c.lr)
+        self.opt = torch.optim.Adam(self.q_net.parameters(), lr=c.lr, fused=True)
 
     def _action_storage(self) -> tuple[tuple[int, ...], Any]:
         return (), np.int64
