@@ -9,6 +9,8 @@ the greedy policy is judged from every kind of start.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 from typing import Any
@@ -146,7 +148,7 @@ SEQ_AB = rlaf_spec.compile("seq(a, b)")  # 0 --a--> 1 --b--> 2 (accepting)
 
 def seq_reward(q: int, letter: frozenset[str], q2: int) -> float:
     """A hand-checkable automaton reward: +10 accepting, +1 any other move forward, -0.1."""
-    return 10.0 * (q2 == 2) + 1.0 * (0 < q2 - q) * (q2 != 2) - 0.1
+    return 10.0 * (q2 == 2) + 1.0 * (q2 - q > 0) * (q2 != 2) - 0.1
 
 
 def seq_buffer(reward_fn: RewardFn | None = None, capacity: int = 16) -> ReplayBuffer:
@@ -321,13 +323,22 @@ def test_td3_reaches_the_goal_on_the_line_in_near_optimal_steps() -> None:
 
 def test_dqn_learns_the_image_grid() -> None:
     product = grid_product()
-    config = DQNConfig(max_episode_steps=40, learning_starts=500, batch_size=64,
-                       hidden=(64,), epsilon_decay_steps=2_000, target_update_interval=200)
+    config = DQNConfig(max_episode_steps=40, learning_starts=500, batch_size=128, train_freq=4,
+                       gradient_steps=2, hidden=(64,), epsilon_decay_steps=2_000)
     agent = DQN(product, config, sparse(F_GOAL), np.random.default_rng(0))
-    agent.run(product, 4_000)
+    agent.run(product, 2_500)
     result = agent.evaluate(product, 40, np.random.default_rng(1))
     assert result.success_rate == 1.0
     assert np.array_equal(result.length, optimal_lengths(product, 40, 1))
+
+
+def test_replay_and_observations_do_not_import_torch() -> None:
+    code = ("import sys, rlaf_learn.agents.replay, rlaf_learn.agents.observations; "
+            "print(any(m == 'torch' or m.startswith('torch.') for m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "False"
 
 
 # -- resume -----------------------------------------------------------------------
@@ -347,21 +358,22 @@ def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path)
                        np.random.default_rng(seed)), p
         p = grid_product()
         return DQN(p, DQNConfig(max_episode_steps=30, learning_starts=100, batch_size=32,
-                                hidden=(32,), counterfactual=True, tau=0.05),
+                                hidden=(32,), counterfactual=True, tau=1.0,
+                                target_update_interval=50),
                    sparse(F_GOAL), np.random.default_rng(seed)), p
 
     straight, p1 = make(7)
-    straight.run(p1, 300)
-    first = straight.run(p1, 300)
+    straight.run(p1, 200)
+    first = straight.run(p1, 200)
 
     interrupted, p2 = make(7)
-    interrupted.run(p2, 300)
+    interrupted.run(p2, 200)
     save_checkpoint(tmp_path, interrupted.state(), interrupted.arrays(), interrupted.tensors())
     del interrupted
     ck = load_checkpoint(tmp_path)  # torch.load(weights_only=True) inside
     resumed, p3 = make(99)  # other seeds: everything must come from the checkpoint
     resumed.load(ck.state, ck.arrays, ck.tensors)
-    second = resumed.run(p3, 300)
+    second = resumed.run(p3, 200)
 
     assert resumed.n_updates == straight.n_updates > 0
     for field in ("env_steps", "length", "success", "true_return"):

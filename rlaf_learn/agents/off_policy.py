@@ -26,7 +26,7 @@ matters only for counterfactual replay from another DFA state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -121,7 +121,7 @@ def load_optimizer_state(name: str, opt: torch.optim.Optimizer,
 
 
 class OffPolicyAgent:
-    """The shared part of :class:`~rlaf_learn.agents.dqn.DQN` and :class:`~rlaf_learn.agents.td3.TD3`.
+    """What :class:`~rlaf_learn.agents.dqn.DQN` and :class:`~rlaf_learn.agents.td3.TD3` share.
 
     Subclasses build their networks in :meth:`_build` and define :meth:`_act`
     (one action for one observation), :meth:`_update` (one gradient update

@@ -133,7 +133,8 @@ class DfaStepper:
         uniq, inverse = np.unique(letters, return_inverse=True)
         new = [int(m) for m in uniq.tolist() if m not in self._column]
         if new:
-            cols = [[self.dfa.step(q, decode_letter(self.dfa, m)) for m in new] for q in range(self.n_states)]
+            letters_new = [decode_letter(self.dfa, m) for m in new]
+            cols = [[self.dfa.step(q, x) for x in letters_new] for q in range(self.n_states)]
             for m in new:
                 self._column[m] = len(self._column)
             self._table = np.concatenate([self._table, np.array(cols, dtype=np.int64)], axis=1)

@@ -150,9 +150,10 @@ class TD3(OffPolicyAgent):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr, fused=True)
-        self._online = list(self.actor.parameters()) + list(self.critic.parameters())
-        self._target = (list(self.actor_target.parameters())
-                        + list(self.critic_target.parameters()))
+        self._online: list[torch.Tensor] = [*self.actor.parameters(),
+                                             *self.critic.parameters()]
+        self._target: list[torch.Tensor] = [*self.actor_target.parameters(),
+                                             *self.critic_target.parameters()]
 
     def _action_storage(self) -> tuple[tuple[int, ...], Any]:
         return self._shape, np.float32
