@@ -150,6 +150,7 @@ class TD3(OffPolicyAgent):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr, fused=True)
+        self._actor_params = list(self.actor.parameters())
         self._online: list[torch.Tensor] = [*self.actor.parameters(),
                                              *self.critic.parameters()]
         self._target: list[torch.Tensor] = [*self.actor_target.parameters(),
@@ -209,8 +210,11 @@ class TD3(OffPolicyAgent):
             actor_loss = -self.critic.q1(obs, q, torch.tanh(pre)).mean()
             if c.pre_activation_weight > 0:
                 actor_loss = actor_loss + c.pre_activation_weight * pre.pow(2).mean()
-            self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
+            # Gradients for the actor only: the critics' weight gradients of this loss
+            # would be thrown away, so they are never computed.
+            grads = torch.autograd.grad(actor_loss, self._actor_params)
+            for p, g in zip(self._actor_params, grads, strict=True):
+                p.grad = g
             self.actor_opt.step()
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, c.tau)
