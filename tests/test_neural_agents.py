@@ -277,18 +277,19 @@ def test_encoder_features() -> None:
                          "m": spaces.MultiDiscrete([2, 3]),
                          "img": spaces.Box(0, 255, (6, 6, 3), np.uint8)})
     parts = obs_parts(space)
+    obs = {"b": np.array([[4.0, 7.0], [2.0, -1.0]], np.float32), "d": np.array([3, 1]),
+           "m": np.array([[1, 2], [0, 0]]), "img": np.zeros((2, 6, 6, 3), np.uint8)}
+    x = parts.features(obs, np.array([2, 0]), 4)
+    # The non-image parts in the space's (sorted) key order, b (scaled where bounded),
+    # d, m; then q.
+    assert x.dtype == np.float32 and x.shape == (2, parts.flat_width(4)) == (2, 2 + 3 + 5 + 4)
+    assert x[0].tolist() == [1, 7, 0, 0, 1, 0, 1, 0, 0, 1, 0, 0, 1, 0]
+    assert x[1].tolist() == [0, -1, 1, 0, 0, 1, 0, 1, 0, 0, 1, 0, 0, 0]
     enc = Encoder(parts, n_dfa_states=4)
-    obs = {"b": np.array([[4.0, 7.0]], np.float32), "d": np.array([3]),
-           "m": np.array([[1, 2]]), "img": np.zeros((1, 6, 6, 3), np.uint8)}
-    out = enc({k: torch.from_numpy(v) for k, v in obs.items()}, torch.tensor([2]))
-    assert out.shape == (1, enc.out_dim) and enc.out_dim == 2 + 3 + 5 + 128 + 4
-    flat = out[0].detach().numpy()
-    # The MLP parts in the space's (sorted) key order, b (scaled where bounded), d, m;
-    # then the CNN features of img; then q.
-    assert flat[:2].tolist() == [1.0, 7.0]
-    assert flat[2:5].tolist() == [0, 0, 1]
-    assert flat[5:10].tolist() == [0, 1, 0, 0, 1]
-    assert flat[-4:].tolist() == [0, 0, 1, 0]
+    out = enc(torch.from_numpy(x), {"img": torch.from_numpy(obs["img"])})
+    assert out.shape == (2, enc.out_dim) and enc.out_dim == x.shape[1] + 128
+    assert torch.equal(out[:, :x.shape[1]], torch.from_numpy(x))
+    assert Encoder(obs_parts(spaces.Discrete(5)), 3).out_dim == 8
 
 
 def test_settings_are_checked() -> None:

@@ -84,8 +84,8 @@ class QNetwork(nn.Module):
         self.encoder = encoder
         self.head = mlp([encoder.out_dim, *hidden, n_actions])
 
-    def forward(self, obs: dict[str, torch.Tensor], q: torch.Tensor) -> torch.Tensor:
-        return self.head(self.encoder(obs, q))
+    def forward(self, x: torch.Tensor, images: dict[str, torch.Tensor]) -> torch.Tensor:
+        return self.head(self.encoder(x, images))
 
 
 class DQN(OffPolicyAgent):
@@ -134,13 +134,13 @@ class DQN(OffPolicyAgent):
     def q_values(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
         """``Q(obs, q, .)`` of a batch of observation parts and DFA states, ``(B, A)``."""
         with torch.no_grad():
-            return self.q_net(self._tensors(obs, True), torch.from_numpy(q)).numpy()
+            return self.q_net(*self._inputs(obs, q)).numpy()
 
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon():
             return self._random_action()
         with torch.no_grad():
-            values = self.q_net(self._tensors(obs, False), torch.tensor([q])).numpy()
+            values = self.q_net(*self._input_one(obs, q)).numpy()
         # Exact ties (an untrained network's are rare, but a constant head has them)
         # broken by noise from the agent's generator only when exploring.
         noise = self.rng.random(values.shape) if explore else np.zeros(values.shape)
@@ -149,16 +149,16 @@ class DQN(OffPolicyAgent):
     def _update(self) -> None:
         c = self.config
         b = self.buffer.sample(c.batch_size, self.rng, c.counterfactual)
-        obs, nxt = self._tensors(b.obs, True), self._tensors(b.next_obs, True)
-        q, q2 = torch.from_numpy(b.q), torch.from_numpy(b.next_q)
+        x, img = self._inputs(b.obs, b.q)
+        x2, img2 = self._inputs(b.next_obs, b.next_q)
         a = torch.from_numpy(b.action - self._action_start)
         reward = torch.from_numpy(b.reward).float()
         not_done = torch.from_numpy(~b.done).float()
         with torch.no_grad():
-            best = self.q_net(nxt, q2).argmax(dim=1, keepdim=True)
-            v2 = self.q_target(nxt, q2).gather(1, best).squeeze(1)
+            best = self.q_net(x2, img2).argmax(dim=1, keepdim=True)
+            v2 = self.q_target(x2, img2).gather(1, best).squeeze(1)
             y = reward + c.gamma * not_done * v2
-        pred = self.q_net(obs, q).gather(1, a.unsqueeze(1)).squeeze(1)
+        pred = self.q_net(x, img).gather(1, a.unsqueeze(1)).squeeze(1)
         loss = F.smooth_l1_loss(pred, y)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -4,7 +4,9 @@
 (:func:`~rlaf_learn.agents.observations.obs_parts`) and the DFA state into one
 feature vector: ``box`` parts scaled to [-1, 1] where their bounds are finite,
 ``discrete``/``multidiscrete`` parts one-hot, ``multibinary`` as 0/1,
-``image`` parts through a small CNN, and the DFA state one-hot (DESIGN 5).
+``image`` parts through a small CNN, and the DFA state one-hot (DESIGN 5); all
+but the CNN is done in numpy once a batch
+(:meth:`~rlaf_learn.agents.observations.ObsParts.features`).
 The CNN is sized for a 2-core CPU: 3x3 convolutions, 16 then 32 channels,
 stride 2 only while the image is larger than 8x8 (so a 5x5 grid keeps every
 cell), then a linear layer to :data:`CNN_FEATURES` features.
@@ -19,22 +21,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from rlaf_learn.agents.observations import ObsParts, Part
 
-__all__ = ["CNN_FEATURES", "Encoder", "EnsembleMLP", "as_tensors", "mlp"]
+__all__ = ["CNN_FEATURES", "Encoder", "EnsembleMLP", "mlp"]
 
 #: Features the CNN gives each image part.
 CNN_FEATURES = 128
-
-
-def as_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    """numpy arrays as tensors sharing their memory (no copy)."""
-    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in arrays.items()}
 
 
 def mlp(sizes: Sequence[int], out_activation: nn.Module | None = None) -> nn.Sequential:
@@ -103,66 +98,31 @@ def _cnn(part: Part) -> tuple[nn.Module, int]:
 
 
 class Encoder(nn.Module):
-    """Observation parts plus the DFA state to one feature vector ``(B, out_dim)``.
+    """Observation features to one feature vector ``(B, out_dim)``.
 
-    ``forward(obs, q)`` takes ``{path: tensor}`` with the batch first (uint8
-    images as stored, ``(B, H, W, C)``) and ``q``, the DFA states, int64
-    ``(B,)``. Only image parts have parameters.
+    ``forward(x, images)`` takes ``x``, the MLP input of the batch
+    (:meth:`ObsParts.features <rlaf_learn.agents.observations.ObsParts.features>`:
+    the non-image parts and the one-hot DFA state, made in numpy), and
+    ``images``, ``{path: uint8 tensor (B, H, W, C)}`` as stored; each image
+    goes through its CNN and the features are concatenated after ``x``.
+    Without image parts the encoder is the identity (no parameters, no op).
     """
 
     def __init__(self, parts: ObsParts, n_dfa_states: int) -> None:
         super().__init__()
-        self.n_dfa_states = n_dfa_states
-        self._flat: list[Part] = []
         self.cnns = nn.ModuleDict()
-        self._image_paths: list[str] = []
-        width = n_dfa_states
-        for i, p in enumerate(parts.parts):
-            name = f"p{i}"
-            if p.kind == "image":
-                net, out = _cnn(p)
-                self.cnns[name] = net
-                self._image_paths.append(p.path)
-                width += out
-                continue
-            self._flat.append(p)
-            width += p.width
-            if p.kind == "box":
-                lo, hi = p.low, p.high
-                assert lo is not None and hi is not None
-                finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
-                lo, hi = np.where(finite, lo, -1.0), np.where(finite, hi, 1.0)
-                mid, half = (lo + hi) / 2, (hi - lo) / 2  # unbounded: as it is
-                self.register_buffer(f"{name}_mid", torch.tensor(mid, dtype=torch.float32),
-                                     persistent=False)
-                self.register_buffer(f"{name}_inv", torch.tensor(1 / half, dtype=torch.float32),
-                                     persistent=False)
-            elif p.kind == "multidiscrete":
-                assert p.low is not None and p.high is not None
-                offsets = np.concatenate([[0], np.cumsum(p.high)[:-1]]) - p.low
-                self.register_buffer(f"{name}_off", torch.tensor(offsets, dtype=torch.int64),
-                                     persistent=False)
-        self._names = {p.path: f"p{i}" for i, p in enumerate(parts.parts)}
+        self._images: list[tuple[str, str]] = []
+        width = parts.flat_width(n_dfa_states)
+        for i, p in enumerate(parts.images):
+            net, out = _cnn(p)
+            self.cnns[f"image{i}"] = net
+            self._images.append((p.path, f"image{i}"))
+            width += out
         self.out_dim = width
 
-    def forward(self, obs: dict[str, torch.Tensor], q: torch.Tensor) -> torch.Tensor:
-        feats = []
-        for p in self._flat:
-            x = obs[p.path]
-            name = self._names[p.path]
-            b = x.shape[0]
-            if p.kind == "box":
-                feats.append((x.reshape(b, -1).float() - getattr(self, f"{name}_mid"))
-                             * getattr(self, f"{name}_inv"))
-            elif p.kind == "discrete":
-                feats.append(F.one_hot(x.reshape(b) - int(p.low), int(p.high)).float())  # type: ignore[arg-type]
-            elif p.kind == "multidiscrete":
-                idx = x.reshape(b, -1) + getattr(self, f"{name}_off")
-                feats.append(torch.zeros(b, p.width).scatter_(1, idx, 1.0))
-            else:  # multibinary
-                feats.append(x.reshape(b, -1).float())
-        for path in self._image_paths:
-            img = obs[path].permute(0, 3, 1, 2).float() / 255.0
-            feats.append(self.cnns[self._names[path]](img))
-        feats.append(F.one_hot(q, self.n_dfa_states).float())
-        return feats[0] if len(feats) == 1 else torch.cat(feats, dim=1)
+    def forward(self, x: torch.Tensor, images: dict[str, torch.Tensor]) -> torch.Tensor:
+        if not self._images:
+            return x
+        feats = [x] + [self.cnns[name](images[path].permute(0, 3, 1, 2).float() / 255.0)
+                       for path, name in self._images]
+        return torch.cat(feats, dim=1)

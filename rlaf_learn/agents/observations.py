@@ -124,6 +124,52 @@ class ObsParts:
             out[p.path] = np.asarray(value, dtype=p.dtype).reshape(p.shape)
         return out
 
+    @property
+    def images(self) -> tuple[Part, ...]:
+        """The image parts (a CNN reads them)."""
+        return tuple(p for p in self.parts if p.kind == "image")
+
+    def flat_width(self, n_dfa_states: int) -> int:
+        """Width of :meth:`features`."""
+        return n_dfa_states + sum(p.width for p in self.parts if p.kind != "image")
+
+    def features(self, obs: dict[str, np.ndarray], q: np.ndarray, n_dfa_states: int
+                 ) -> np.ndarray:
+        """The MLP input of a batch: every non-image part (``box`` scaled to [-1, 1] where
+        both bounds are finite, one-hot ``discrete``/``multidiscrete``, 0/1
+        ``multibinary``), then the one-hot DFA state; float32 ``(B, flat_width)``.
+
+        In numpy, once a batch, rather than in torch inside every network's forward
+        (TD3 runs five of them an update): the cheaper place on a CPU.
+        """
+        b = q.shape[0]
+        feats = [_flat_feature(p, obs[p.path]) for p in self.parts if p.kind != "image"]
+        onehot = np.zeros((b, n_dfa_states), np.float32)
+        onehot[np.arange(b), q] = 1.0
+        feats.append(onehot)
+        return feats[0] if len(feats) == 1 else np.concatenate(feats, axis=1)
+
+
+def _flat_feature(p: Part, x: np.ndarray) -> np.ndarray:
+    b = x.shape[0]
+    if p.kind == "box":
+        lo, hi = p.low, p.high
+        assert lo is not None and hi is not None
+        finite = np.isfinite(lo) & np.isfinite(hi) & (hi > lo)
+        lo, hi = np.where(finite, lo, -1.0), np.where(finite, hi, 1.0)  # unbounded: as it is
+        return ((x.reshape(b, -1) - (lo + hi) / 2) / ((hi - lo) / 2)).astype(np.float32)
+    if p.kind == "discrete":
+        out = np.zeros((b, int(p.high)), np.float32)  # type: ignore[arg-type]
+        out[np.arange(b), x.reshape(b) - int(p.low)] = 1.0  # type: ignore[arg-type]
+        return out
+    if p.kind == "multidiscrete":
+        assert p.low is not None and p.high is not None
+        offsets = np.concatenate([[0], np.cumsum(p.high)[:-1]]) - p.low
+        out = np.zeros((b, p.width), np.float32)
+        out[np.arange(b)[:, None], x.reshape(b, -1) + offsets] = 1.0
+        return out
+    return x.reshape(b, -1).astype(np.float32)  # multibinary
+
 
 def obs_parts(space: spaces.Space[Any], warn: bool = True) -> ObsParts:
     """Split ``space`` into encodable parts; warn once, naming every part dropped.

@@ -183,10 +183,15 @@ class OffPolicyAgent:
         ``explore``; exploration draws from the agent's generator)."""
         return self._act(self.parts.split(obs["env"]), int(obs["dfa"]), explore)
 
-    def _tensors(self, obs: dict[str, np.ndarray], batch: bool) -> dict[str, torch.Tensor]:
-        if batch:
-            return {k: torch.from_numpy(v) for k, v in obs.items()}
-        return {k: torch.from_numpy(v[None]) for k, v in obs.items()}
+    def _inputs(self, obs: dict[str, np.ndarray], q: np.ndarray
+                ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """A batch as network inputs: the MLP features (made in numpy) and the images."""
+        x = torch.from_numpy(self.parts.features(obs, q, self.dfa.states))
+        return x, {p.path: torch.from_numpy(obs[p.path]) for p in self.parts.images}
+
+    def _input_one(self, obs: dict[str, np.ndarray], q: int
+                   ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        return self._inputs({k: v[None] for k, v in obs.items()}, np.array([q]))
 
     def run(self, product: ProductWrapper, env_steps: int) -> EpisodeBatch:
         """Act, store and learn for whole episodes until at least ``env_steps`` more env

@@ -29,7 +29,8 @@ resume; the random draws come from the caller's generator.
 >>> buf = ReplayBuffer(10, obs_parts(spaces.Discrete(4)), (), np.int64, steps,
 ...                    letter_reward(dfa, lambda q, letter, q2: float(q2 in dfa.accepting)))
 >>> a = encode_letter(dfa, {"a"})
->>> buf.add({"": 0}, 0, 1, {"": 1}, steps.step_one(0, a), a, False)
+>>> buf.add({"": 0}, 0, 1, {"": 1}, steps.step_one(0, a), a, False)   # its reward
+0.0
 >>> ex = buf.expand(np.array([0]))       # the move that read {a}, from each live DFA state
 >>> ex.q.tolist(), ex.next_q.tolist(), ex.reward.tolist()
 ([0, 1], [1, 1], [0.0, 0.0])

@@ -91,12 +91,12 @@ class Actor(nn.Module):
         self.encoder = encoder
         self.head = mlp([encoder.out_dim, *hidden, n_actions])
 
-    def pre(self, obs: dict[str, torch.Tensor], q: torch.Tensor) -> torch.Tensor:
+    def pre(self, x: torch.Tensor, images: dict[str, torch.Tensor]) -> torch.Tensor:
         """The action before ``tanh``."""
-        return self.head(self.encoder(obs, q))
+        return self.head(self.encoder(x, images))
 
-    def forward(self, obs: dict[str, torch.Tensor], q: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.head(self.encoder(obs, q)))
+    def forward(self, x: torch.Tensor, images: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.tanh(self.head(self.encoder(x, images)))
 
 
 class TwinCritic(nn.Module):
@@ -107,13 +107,15 @@ class TwinCritic(nn.Module):
         self.encoder = encoder
         self.heads = EnsembleMLP(2, [encoder.out_dim + n_actions, *hidden, 1])
 
-    def forward(self, obs: dict[str, torch.Tensor], q: torch.Tensor, a: torch.Tensor
+    def forward(self, x: torch.Tensor, images: dict[str, torch.Tensor], a: torch.Tensor
                 ) -> torch.Tensor:
-        return self.heads(torch.cat([self.encoder(obs, q), a], dim=1)).squeeze(-1)
+        return self.heads(torch.cat([self.encoder(x, images), a], dim=1)).squeeze(-1)
 
-    def q1(self, obs: dict[str, torch.Tensor], q: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+    def q1(self, x: torch.Tensor, images: dict[str, torch.Tensor], a: torch.Tensor
+           ) -> torch.Tensor:
         """The first critic alone, ``(B,)``."""
-        return self.heads.member(0, torch.cat([self.encoder(obs, q), a], dim=1)).squeeze(-1)
+        return self.heads.member(0, torch.cat([self.encoder(x, images), a],
+                                              dim=1)).squeeze(-1)
 
 
 class TD3(OffPolicyAgent):
@@ -175,12 +177,12 @@ class TD3(OffPolicyAgent):
     def policy(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
         """The deterministic actions ``mu(obs, q)`` of a batch, in env units ``(B, n)``."""
         with torch.no_grad():
-            u = self.actor(self._tensors(obs, True), torch.from_numpy(q)).numpy()
+            u = self.actor(*self._inputs(obs, q)).numpy()
         return self._mid + self._half * u
 
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> np.ndarray:
         with torch.no_grad():
-            u = self.actor(self._tensors(obs, False), torch.tensor([q])).numpy()[0]
+            u = self.actor(*self._input_one(obs, q)).numpy()[0]
         if explore and self.config.exploration_noise > 0:
             u = np.clip(u + self.rng.normal(0.0, self.config.exploration_noise, u.shape),
                         -1.0, 1.0)
@@ -189,8 +191,8 @@ class TD3(OffPolicyAgent):
     def _update(self) -> None:
         c = self.config
         b = self.buffer.sample(c.batch_size, self.rng, c.counterfactual)
-        obs, nxt = self._tensors(b.obs, True), self._tensors(b.next_obs, True)
-        q, q2 = torch.from_numpy(b.q), torch.from_numpy(b.next_q)
+        x, img = self._inputs(b.obs, b.q)
+        x2, img2 = self._inputs(b.next_obs, b.next_q)
         a = (torch.from_numpy(b.action).reshape(-1, self.n_actions) - self._mid_t) \
             * self._inv_half_t
         reward = torch.from_numpy(b.reward).float()
@@ -198,16 +200,16 @@ class TD3(OffPolicyAgent):
         with torch.no_grad():
             noise = (torch.randn(a.shape, generator=self.torch_rng) * c.policy_noise).clamp_(
                 -c.noise_clip, c.noise_clip)
-            a2 = (self.actor_target(nxt, q2) + noise).clamp_(-1.0, 1.0)
-            v2 = self.critic_target(nxt, q2, a2).min(dim=0).values
+            a2 = (self.actor_target(x2, img2) + noise).clamp_(-1.0, 1.0)
+            v2 = self.critic_target(x2, img2, a2).min(dim=0).values
             y = reward + c.gamma * not_done * v2
-        critic_loss = (self.critic(obs, q, a) - y).pow(2).mean(dim=1).sum()
+        critic_loss = (self.critic(x, img, a) - y).pow(2).mean(dim=1).sum()
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
         if (self.n_updates + 1) % c.policy_delay == 0:
-            pre = self.actor.pre(obs, q)
-            actor_loss = -self.critic.q1(obs, q, torch.tanh(pre)).mean()
+            pre = self.actor.pre(x, img)
+            actor_loss = -self.critic.q1(x, img, torch.tanh(pre)).mean()
             if c.pre_activation_weight > 0:
                 actor_loss = actor_loss + c.pre_activation_weight * pre.pow(2).mean()
             # Gradients for the actor only: the critics' weight gradients of this loss
