@@ -9,7 +9,9 @@ learning starts, tau, noise, gamma and learning rate, one torch thread. SB3 sees
 the one-hot DFA state, the same information), ours ``observation="dict"`` with
 the reward as a replay reward function.
 
-Printed, per library and as ratios (ours / SB3):
+``--rounds R`` repeats the pair R times, alternating ours and SB3 (the machine
+is shared: load drifts), and reports the median of each figure and of the
+per-round ratios. Printed, per library and as ratios (ours / SB3):
 
 - env steps per second of the whole training loop (acting, storing, updating);
 - gradient updates per second alone, from the filled buffer;
@@ -17,12 +19,14 @@ Printed, per library and as ratios (ours / SB3):
   ``--steps`` env steps (the same for both).
 
 ``--probe`` also times our updates alone at 1 and 2 torch threads and at
-hidden widths 128 and 256 (the reasons for the defaults).
+hidden widths 128 and 256 (the reasons for the defaults; two threads get a
+tenth of the updates, as the 2-thread runs are very slow on a loaded machine).
 
 Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
-        [--steps 20000] [--updates 2000] [--eval 20] [--seed 0] [--probe] [--out FILE.md]
+        [--steps 20000] [--updates 2000] [--eval 20] [--rounds 1] [--seed 0] [--probe]
+        [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import time
 from typing import Any
 
@@ -122,12 +127,13 @@ def probe(args: argparse.Namespace) -> list[str]:
         agent.run(product, 2000)  # random actions only: a filled buffer
         for threads in (1, 2):
             torch.set_num_threads(threads)
-            for _ in range(50):
+            n = max(20, args.updates // (2 if threads == 1 else 20))
+            for _ in range(20):
                 agent._update()
             t0 = time.perf_counter()
-            for _ in range(args.updates // 2):
+            for _ in range(n):
                 agent._update()
-            rate = (args.updates // 2) / (time.perf_counter() - t0)
+            rate = n / (time.perf_counter() - t0)
             lines.append(f"| {threads} | {hidden[0]}x{len(hidden)} | {rate:,.0f} |")
             print(lines[-1], flush=True)
     torch.set_num_threads(1)
@@ -144,6 +150,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--starts", type=int, default=1_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rounds", type=int, default=1, help="ours/SB3 pairs, alternating")
     ap.add_argument("--probe", action="store_true", help="also time threads and widths")
     ap.add_argument("--out", help="also write the table as Markdown here")
     args = ap.parse_args()
@@ -151,21 +158,27 @@ def main() -> None:
     torch.set_num_threads(1)
     import stable_baselines3
 
+    load0 = os.getloadavg()[0]
+    runs: list[tuple[dict[str, Any], dict[str, Any]]] = []
+    for r in range(args.rounds):
+        ours = our_run(args, hidden)
+        print(f"round {r} ours", {k: round(v, 3) for k, v in ours.items()}, flush=True)
+        sb3 = sb3_run(args, hidden)
+        print(f"round {r} sb3 ", {k: round(v, 3) for k, v in sb3.items()}, flush=True)
+        runs.append((ours, sb3))
     head = (f"TD3 on {args.env} x its spec, known reward, hidden {args.hidden}, batch "
-            f"{args.batch}, 1 update per env step, {args.steps} env steps, one torch thread "
-            f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
-            f"{torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, load "
-            f"{os.getloadavg()[0]:.1f})")
-    print(head, flush=True)
-    ours = our_run(args, hidden)
-    print("ours", {k: round(v, 3) for k, v in ours.items()}, flush=True)
-    sb3 = sb3_run(args, hidden)
-    print("sb3 ", {k: round(v, 3) for k, v in sb3.items()}, flush=True)
+            f"{args.batch}, 1 update per env step, {args.steps} env steps, one torch thread, "
+            f"{args.rounds} round(s), medians ({platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} CPUs, torch {torch.__version__}, stable-baselines3 "
+            f"{stable_baselines3.__version__}, load {load0:.1f} at the start, "
+            f"{os.getloadavg()[0]:.1f} at the end)")
+    ours = {k: statistics.median(o[k] for o, _ in runs) for k in runs[0][0]}
+    sb3 = {k: statistics.median(s[k] for _, s in runs) for k in runs[0][1]}
     lines = [head, "", "| | ours | stable-baselines3 | ours / SB3 |", "|---|---|---|---|"]
     for key, label in (("steps_per_s", "env steps/s (training loop, 1 update a step)"),
                        ("updates_per_s", "gradient updates/s (updates alone)")):
-        lines.append(f"| {label} | {ours[key]:,.0f} | {sb3[key]:,.0f} | "
-                     f"**{ours[key] / sb3[key]:.2f}x** |")
+        ratio = statistics.median(o[key] / s[key] for o, s in runs)
+        lines.append(f"| {label} | {ours[key]:,.0f} | {sb3[key]:,.0f} | **{ratio:.2f}x** |")
     lines.append(f"| training wall time, s | {ours['train_s']:.1f} | {sb3['train_s']:.1f} | "
                  f"{ours['train_s'] / sb3['train_s']:.2f} |")
     lines.append(f"| greedy success after {args.steps} steps ({args.eval} episodes) | "
