@@ -300,6 +300,10 @@ def test_settings_are_checked() -> None:
     with pytest.raises(RlafError, match="Discrete action space"):
         DQN(line_product(), DQNConfig(max_episode_steps=5), sparse(F_GOAL),
             np.random.default_rng(0))
+    big = ProductWrapper(ImageGrid(), F_GOAL, lambda o, i: set(), observation="dict")
+    with pytest.raises(RlafError, match=r"buffer_size=100000000 \(--buffer-size\) would take"):
+        DQN(big, DQNConfig(max_episode_steps=5, buffer_size=100_000_000), sparse(F_GOAL),
+            np.random.default_rng(0))
     with pytest.raises(RlafError, match="observation='dict'"):
         TD3(ProductWrapper(Line(), F_GOAL, lambda o, i: set()), TD3Config(max_episode_steps=5),
             sparse(F_GOAL), np.random.default_rng(0))

@@ -45,6 +45,8 @@ __all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_op
 
 #: Upper bound of the replay capacity (each transition costs two observations).
 MAX_CAPACITY = 100_000_000
+#: Upper bound of the replay buffer's memory (it is preallocated, filled as it goes).
+MAX_BUFFER_BYTES = 8 * 2**30
 
 
 @dataclass(frozen=True)
@@ -67,16 +69,18 @@ class OffPolicyConfig:
     lr: float = 1e-3
     """Adam learning rate of every network."""
     hidden: tuple[int, ...] = (128, 128)
-    """Hidden layer widths of each MLP head: two layers of 128 give 2-3x the updates per
-    second of 256 on a 2-core CPU (benchmarks/td3_bench.py) and are ample for observations
-    of a few dozen features."""
+    """Hidden layer widths of each MLP head: two layers of 128 give TD3 1.8x the updates per
+    second of two of 256 on this 2-core machine (154 vs 86 a second, batch 256,
+    benchmarks/td3_bench.py --probe) and are ample for observations of a few dozen
+    features."""
     counterfactual: bool = False
     """Sample each update's transitions across every live DFA state (as crm does)."""
     max_episode_steps: int | None = None
     """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
     torch_threads: int = 1
-    """torch intra-op threads (set process-wide when the agent is made): one thread is faster
-    than two for these small networks on a 2-core machine (benchmarks/td3_bench.py)."""
+    """torch intra-op threads (set process-wide when the agent is made): on this shared
+    2-core machine one thread made 154 TD3 updates a second, two made 11 (a second
+    thread waits for a core; benchmarks/td3_bench.py --probe)."""
 
     def __post_init__(self) -> None:
         require_fields(self, {
@@ -152,6 +156,14 @@ class OffPolicyAgent:
             torch.manual_seed(int(rng.integers(2**63)))
             self._build()
         shape, dtype = self._action_storage()
+        per = 2 * sum(int(np.prod(p.shape, dtype=np.int64)) * p.dtype.itemsize
+                      for p in self.parts.parts) + 8 * 5 + 1 + 8 * int(np.prod(shape))
+        if per * config.buffer_size > MAX_BUFFER_BYTES:
+            raise RlafError(
+                f"buffer_size={config.buffer_size} (--buffer-size) would take "
+                f"{per * config.buffer_size / 2**30:.1f} GiB for this observation space "
+                f"({per} bytes a transition); the limit is {MAX_BUFFER_BYTES / 2**30:.0f} GiB: "
+                f"use at most {MAX_BUFFER_BYTES // per}")
         self.buffer = ReplayBuffer(config.buffer_size, self.parts, shape, dtype,
                                    self.automaton, reward_fn)
         self.env_steps = 0
