@@ -9,9 +9,10 @@ learning starts, tau, noise, gamma and learning rate, one torch thread. SB3 sees
 the one-hot DFA state, the same information), ours ``observation="dict"`` with
 the reward as a replay reward function.
 
-``--rounds R`` repeats the pair R times, alternating ours and SB3 (the machine
-is shared: load drifts), and reports the median of each figure and of the
-per-round ratios. Printed, per library and as ratios (ours / SB3):
+The machine is shared and its load drifts, so the two are never timed one
+after the other: training alternates one of our episodes with as many SB3 env
+steps (``learn(n, reset_num_timesteps=False)``), and the updates-alone timing
+alternates blocks of 50 updates. Printed, per library and as ratios (ours / SB3):
 
 - env steps per second of the whole training loop (acting, storing, updating);
 - gradient updates per second alone, from the filled buffer;
@@ -25,8 +26,7 @@ tenth of the updates, as the 2-thread runs are very slow on a loaded machine).
 Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
-        [--steps 20000] [--updates 2000] [--eval 20] [--rounds 1] [--seed 0] [--probe]
-        [--out FILE.md]
+        [--steps 20000] [--updates 2000] [--eval 20] [--seed 0] [--probe] [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -56,49 +56,34 @@ except ImportError as exc:  # an optional extra
                      "pip install -e '.[sb3]'") from exc
 
 
-def our_run(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
+def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, ProductWrapper]:
     product = ProductWrapper(gym.make(args.env), observation="dict")
     known = known_reward_function(product.dfa)
     config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
-                       buffer_size=max(args.steps, 1) + 1000)
+                       buffer_size=args.steps + 2000)
     agent = TD3(product, config, letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
                 np.random.default_rng(args.seed))
-    t0 = time.perf_counter()
-    agent.run(product, args.steps)
-    train_s = time.perf_counter() - t0
-    steps, updates = agent.env_steps, agent.n_updates
-    t0 = time.perf_counter()
-    for _ in range(args.updates):
-        agent._update()
-        agent.n_updates += 1
-    update_s = time.perf_counter() - t0
-    ev = agent.evaluate(product, args.eval, np.random.default_rng(args.seed + 1))
-    return {"env_steps": steps, "updates": updates, "train_s": train_s,
-            "steps_per_s": steps / train_s, "updates_per_s": args.updates / update_s,
-            "success": ev.success_rate, "true_return": ev.mean_true_return}
+    return agent, product
 
 
-def sb3_run(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
+def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, ProductWrapper]:
     env = ProductWrapper(gym.make(args.env), observation="flat", reward="known")
     n = int(np.prod(env.action_space.shape))
-    model = SB3TD3("MlpPolicy", env, learning_rate=1e-3, buffer_size=max(args.steps, 1) + 1000,
+    model = SB3TD3("MlpPolicy", env, learning_rate=1e-3, buffer_size=args.steps + 2000,
                    learning_starts=args.starts, batch_size=args.batch, tau=0.005, gamma=0.99,
                    train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
                    target_noise_clip=0.5, action_noise=NormalActionNoise(np.zeros(n),
                                                                          0.1 * np.ones(n)),
                    policy_kwargs={"net_arch": list(hidden)}, seed=args.seed, device="cpu",
                    verbose=0)
-    t0 = time.perf_counter()
-    model.learn(args.steps)
-    train_s = time.perf_counter() - t0
-    steps, updates = model.num_timesteps, model._n_updates
-    t0 = time.perf_counter()
-    model.train(gradient_steps=args.updates, batch_size=args.batch)
-    update_s = time.perf_counter() - t0
-    rng = np.random.default_rng(args.seed + 1)
+    return model, env
+
+
+def sb3_evaluate(model: Any, env: ProductWrapper, n: int, seed: int) -> tuple[float, float]:
+    rng = np.random.default_rng(seed)
     success, returns = [], []
-    limit = env.spec.max_episode_steps if env.spec is not None else 1000
-    for _ in range(args.eval):
+    limit = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
+    for _ in range(n):
         obs, info = env.reset(seed=int(rng.integers(2**31)))
         total, ended, n_steps = 0.0, bool(info["accepted"] or info["rejected"]), 0
         while not ended:
@@ -106,12 +91,52 @@ def sb3_run(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]
             obs, _, terminated, truncated, info = env.step(action)
             total += float(info["known_reward"])
             n_steps += 1
-            ended = terminated or truncated or n_steps >= (limit or 1000)
+            ended = terminated or truncated or n_steps >= limit
         success.append(bool(info["accepted"]))
         returns.append(total)
-    return {"env_steps": steps, "updates": updates, "train_s": train_s,
-            "steps_per_s": steps / train_s, "updates_per_s": args.updates / update_s,
-            "success": float(np.mean(success)), "true_return": float(np.mean(returns))}
+    return float(np.mean(success)), float(np.mean(returns))
+
+
+def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
+    """Both libraries trained side by side in alternating chunks (one of our episodes, then
+    as many SB3 steps), so that both see the same load; then updates alone in alternating
+    blocks; then a greedy evaluation of each."""
+    agent, product = make_ours(args, hidden)
+    model, env = make_sb3(args, hidden)
+    t_ours = t_sb3 = 0.0
+    chunk_ratios = []
+    while agent.env_steps < args.steps:
+        before = agent.env_steps
+        t0 = time.perf_counter()
+        agent.run(product, 1)  # one whole episode
+        t1 = time.perf_counter()
+        model.learn(agent.env_steps - before, reset_num_timesteps=False)
+        t2 = time.perf_counter()
+        t_ours, t_sb3 = t_ours + t1 - t0, t_sb3 + t2 - t1
+        if before >= args.starts:
+            chunk_ratios.append((t2 - t1) / (t1 - t0))
+    steps = agent.env_steps
+    assert model.num_timesteps == steps
+    u_ours = u_sb3 = 0.0
+    block = 50
+    for _ in range(max(1, args.updates // block)):
+        t0 = time.perf_counter()
+        for _ in range(block):
+            agent._update()
+            agent.n_updates += 1
+        t1 = time.perf_counter()
+        model.train(gradient_steps=block, batch_size=args.batch)
+        t2 = time.perf_counter()
+        u_ours, u_sb3 = u_ours + t1 - t0, u_sb3 + t2 - t1
+    n_up = block * max(1, args.updates // block)
+    ev = agent.evaluate(product, args.eval, np.random.default_rng(args.seed + 1))
+    sb3_success, sb3_return = sb3_evaluate(model, env, args.eval, args.seed + 1)
+    return {"env_steps": steps, "ours_train_s": t_ours, "sb3_train_s": t_sb3,
+            "ours_steps_per_s": steps / t_ours, "sb3_steps_per_s": steps / t_sb3,
+            "median_chunk_ratio": statistics.median(chunk_ratios) if chunk_ratios else np.nan,
+            "ours_updates_per_s": n_up / u_ours, "sb3_updates_per_s": n_up / u_sb3,
+            "ours_success": ev.success_rate, "sb3_success": sb3_success,
+            "ours_return": ev.mean_true_return, "sb3_return": sb3_return}
 
 
 def probe(args: argparse.Namespace) -> list[str]:
@@ -150,7 +175,6 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--starts", type=int, default=1_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--rounds", type=int, default=1, help="ours/SB3 pairs, alternating")
     ap.add_argument("--probe", action="store_true", help="also time threads and widths")
     ap.add_argument("--out", help="also write the table as Markdown here")
     args = ap.parse_args()
@@ -159,32 +183,27 @@ def main() -> None:
     import stable_baselines3
 
     load0 = os.getloadavg()[0]
-    runs: list[tuple[dict[str, Any], dict[str, Any]]] = []
-    for r in range(args.rounds):
-        ours = our_run(args, hidden)
-        print(f"round {r} ours", {k: round(v, 3) for k, v in ours.items()}, flush=True)
-        sb3 = sb3_run(args, hidden)
-        print(f"round {r} sb3 ", {k: round(v, 3) for k, v in sb3.items()}, flush=True)
-        runs.append((ours, sb3))
+    res = paired(args, hidden)
+    print({k: round(v, 3) for k, v in res.items()}, flush=True)
     head = (f"TD3 on {args.env} x its spec, known reward, hidden {args.hidden}, batch "
-            f"{args.batch}, 1 update per env step, {args.steps} env steps, one torch thread, "
-            f"{args.rounds} round(s), medians ({platform.processor() or platform.machine()}, "
-            f"{os.cpu_count()} CPUs, torch {torch.__version__}, stable-baselines3 "
-            f"{stable_baselines3.__version__}, load {load0:.1f} at the start, "
-            f"{os.getloadavg()[0]:.1f} at the end)")
-    ours = {k: statistics.median(o[k] for o, _ in runs) for k in runs[0][0]}
-    sb3 = {k: statistics.median(s[k] for _, s in runs) for k in runs[0][1]}
+            f"{args.batch}, 1 update per env step, {res['env_steps']} env steps, one torch "
+            f"thread, trained side by side in alternating chunks "
+            f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
+            f"{torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, load "
+            f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end)")
     lines = [head, "", "| | ours | stable-baselines3 | ours / SB3 |", "|---|---|---|---|"]
     for key, label in (("steps_per_s", "env steps/s (training loop, 1 update a step)"),
                        ("updates_per_s", "gradient updates/s (updates alone)")):
-        ratio = statistics.median(o[key] / s[key] for o, s in runs)
-        lines.append(f"| {label} | {ours[key]:,.0f} | {sb3[key]:,.0f} | **{ratio:.2f}x** |")
-    lines.append(f"| training wall time, s | {ours['train_s']:.1f} | {sb3['train_s']:.1f} | "
-                 f"{ours['train_s'] / sb3['train_s']:.2f} |")
-    lines.append(f"| greedy success after {args.steps} steps ({args.eval} episodes) | "
-                 f"{ours['success']:.2f} | {sb3['success']:.2f} | |")
-    lines.append(f"| greedy mean known return | {ours['true_return']:.2f} | "
-                 f"{sb3['true_return']:.2f} | |")
+        o, b = res[f"ours_{key}"], res[f"sb3_{key}"]
+        lines.append(f"| {label} | {o:,.0f} | {b:,.0f} | **{o / b:.2f}x** |")
+    lines.append(f"| median over chunks after learning starts, SB3 time / our time | | | "
+                 f"{res['median_chunk_ratio']:.2f}x |")
+    lines.append(f"| training wall time, s | {res['ours_train_s']:.1f} | "
+                 f"{res['sb3_train_s']:.1f} | |")
+    lines.append(f"| greedy success after {res['env_steps']} steps ({args.eval} episodes) | "
+                 f"{res['ours_success']:.2f} | {res['sb3_success']:.2f} | |")
+    lines.append(f"| greedy mean known return | {res['ours_return']:.2f} | "
+                 f"{res['sb3_return']:.2f} | |")
     if args.probe:
         lines += probe(args)
     print("\n".join(lines))
