@@ -69,18 +69,19 @@ class OffPolicyConfig:
     lr: float = 1e-3
     """Adam learning rate of every network."""
     hidden: tuple[int, ...] = (128, 128)
-    """Hidden layer widths of each MLP head: two layers of 128 give TD3 1.8x the updates per
-    second of two of 256 on this 2-core machine (154 vs 86 a second, batch 256,
-    benchmarks/td3_bench.py --probe) and are ample for observations of a few dozen
-    features."""
+    """Hidden layer widths of each MLP head: two layers of 128 give TD3 1.8-2.9x the updates
+    per second of two of 256 on this 2-core machine (154 vs 86 and 216 vs 74 a second in
+    two runs, batch 256, benchmarks/td3_bench.py --probe) and are ample for observations
+    of a few dozen features."""
     counterfactual: bool = False
     """Sample each update's transitions across every live DFA state (as crm does)."""
     max_episode_steps: int | None = None
     """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
     torch_threads: int = 1
     """torch intra-op threads (set process-wide when the agent is made): on this shared
-    2-core machine one thread made 154 TD3 updates a second, two made 11 (a second
-    thread waits for a core; benchmarks/td3_bench.py --probe)."""
+    2-core machine one thread made 154 and 216 TD3 updates a second in two runs, two
+    threads 11 and 13 (the second thread waits for a core; benchmarks/td3_bench.py
+    --probe)."""
 
     def __post_init__(self) -> None:
         require_fields(self, {
