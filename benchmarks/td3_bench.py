@@ -1,0 +1,216 @@
+"""Our TD3 against stable-baselines3's TD3: throughput, and success at equal env steps.
+
+Both train on the same product MDP, one after the other in this process, with
+the same settings: ``rlaf/BuildingBridgeContinuous-v0`` (or ``--env``) times its
+default spec, the ``known`` DFA reward, MLPs of ``--hidden`` for the actor and
+each critic, batch ``--batch``, one gradient update per env step, the same
+learning starts, tau, noise, gamma and learning rate, one torch thread. SB3 sees
+``ProductWrapper(observation="flat", reward="known")`` (the env observation and
+the one-hot DFA state, the same information), ours ``observation="dict"`` with
+the reward as a replay reward function.
+
+The machine is shared and its load drifts, so the two are never timed one
+after the other: training alternates one of our episodes with as many SB3 env
+steps (``learn(n, reset_num_timesteps=False)``), and the updates-alone timing
+alternates blocks of 50 updates. Printed, per library and as ratios (ours / SB3):
+
+- env steps per second of the whole training loop (acting, storing, updating);
+- gradient updates per second alone, from the filled buffer;
+- greedy success rate and mean ``known`` return over ``--eval`` episodes after
+  ``--steps`` env steps (the same for both).
+
+``--probe`` also times our updates alone at 1 and 2 torch threads and at
+hidden widths 128 and 256 (the reasons for the defaults; two threads get a
+tenth of the updates, as the 2-thread runs are very slow on a loaded machine).
+
+Usage::
+
+    .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
+        [--steps 20000] [--updates 2000] [--eval 20] [--seed 0] [--probe] [--out FILE.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+import rlaf_learn  # noqa: F401  (registers the environments)
+from rlaf_learn.agents.replay import letter_reward
+from rlaf_learn.agents.td3 import TD3, TD3Config
+from rlaf_learn.tasks.ground_truth import known_reward_function
+from rlaf_learn.tasks.product import ProductWrapper
+
+try:
+    from stable_baselines3 import TD3 as SB3TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+except ImportError as exc:  # an optional extra
+    raise SystemExit("benchmarks/td3_bench.py needs stable-baselines3: "
+                     "pip install -e '.[sb3]'") from exc
+
+
+def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, ProductWrapper]:
+    product = ProductWrapper(gym.make(args.env), observation="dict")
+    known = known_reward_function(product.dfa)
+    config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
+                       buffer_size=args.steps + 2000)
+    agent = TD3(product, config, letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
+                np.random.default_rng(args.seed))
+    return agent, product
+
+
+def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, ProductWrapper]:
+    env = ProductWrapper(gym.make(args.env), observation="flat", reward="known")
+    n = int(np.prod(env.action_space.shape))
+    model = SB3TD3("MlpPolicy", env, learning_rate=1e-3, buffer_size=args.steps + 2000,
+                   learning_starts=args.starts, batch_size=args.batch, tau=0.005, gamma=0.99,
+                   train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
+                   target_noise_clip=0.5, action_noise=NormalActionNoise(np.zeros(n),
+                                                                         0.1 * np.ones(n)),
+                   policy_kwargs={"net_arch": list(hidden)}, seed=args.seed, device="cpu",
+                   verbose=0)
+    return model, env
+
+
+def sb3_evaluate(model: Any, env: ProductWrapper, n: int, seed: int) -> tuple[float, float]:
+    rng = np.random.default_rng(seed)
+    success, returns = [], []
+    limit = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
+    for _ in range(n):
+        obs, info = env.reset(seed=int(rng.integers(2**31)))
+        total, ended, n_steps = 0.0, bool(info["accepted"] or info["rejected"]), 0
+        while not ended:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            total += float(info["known_reward"])
+            n_steps += 1
+            ended = terminated or truncated or n_steps >= limit
+        success.append(bool(info["accepted"]))
+        returns.append(total)
+    return float(np.mean(success)), float(np.mean(returns))
+
+
+def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
+    """Both libraries trained side by side in alternating chunks (one of our episodes, then
+    as many SB3 steps), so that both see the same load; then updates alone in alternating
+    blocks; then a greedy evaluation of each."""
+    agent, product = make_ours(args, hidden)
+    model, env = make_sb3(args, hidden)
+    t_ours = t_sb3 = 0.0
+    chunk_ratios = []
+    while agent.env_steps < args.steps:
+        before = agent.env_steps
+        t0 = time.perf_counter()
+        agent.run(product, 1)  # one whole episode
+        t1 = time.perf_counter()
+        model.learn(agent.env_steps - before, reset_num_timesteps=False)
+        t2 = time.perf_counter()
+        t_ours, t_sb3 = t_ours + t1 - t0, t_sb3 + t2 - t1
+        if before >= args.starts:
+            chunk_ratios.append((t2 - t1) / (t1 - t0))
+    steps = agent.env_steps
+    assert model.num_timesteps == steps
+    u_ours = u_sb3 = 0.0
+    block = 50
+    for _ in range(max(1, args.updates // block)):
+        t0 = time.perf_counter()
+        for _ in range(block):
+            agent._update()
+            agent.n_updates += 1
+        t1 = time.perf_counter()
+        model.train(gradient_steps=block, batch_size=args.batch)
+        t2 = time.perf_counter()
+        u_ours, u_sb3 = u_ours + t1 - t0, u_sb3 + t2 - t1
+    n_up = block * max(1, args.updates // block)
+    ev = agent.evaluate(product, args.eval, np.random.default_rng(args.seed + 1))
+    sb3_success, sb3_return = sb3_evaluate(model, env, args.eval, args.seed + 1)
+    return {"env_steps": steps, "ours_train_s": t_ours, "sb3_train_s": t_sb3,
+            "ours_steps_per_s": steps / t_ours, "sb3_steps_per_s": steps / t_sb3,
+            "median_chunk_ratio": statistics.median(chunk_ratios) if chunk_ratios else np.nan,
+            "ours_updates_per_s": n_up / u_ours, "sb3_updates_per_s": n_up / u_sb3,
+            "ours_success": ev.success_rate, "sb3_success": sb3_success,
+            "ours_return": ev.mean_true_return, "sb3_return": sb3_return}
+
+
+def probe(args: argparse.Namespace) -> list[str]:
+    """Our updates per second alone at 1 and 2 threads, hidden 128 and 256."""
+    lines = ["", "| torch threads | hidden | our updates/s |", "|---|---|---|"]
+    product = ProductWrapper(gym.make(args.env), observation="dict")
+    known = known_reward_function(product.dfa)
+    for hidden in ((128, 128), (256, 256)):
+        agent = TD3(product, TD3Config(hidden=hidden, batch_size=args.batch,
+                                       learning_starts=10**9, buffer_size=5000),
+                    letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
+                    np.random.default_rng(args.seed))
+        agent.run(product, 2000)  # random actions only: a filled buffer
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            n = max(20, args.updates // (2 if threads == 1 else 20))
+            for _ in range(20):
+                agent._update()
+            t0 = time.perf_counter()
+            for _ in range(n):
+                agent._update()
+            rate = n / (time.perf_counter() - t0)
+            lines.append(f"| {threads} | {hidden[0]}x{len(hidden)} | {rate:,.0f} |")
+            print(lines[-1], flush=True)
+    torch.set_num_threads(1)
+    return lines
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--env", default="rlaf/BuildingBridgeContinuous-v0")
+    ap.add_argument("--steps", type=int, default=20_000, help="env steps of each training run")
+    ap.add_argument("--updates", type=int, default=2_000, help="updates of the updates-only timing")
+    ap.add_argument("--eval", type=int, default=20, help="greedy evaluation episodes")
+    ap.add_argument("--hidden", default="128,128")
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--starts", type=int, default=1_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--probe", action="store_true", help="also time threads and widths")
+    ap.add_argument("--out", help="also write the table as Markdown here")
+    args = ap.parse_args()
+    hidden = tuple(int(h) for h in args.hidden.split(","))
+    torch.set_num_threads(1)
+    import stable_baselines3
+
+    load0 = os.getloadavg()[0]
+    res = paired(args, hidden)
+    print({k: round(v, 3) for k, v in res.items()}, flush=True)
+    head = (f"TD3 on {args.env} x its spec, known reward, hidden {args.hidden}, batch "
+            f"{args.batch}, 1 update per env step, {res['env_steps']} env steps, one torch "
+            f"thread, trained side by side in alternating chunks "
+            f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
+            f"{torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, load "
+            f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end)")
+    lines = [head, "", "| | ours | stable-baselines3 | ours / SB3 |", "|---|---|---|---|"]
+    for key, label in (("steps_per_s", "env steps/s (training loop, 1 update a step)"),
+                       ("updates_per_s", "gradient updates/s (updates alone)")):
+        o, b = res[f"ours_{key}"], res[f"sb3_{key}"]
+        lines.append(f"| {label} | {o:,.0f} | {b:,.0f} | **{o / b:.2f}x** |")
+    lines.append(f"| median over chunks after learning starts, SB3 time / our time | | | "
+                 f"{res['median_chunk_ratio']:.2f}x |")
+    lines.append(f"| training wall time, s | {res['ours_train_s']:.1f} | "
+                 f"{res['sb3_train_s']:.1f} | |")
+    lines.append(f"| greedy success after {res['env_steps']} steps ({args.eval} episodes) | "
+                 f"{res['ours_success']:.2f} | {res['sb3_success']:.2f} | |")
+    lines.append(f"| greedy mean known return | {res['ours_return']:.2f} | "
+                 f"{res['sb3_return']:.2f} | |")
+    if args.probe:
+        lines += probe(args)
+    print("\n".join(lines))
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
