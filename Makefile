@@ -23,11 +23,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $(STAMP)
 
-# Ray is an optional extra (`rlaf compare --backend ray`); the tests run the
-# Ray backend, so `make test` installs it.
-RAYSTAMP := $(VENV)/.ray-installed
+# Ray (`rlaf compare --backend ray`) and stable-baselines3 (the SB3 interop of
+# tasks/reward_wrapper.py) are optional extras; the tests run both, so
+# `make test` installs them (stable-baselines3 accepts the pinned torch).
+RAYSTAMP := $(VENV)/.extras-installed
 $(RAYSTAMP): $(STAMP)
-	$(BIN)/pip install -q -e ".[dev,ray]"
+	$(BIN)/pip install -q -e ".[dev,ray,sb3]"
 	@touch $(RAYSTAMP)
 
 # The reference compiler (ltlf2dfa 2.0.0 + MONA) lives in its own venv and is
