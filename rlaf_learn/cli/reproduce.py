@@ -41,6 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--studies", default="all", help="comma-separated study names, or all")
     p.add_argument("--seeds", type=int, help="override every study's number of seeds")
     p.add_argument("--envs", help="comma-separated subset of each study's envs")
+    p.add_argument("--methods", help="comma-separated subset of each study's methods to run "
+                   "(the report still covers every method; e.g. the ones a claim needs first)")
     p.add_argument("--backend", choices=BACKENDS, default="local")
     p.add_argument("--workers", type=int, help="jobs at once (default: all cores)")
     p.add_argument("--address", help="Ray cluster address (with --backend ray)")
@@ -63,11 +65,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         chosen = [replace(s, envs=tuple(e for e in s.envs if e in keep)) for s in chosen]
         chosen = [s for s in chosen if s.envs]
         ablations = [replace(a, envs=tuple(e for e in a.envs if e in keep)) for a in ablations]
+    run_these = chosen
+    if args.methods:
+        keep_m = parse_list(args.methods)
+        run_these = [replace(s, methods=tuple(m for m in s.methods if m in keep_m))
+                     for s in chosen]
+        run_these = [s for s in run_these if s.methods]
+        ablations = [] if not args.report_only else ablations
     out = Path(args.out)
     failed = 0
     try:
         if not args.report_only:
-            for study in [*chosen, *(s for a in ablations for s in a.studies())]:
+            for study in [*run_these, *(s for a in ablations for s in a.studies())]:
                 show, close = compare_progress(len(study.jobs()))
                 try:
                     results = run_study(study, out, args.backend, args.workers, args.address,
