@@ -442,11 +442,50 @@ class _Compiler:
         return self.pattern_var(self.intern(("all", parts)))
 
     # -- the automaton -----------------------------------------------------------
+    def start(self, formula: Formula) -> int:
+        """The initial state: ``S(formula)``, with ``S`` pushed through ``&`` and ``|``.
+
+        ``S(f & g) == S(f) & S(g)`` and ``S(f | g) == S(f) | S(g)``, and a
+        pattern is its matcher's obligation: written so, the initial state
+        is the same function as any later state with the same language (the
+        state after reading a letter that changes nothing, in ``F a & F b``),
+        and the two are one state before minimisation.
+        """
+        m = self.m
+        # Progress the whole formula first: its obligations are then numbered
+        # (ordered in the BDDs) as the formula's structure has them.
+        self.prog(formula)
+        done: dict[Formula, int] = {}
+        stack = [formula]
+        while stack:
+            g = stack[-1]
+            if g in done:
+                stack.pop()
+                continue
+            if isinstance(g, And | Or):
+                parts = _flat(g)
+                pending = [c for c in parts if c not in done]
+                if pending:
+                    stack += pending
+                    continue
+                op = m.and_ if isinstance(g, And) else m.or_
+                vals = [done[c] for c in parts]
+                while len(vals) > 1:
+                    vals = [op(vals[i], vals[i + 1]) if i + 1 < len(vals) else vals[i]
+                            for i in range(0, len(vals), 2)]
+                done[g] = vals[0]
+            elif isinstance(g, Seq | AllOf | Repeat):
+                done[g] = self.pattern_var(self.init(g))
+            else:
+                done[g] = self.obligation(_STRONG, g)
+            stack.pop()
+        return done[formula]
+
     def build(self, formula: Formula) -> DFA:
         m = self.m
         n_props, max_states = self.n_props, self.max_states
         var, lo, hi = m._var, m._lo, m._hi
-        initial = self.obligation(_STRONG, formula)
+        initial = self.start(formula)
         index: dict[int, int] = {initial: 0}
         order = [initial]
         builder = DiagramBuilder()
@@ -508,8 +547,10 @@ class _Compiler:
             roots.append(letters(self.successor(order[q])))
             q += 1
         accepting = frozenset(i for i, u in enumerate(order) if self.accepts_at_end(u))
-        # The initial state is the obligation S(formula): never accepting.
-        nodes, new_roots, new_accepting = minimise(builder.nodes(), roots, accepting)
+        # The initial state is made of S obligations only: never accepting.
+        # The states were numbered and their diagrams built in the canonical order.
+        nodes, new_roots, new_accepting = minimise(builder.nodes(), roots, accepting,
+                                                   canonical=True)
         return DFA(self.props, new_accepting, nodes, new_roots, self.exclusive_groups)
 
 

@@ -32,35 +32,30 @@ Minimal = tuple[tuple[Node, ...], tuple[int, ...], frozenset[int]]
 
 
 def minimise(nodes: Sequence[Node], roots: Sequence[int], accepting: frozenset[int],
-             initial: int = 0) -> Minimal:
+             initial: int = 0, *, canonical: bool = False) -> Minimal:
     """The minimal automaton of ``roots`` over ``nodes``: ``(nodes, roots, accepting)``.
 
     Only the states reachable from ``initial`` are kept; the result's initial
     state is 0.  ``nodes`` must list children before parents (as a
-    :class:`~rlaf_spec.diagram.DiagramBuilder` does).
+    :class:`~rlaf_spec.diagram.DiagramBuilder` does).  ``canonical`` says
+    that the input is already numbered the way the result is (every state
+    reachable, breadth-first from ``initial`` = 0, the table built post-order,
+    low branch first, as the compiler builds it): if no two states merge, the
+    input is then returned as it is, without renumbering or rebuilding.
     """
     n = len(roots)
-    # Reachable states, breadth-first (nodes shared by states walked once).
-    order = [initial]
-    found = {initial}
-    seen: set[int] = set()
-    i = 0
-    while i < len(order):
-        for q in leaves_in_order(nodes, [roots[order[i]]], seen):
-            if q not in found:
-                found.add(q)
-                order.append(q)
-        i += 1
+    if canonical:
+        if initial != 0:
+            raise ValueError("a canonical input starts in state 0")
+        order = list(range(n))
+    else:
+        order = _reachable(nodes, roots, initial)
     unreachable = n + 1  # a block of its own for leaves nobody reaches
-    # Start from (accepting, distance to acceptance), which equivalent states
-    # share: a long chain is then split at once instead of in one round per
-    # state (Moore's rounds follow the longest distinguishing word).
-    dist = _distances(nodes, roots, accepting)
-    classes: dict[tuple[bool, float], int] = {}
     block = [unreachable] * n
     for q in order:
-        block[q] = classes.setdefault((q in accepting, dist[q]), len(classes))
-    count = len(classes)
+        block[q] = 1 if q in accepting else 0
+    count = len({block[q] for q in order})
+    with_distances = False
     while True:
         sig_of = _relabel_all(nodes, block)
         signatures: dict[tuple[int, int], int] = {}
@@ -70,16 +65,33 @@ def minimise(nodes: Sequence[Node], roots: Sequence[int], accepting: frozenset[i
             key = (block[q], sig_of[r] if r >= 0 else _leaf(r, block))
             new[q] = signatures.setdefault(key, len(signatures))
         block = new
+        if len(signatures) == len(order):
+            break  # every state its own block: nothing left to split
+        if not with_distances:
+            # Split by distance to acceptance, which equivalent states share:
+            # a long chain is then split at once instead of in one round per
+            # state (Moore's rounds follow the longest distinguishing word).
+            # Only computed when one round did not already separate every state.
+            with_distances = True
+            dist = _distances(nodes, roots, accepting)
+            classes: dict[tuple[int, float], int] = {}
+            for q in order:
+                block[q] = classes.setdefault((block[q], dist[q]), len(classes))
+            count = len(classes)
+            continue
         if len(signatures) == count:
             break
         count = len(signatures)
+    if canonical and len(signatures) == n:
+        # The input's numbering and table are already the canonical ones.
+        return tuple(nodes), tuple(roots), frozenset(accepting)
     # Canonical numbering: breadth-first over blocks from the initial block.
     rep: dict[int, int] = {}
     for q in order:
         rep.setdefault(block[q], q)
     number = {block[initial]: 0}
     queue = [block[initial]]
-    seen = set()
+    seen: set[int] = set()
     i = 0
     while i < len(queue):
         for q in leaves_in_order(nodes, [roots[rep[queue[i]]]], seen):
@@ -94,6 +106,21 @@ def minimise(nodes: Sequence[Node], roots: Sequence[int], accepting: frozenset[i
     new_roots = tuple(_rebuild(nodes, roots[rep[b]], mapping, final, memo) for b in queue)
     new_accepting = frozenset(number[block[q]] for q in order if q in accepting)
     return final.nodes(), new_roots, new_accepting
+
+
+def _reachable(nodes: Sequence[Node], roots: Sequence[int], initial: int) -> list[int]:
+    """The states reachable from ``initial``, breadth-first (shared nodes walked once)."""
+    order = [initial]
+    found = {initial}
+    seen: set[int] = set()
+    i = 0
+    while i < len(order):
+        for q in leaves_in_order(nodes, [roots[order[i]]], seen):
+            if q not in found:
+                found.add(q)
+                order.append(q)
+        i += 1
+    return order
 
 
 def _distances(nodes: Sequence[Node], roots: Sequence[int],

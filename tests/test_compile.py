@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from rlaf_spec import DFA, SpecError, StateLimitError, compile, parse
 from rlaf_spec.dfa import equivalent
 from rlaf_spec.formula import atoms
+from rlaf_spec.minimise import minimise
 from rlaf_spec.semantics import holds
 from tests.strategies import formulas, traces
 
@@ -78,6 +79,20 @@ def test_minimal_complete_and_numbered(f):
     # No two states accept the same residual language.
     for p, q in itertools.combinations(range(dfa.states), 2):
         assert not equivalent(residual(dfa, p), residual(dfa, q)), (str(f), p, q)
+
+
+@FAST
+@given(formulas(props=PROPS, max_depth=4))
+def test_compiled_dfa_is_a_fixpoint_of_full_minimisation(f):
+    # The compiler skips renumbering when no states merge (minimise(...,
+    # canonical=True)): the full minimisation of its output must give the
+    # output back, table for table, so == stays structural.
+    dfa = compile(f)
+    assert minimise(dfa.nodes, dfa.roots, dfa.accepting) == (
+        dfa.nodes, dfa.roots, dfa.accepting), str(f)
+    excl = compile(f, props=PROPS, exclusive=[("a", "b"), ("c", "d", "e")])
+    assert minimise(excl.nodes, excl.roots, excl.accepting) == (
+        excl.nodes, excl.roots, excl.accepting), str(f)
 
 
 @FAST
