@@ -139,8 +139,9 @@ class _Compiler:
         self.init_cache: dict[Formula, int] = {}
         self.move_cache: dict[int, int] = {}
         self.var_pat: dict[int, int] = {}  # obligation variable -> matcher state
-        self.product_memo: dict[tuple[int, ...], int] = {}
-        self.product_cells = 0
+        self.pattern_obligation: dict[int, int] = {}  # matcher state -> its obligation's BDD
+        self.pair_memo: dict[tuple[int, int], int] = {}
+        self.all_split: dict[int, tuple[int, ...]] = {}
         self.alphabet = exclusive_letters(self.m, exclusive, self.prop_var)
 
     # -- obligations ------------------------------------------------------------
@@ -158,6 +159,14 @@ class _Compiler:
 
     def successor(self, state: int) -> int:
         """The transition function of ``state``: a BDD over props + obligations."""
+        m = self.m
+        if m._lo[state] == FALSE and m._hi[state] == TRUE:  # one obligation
+            v = m._var[state]
+            hit = self.substitution.get(v)
+            if hit is None:
+                _, f = self.obligations[_BASE - v]
+                hit = self.substitution[v] = self.prog(f)
+            return hit
         for v in self.m.support(state):
             if v not in self.substitution:
                 _, f = self.obligations[_BASE - v]
@@ -265,8 +274,11 @@ class _Compiler:
 
     def pattern_var(self, s: int) -> int:
         """The BDD of the obligation "matcher state ``s`` completes, from the next position"."""
-        u = self.obligation(_STRONG, _Pattern(s))
-        self.var_pat[self.m.top(u)] = s
+        u = self.pattern_obligation.get(s)
+        if u is None:
+            u = self.obligation(_STRONG, _Pattern(s))
+            self.var_pat[self.m.top(u)] = s
+            self.pattern_obligation[s] = u
         return u
 
     def init(self, f: Formula) -> int:
@@ -332,7 +344,9 @@ class _Compiler:
             if key[0] == "seq":
                 deps: Sequence[int] = (key[3],)  # type: ignore[assignment]
             elif key[0] == "all":
-                deps = key[1]  # type: ignore[assignment]
+                # The items first: the split orders them by their moves.
+                items = [p for p in key[1] if p != _DONE]  # type: ignore[attr-defined]
+                deps = items if any(p not in cache for p in items) else self.split(t)
             else:
                 deps = ()
             pending = [d for d in deps if d != _DONE and d not in cache]
@@ -363,8 +377,43 @@ class _Compiler:
                                lambda t: self.pattern_var(self.intern(("seq", node, k, t))))
         parts = key[1]
         assert isinstance(parts, tuple)
-        ops = (self.alphabet, *(TRUE if p == _DONE else self.move_cache[p] for p in parts))
-        return self._product(ops)
+        split = self.all_split[s]
+        if len(split) == 1:
+            (i,) = [i for i, p in enumerate(parts) if p != _DONE]
+            return self._remap(self.move_cache[split[0]], TRUE, lambda t: self.pattern_var(
+                self.intern(("all", (*parts[:i], t, *parts[i + 1:])))))
+        return self._pair(self.move_cache[split[0]], self.move_cache[split[1]])
+
+    def split(self, s: int) -> tuple[int, ...]:
+        """What the move of ``all`` state ``s`` is made from (memoised).
+
+        With one pending item, that item's state; else two ``all`` states,
+        each with half of the pending items (the others done).  The move of
+        ``s`` is then the two halves' moves read in parallel, and states that
+        agree on a half share that half's move: each state costs one product
+        of two diagrams, not a product of all its items.
+        """
+        hit = self.all_split.get(s)
+        if hit is not None:
+            return hit
+        parts = self.pstates[s][1]
+        assert isinstance(parts, tuple)
+        pending = [i for i, p in enumerate(parts) if p != _DONE]
+        if len(pending) == 1:
+            hit = (parts[pending[0]],)
+        else:
+            # Halves by the first proposition each item reads: the product
+            # of two halves over separate propositions is no bigger than
+            # its result.
+            var, moves = self.m._var, self.move_cache
+            pending.sort(key=lambda i: (var[moves[parts[i]]], i))
+            first = set(pending[:len(pending) // 2])
+            hit = (self.intern(("all", tuple([p if i in first else _DONE
+                                              for i, p in enumerate(parts)]))),
+                   self.intern(("all", tuple([_DONE if i in first else p
+                                              for i, p in enumerate(parts)]))))
+        self.all_split[s] = hit
+        return hit
 
     def _remap(self, u: int, done: int, wait: object) -> int:
         """The move ``u`` with leaf TRUE -> ``done`` and leaf "state t" -> ``wait(t)``."""
@@ -390,58 +439,95 @@ class _Compiler:
             memo[n] = m.mk(v, memo[lo], memo[hi])
         return memo[u]
 
-    def _product(self, ops: tuple[int, ...]) -> int:
-        """The move of an ``all``: the parts' moves read in parallel.
+    def _pair(self, u: int, v: int) -> int:
+        """Two halves' moves read in parallel: an ``all`` state's move.
 
-        ``ops[0]`` is the alphabet still allowed, ``ops[1:]`` the parts'
-        moves (``TRUE`` for completed parts).  Memoised on the tuple of
-        sub-diagrams, across states: states that agree on what is left of
-        each part share the work.
+        Leaves are ``TRUE`` (that half completed) or the obligation of the
+        half's next state; a pair of leaves becomes the ``all`` state with
+        both halves' items.  Memoised on the pair of nodes, across states.
         """
-        m, n_props, memo = self.m, self.n_props, self.product_memo
+        m, n_props, memo = self.m, self.n_props, self.pair_memo
         var, lo, hi, mk = m._var, m._lo, m._hi, m.mk
-        stack = [ops]
+        if len(memo) > self.budget:
+            memo.clear()  # a cache only: bound its memory
+        stack = [(u, v)]
         while stack:
             key = stack[-1]
             if key in memo:
                 stack.pop()
                 continue
-            if FALSE in key:
+            a, b = key
+            va, vb = var[a], var[b]
+            if a == FALSE or b == FALSE:
                 memo[key] = FALSE
-                stack.pop()
-                continue
-            vs = [var[o] for o in key]
-            x = min(vs)
-            if x >= n_props:
-                memo[key] = self._all_leaf(key)
-                stack.pop()
-                continue
-            k0 = tuple([lo[o] if v == x else o for o, v in zip(key, vs, strict=True)])
-            k1 = tuple([hi[o] if v == x else o for o, v in zip(key, vs, strict=True)])
-            r0, r1 = memo.get(k0), memo.get(k1)
-            if r0 is None or r1 is None:
-                if r1 is None:
-                    stack.append(k1)
-                if r0 is None:
-                    stack.append(k0)
-                continue
+            elif a == TRUE or b == TRUE:
+                memo[key] = b if a == TRUE else a  # that half is done: the other's move
+            elif va >= n_props and vb >= n_props:
+                memo[key] = self._pair_leaf(a, b)
+            else:
+                x = va if va < vb else vb
+                a0, a1 = (lo[a], hi[a]) if va == x else (a, a)
+                b0, b1 = (lo[b], hi[b]) if vb == x else (b, b)
+                r0, r1 = memo.get((a0, b0)), memo.get((a1, b1))
+                if r0 is None or r1 is None:
+                    if r1 is None:
+                        stack.append((a1, b1))
+                    if r0 is None:
+                        stack.append((a0, b0))
+                    continue
+                memo[key] = mk(x, r0, r1)
             stack.pop()
-            memo[key] = mk(x, r0, r1)
-            # The memo's keys hold one entry per part: bound their total size.
-            self.product_cells += len(key)
-            if self.product_cells > 5 * self.budget:
-                self.m._full()
-        return memo[ops]
+        return memo[(u, v)]
 
-    def _all_leaf(self, key: tuple[int, ...]) -> int:
-        """The move's leaf once every part is decided: TRUE, or the next ``all`` state."""
-        var_pat, var = self.var_pat, self.m._var
-        parts = tuple(_DONE if o == TRUE else var_pat[var[o]] for o in key[1:])
-        if all(p == _DONE for p in parts):
-            return TRUE
+    def _pair_leaf(self, a: int, b: int) -> int:
+        """Both halves decided: TRUE, or the obligation of the joined ``all`` state."""
+        if a == TRUE:
+            return b
+        if b == TRUE:
+            return a
+        var_pat, var, pstates = self.var_pat, self.m._var, self.pstates
+        left, right = pstates[var_pat[var[a]]][1], pstates[var_pat[var[b]]][1]
+        assert isinstance(left, tuple) and isinstance(right, tuple)
+        parts = tuple([x if x != _DONE else y for x, y in zip(left, right, strict=True)])
         return self.pattern_var(self.intern(("all", parts)))
 
     # -- the automaton -----------------------------------------------------------
+    def number_obligations(self, formula: Formula) -> None:
+        """Create the formula's own obligations, outermost first (breadth-first).
+
+        Later obligations sit closer to the propositions in every BDD.  An
+        obligation that persists in every state (the ``W(G ...)`` of an
+        invariant) then lies below those that change from state to state
+        (the ``S(a)`` of an ``X a`` under that ``G``), so that all states
+        share one copy of it.  Matcher states' obligations come later still,
+        as the construction meets them.
+        """
+        seen: set[Formula] = set()
+        level = [formula]
+        while level:
+            below: list[Formula] = []
+            for f in level:
+                if f in seen:
+                    continue
+                seen.add(f)
+                match f:
+                    case Next(g):
+                        self.obligation(_STRONG, g)
+                    case WeakNext(g):
+                        self.obligation(_WEAK, g)
+                    case Last():
+                        self.obligation(_WEAK, FalseF())
+                    case Eventually(Eventually()) | Always(Always()):
+                        pass
+                    case Eventually() | Until():
+                        self.obligation(_STRONG, f)
+                    case Always() | Release() | WeakUntil():
+                        self.obligation(_WEAK, f)
+                    case Seq() | AllOf() | Repeat():
+                        continue  # items are events or patterns: no obligations of their own
+                below += f.children()
+            level = below
+
     def start(self, formula: Formula) -> int:
         """The initial state: ``S(formula)``, with ``S`` pushed through ``&`` and ``|``.
 
@@ -485,6 +571,7 @@ class _Compiler:
         m = self.m
         n_props, max_states = self.n_props, self.max_states
         var, lo, hi = m._var, m._lo, m._hi
+        self.number_obligations(formula)
         initial = self.start(formula)
         index: dict[int, int] = {initial: 0}
         order = [initial]
@@ -541,10 +628,40 @@ class _Compiler:
                     m._full()
             return memo[top]
 
+        full: dict[int, int] = {}
+
+        def all_letters(t: int) -> int:
+            """``letters(t)`` when every letter is in the alphabet (no exclusive groups)."""
+            stack = [t]
+            while stack:
+                u = stack[-1]
+                if u in full:
+                    stack.pop()
+                    continue
+                v = var[u]
+                if v >= n_props:
+                    full[u] = leaf(state_id(u))
+                    stack.pop()
+                    continue
+                u0, u1 = lo[u], hi[u]
+                r0, r1 = full.get(u0), full.get(u1)
+                if r0 is None or r1 is None:
+                    if r1 is None:
+                        stack.append(u1)
+                    if r0 is None:
+                        stack.append(u0)
+                    continue
+                stack.pop()
+                full[u] = make(v, r0, r1)
+                if len(builder) > self.budget:
+                    m._full()
+            return full[t]
+
+        diagram = all_letters if self.alphabet == TRUE else letters
         roots: list[int] = []
         q = 0
         while q < len(order):
-            roots.append(letters(self.successor(order[q])))
+            roots.append(diagram(self.successor(order[q])))
             q += 1
         accepting = frozenset(i for i, u in enumerate(order) if self.accepts_at_end(u))
         # The initial state is made of S obligations only: never accepting.
