@@ -148,7 +148,7 @@ class DFA:
     def successors(self, q: int) -> dict[int, str]:
         """``{dst: guard}`` for the edges out of ``q``, guards as minimised DNF."""
         table = _guards(self)
-        return {dst: table.text(q, dst) for dst in sorted(table.covers(q))}
+        return {dst: table.text(q, dst) for dst in table.dsts(q)}
 
     def transitions(self) -> tuple[Transition, ...]:
         """Every edge, ordered by source then destination."""
@@ -158,8 +158,7 @@ class DFA:
         """Every edge, ordered by source then destination, computed as it is consumed."""
         table = _guards(self)
         for q in range(self.states):
-            covers = table.covers(q)
-            for dst in sorted(covers):
+            for dst in table.dsts(q):
                 yield Transition(q, dst, table.text(q, dst))
 
     def guard_letters(self, q: int, dst: int) -> list[dict[str, bool]]:
@@ -226,6 +225,10 @@ class DFA:
 
 # -- guards ---------------------------------------------------------------------------
 
+#: Fewest targets below a dominator for guards to be built on it (see _GuardTable._via).
+_HUB = 16
+
+
 class _GuardTable:
     """Guards of one DFA: per diagram node, the letters leading to each leaf below it."""
 
@@ -236,7 +239,12 @@ class _GuardTable:
         self.invalid = self.m.not_(exclusive_letters(self.m, dfa.exclusive, var))
         self._reach: dict[int, dict[int, int]] = {}
         self._covers: dict[int, dict[int, list[Cube]]] = {}
-        self._node_covers: dict[int, dict[int, list[Cube]]] = {}
+        self._dom: dict[int, dict[int, int]] = {}  # node -> {target: dominator node or leaf}
+        self._both: dict[int, set[int]] = {}  # node -> targets below both branches
+        self._paths: dict[tuple[int, int], int] = {}
+        self._cubes: dict[int, dict[int, list[Cube]]] = {}
+        self._texts: dict[int, dict[int, list[str]]] = {}
+        self._cover_texts: dict[int, list[str]] = {}
         self._factored: dict[int, list[Cube]] = {}
         self._cut_chain: dict[int, list[int]] = {}
         self._text: dict[tuple[int, int], str] = {}
@@ -268,12 +276,17 @@ class _GuardTable:
             memo[n] = out
         return memo[u]
 
+    def dsts(self, q: int) -> list[int]:
+        """The states one letter leads to from ``q``, in increasing order."""
+        return sorted(leaf_state(t) for t in self.targets(self.dfa.roots[q]))
+
     def covers(self, q: int) -> dict[int, list[Cube]]:
+        """``{dst: cover of the guard of q -> dst}`` (don't-cares off the alphabet used)."""
         hit = self._covers.get(q)
         if hit is None:
             root = self.dfa.roots[q]
             if self.invalid == FALSE:
-                hit = {leaf_state(t): c for t, c in self.node_covers(root).items()}
+                hit = {leaf_state(t): self.piece(root, t, False) for t in self.targets(root)}
             else:
                 m, invalid = self.m, self.invalid
                 hit = {leaf_state(t): m.isop(u, m.or_(u, invalid))
@@ -281,43 +294,148 @@ class _GuardTable:
             self._covers[q] = hit
         return hit
 
-    def node_covers(self, u: int) -> dict[int, list[Cube]]:
-        """``{leaf ref: irredundant cover of the letters from ref u to it}`` (no don't-cares).
+    def targets(self, u: int) -> Collection[int]:
+        """The leaf refs below diagram ref ``u``, finding each one's dominator on the way.
 
-        Memoised per diagram node.  Where a target lies below one branch
-        only, Minato-Morreale's cover is that branch's cover with one more
-        literal, so only targets reached through both branches run the
-        full algorithm (on their BDD, memoised in the manager).
+        Memoised per node: ``_dom[n][t]`` is the highest node below ``n`` that
+        every path from ``n`` to target ``t`` crosses (a leaf ref if none but
+        ``t``), and ``_both[n]`` the targets below both branches of ``n``.
+        Where a target lies below one branch only, its guard is that
+        branch's guard with one more literal; where a node ``d`` below
+        dominates it, the guard is the letters from ``n`` to ``d`` (shared by
+        every target below ``d``) times ``d``'s guard of the target (shared by
+        every node above ``d``): over disjoint propositions, the product of
+        two irredundant prime covers is one.  Only targets without such a
+        node run the full algorithm (on their BDD, memoised in the manager).
         """
         if u < 0:
-            return {} if u == INVALID else {u: [()]}
-        memo, nodes = self._node_covers, self.dfa.nodes
+            return () if u == INVALID else (u,)
+        dom, nodes = self._dom, self.dfa.nodes
         stack = [u]
         while stack:
             n = stack[-1]
-            if n in memo:
+            if n in dom:
                 stack.pop()
                 continue
-            var, lo, hi = nodes[n]
-            pending = [c for c in (lo, hi) if c >= 0 and c not in memo]
+            _, lo, hi = nodes[n]
+            pending = [c for c in (lo, hi) if c >= 0 and c not in dom]
             if pending:
                 stack += pending
                 continue
             stack.pop()
-            low = memo[lo] if lo >= 0 else ({} if lo == INVALID else {lo: [()]})
-            high = memo[hi] if hi >= 0 else ({} if hi == INVALID else {hi: [()]})
-            out: dict[int, list[Cube]] = {}
-            neg, pos = ((var, False),), ((var, True),)
-            for t, c in low.items():
-                if t in high:
-                    out[t] = self.cover(self.reach(n)[t])
+            low = dom[lo] if lo >= 0 else (() if lo == INVALID else (lo,))
+            high = dom[hi] if hi >= 0 else (() if hi == INVALID else (hi,))
+            doms = dict.fromkeys(low, lo)
+            both = self._both[n] = set()
+            for t in high:
+                if t in doms:
+                    both.add(t)
+                    doms[t] = self._meet(lo, hi, t)
                 else:
-                    out[t] = [neg + cube for cube in c]
-            for t, c in high.items():
-                if t not in low:
-                    out[t] = [pos + cube for cube in c]
-            memo[n] = out
-        return memo[u]
+                    doms[t] = hi
+            dom[n] = doms
+        return dom[u]
+
+    def piece(self, u: int, t: int, texts: bool) -> list[Any]:
+        """The guard from diagram ref ``u`` to leaf ``t``: cubes, or (``texts``) cube texts.
+
+        Built from memoised pieces as :meth:`targets` describes, so each
+        piece (a cover, a text) is made once however many guards share it,
+        and only the pieces a guard needs: the chain of nodes from ``u``
+        down through the dominators of ``t``.  ``""`` is the empty cube's text.
+        """
+        empty: Any = "" if texts else ()
+        if u < 0:
+            return [empty]
+        self.targets(u)
+        memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
+        nodes, both = self.dfa.nodes, self._both
+        chain = []
+        n = u
+        while n >= 0 and t not in memo.get(n, ()):
+            chain.append(n)
+            n = self._via(n, t)
+        below: list[Any] = memo[n][t] if n >= 0 else [empty]
+        neg, pos = self._lits
+        for n in reversed(chain):
+            d = self._via(n, t)
+            var, lo, _ = nodes[n]
+            if t in both[n]:
+                cover = self.cover(self.reach(n)[t] if d < 0 else self._path(n, d))
+                whole: list[Any] = self._texts_of(cover) if texts else cover
+                below = whole if d < 0 else [_join(a, b) for a in whole for b in below]
+            elif texts:
+                lit = neg[var] if d == lo else pos[var]
+                below = [lit + " & " + b if b else lit for b in below]
+            else:
+                cube = ((var, d != lo),)
+                below = [cube + b for b in below]
+            memo.setdefault(n, {})[t] = below
+        return below
+
+    def _via(self, n: int, t: int) -> int:
+        """The node the guard of ``n -> t`` is built on (a leaf ref: none).
+
+        A target below both branches uses its dominator only if that node
+        leads to at least :data:`_HUB` targets: the letters from ``n`` to it
+        are then shared by that many guards, else they cost more than the
+        guard's own cover.
+        """
+        d = self._dom[n][t]
+        if d >= 0 and t in self._both[n] and len(self._dom[d]) < _HUB:
+            return -1
+        return d
+
+    def _meet(self, x: int, y: int, t: int) -> int:
+        """The highest node on both dominator chains of target ``t`` from ``x`` and from ``y``.
+
+        Negative (a leaf) if the chains share no node.
+        """
+        nodes, dom = self.dfa.nodes, self._dom
+        while x >= 0 and y >= 0:
+            if x == y:
+                return x
+            vx, vy = nodes[x][0], nodes[y][0]
+            if vx <= vy:
+                x = dom[x][t]
+            if vy <= vx:
+                y = dom[y][t]
+        return -1
+
+    def _path(self, u: int, d: int) -> int:
+        """The BDD of the letters that lead from diagram node ``u`` to node ``d``.
+
+        Memoised per pair of nodes, so the paths to one ``d`` from every
+        node above it are built once.
+        """
+        memo = self._paths
+        hit = memo.get((u, d))
+        if hit is not None:
+            return hit
+        nodes, mk = self.dfa.nodes, self.m.mk
+        level = nodes[d][0]
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if (n, d) in memo:
+                stack.pop()
+                continue
+            if n == d:
+                memo[(n, d)] = TRUE
+            elif n < 0 or nodes[n][0] >= level:
+                memo[(n, d)] = FALSE  # a leaf, or a node at or below d's level that is not d
+            else:
+                var, lo, hi = nodes[n]
+                r0, r1 = memo.get((lo, d)), memo.get((hi, d))
+                if r0 is None or r1 is None:
+                    if r1 is None:
+                        stack.append(hi)
+                    if r0 is None:
+                        stack.append(lo)
+                    continue
+                memo[(n, d)] = mk(var, r0, r1)
+            stack.pop()
+        return memo[(u, d)]
 
     def cover(self, g: int) -> list[Cube]:
         """An irredundant prime cover of the BDD ``g`` (no don't-cares).
@@ -412,9 +530,30 @@ class _GuardTable:
         key = (q, dst)
         hit = self._text.get(key)
         if hit is None:
-            hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
+            if self.invalid == FALSE:
+                cubes = self.piece(self.dfa.roots[q], leaf(dst), True)
+                hit = "true" if cubes == [""] else " | ".join(cubes)
+            else:
+                hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
             self._text[key] = hit
         return hit
+
+    def _texts_of(self, cover: list[Cube]) -> list[str]:
+        """The cube texts of a memoised cover (the same list object: keyed by identity)."""
+        hit = self._cover_texts.get(id(cover))
+        if hit is None:
+            neg, pos = self._lits
+            hit = [" & ".join([pos[v] if val else neg[v] for v, val in sorted(c)])
+                   for c in cover]
+            self._cover_texts[id(cover)] = hit
+        return hit
+
+
+def _join(a: Any, b: Any) -> Any:
+    """The product of two cubes: tuples concatenated, or texts joined with ``&``."""
+    if isinstance(a, tuple):
+        return a + b
+    return a + " & " + b if a and b else a or b
 
 
 @lru_cache(maxsize=8)

@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rlaf_spec import DFA, SpecError, StateLimitError, compile, parse
+from rlaf_spec import dfa as dfa_module
 from rlaf_spec.dfa import equivalent
 from rlaf_spec.formula import atoms
 from rlaf_spec.minimise import minimise
@@ -104,6 +105,50 @@ def test_guards_partition_the_alphabet(f):
         for letter in all_letters(("a", "b", "c")):
             hits = [d for d, g in succ.items() if holds(parse(g), [letter])]
             assert hits == [dfa.step(q, letter)], (str(f), q, sorted(letter), succ)
+
+
+@settings(max_examples=100, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(formulas(props=("a", "b", "c", "d"), max_depth=4))
+def test_guards_built_on_dominators_partition_the_alphabet(f):
+    # Every dominator used, however few targets it leads to: the product
+    # of covers (letters to the dominator, times its own guard) is checked
+    # on every letter, and its text parses back to the same letters.
+    saved = dfa_module._HUB
+    dfa_module._HUB = 1
+    try:
+        _check_guards(compile(f, props=("a", "b", "c", "d")), str(f))
+    finally:
+        dfa_module._HUB = saved
+
+
+def _check_guards(dfa, what):
+    """Guards (as text, read back by the formula parser, and as cubes) pick step's state."""
+    dfa_module._guards.cache_clear()
+    for q in range(dfa.states):
+        succ = {d: parse(g) for d, g in dfa.successors(q).items()}
+        cubes = {d: dfa.guard_letters(q, d) for d in succ}
+        for letter in all_letters(dfa.props):
+            hits = [d for d, g in succ.items() if holds(g, [letter])]
+            assert hits == [dfa.step(q, letter)], (what, q, sorted(letter))
+            by_cube = [d for d, cs in cubes.items()
+                       if any(all((p in letter) == v for p, v in c.items()) for c in cs)]
+            assert by_cube == hits, (what, q, sorted(letter))
+
+
+def test_guards_of_a_shared_hub_are_right():
+    # nextmutex_3: every state's diagram goes through the one b-diagram
+    # (8 targets), so, with the hub size lowered to 8, its guards are
+    # products over that node; at the default size, the full covers.
+    text = " & ".join([f"G(X a{i} -> b{i})" for i in range(1, 4)]
+                      + [f"G(!(X a{i} & X a{j}))" for i in range(1, 4) for j in range(i + 1, 4)])
+    saved = dfa_module._HUB
+    try:
+        for hub in (8, saved):
+            dfa_module._HUB = hub
+            _check_guards(compile(text), text)
+    finally:
+        dfa_module._HUB = saved
 
 
 def test_guards_are_short_dnf_not_letter_lists():
