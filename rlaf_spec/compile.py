@@ -113,6 +113,20 @@ class _Pattern(Formula):
     state: int
 
 
+class _Progressions(dict[int, int]):
+    """Obligation variable -> the progression of its formula, computed when first asked for."""
+
+    def __init__(self, compiler: _Compiler) -> None:
+        super().__init__()
+        self.compiler = compiler
+
+    def __missing__(self, v: int) -> int:
+        c = self.compiler
+        _, f = c.obligations[_BASE - v]
+        value = self[v] = c.prog(f)
+        return value
+
+
 class _Compiler:
     def __init__(self, props: Sequence[str], exclusive: tuple[frozenset[str], ...],
                  max_states: int) -> None:
@@ -127,7 +141,7 @@ class _Compiler:
         self.obligations: list[tuple[bool, Formula]] = []
         self.strong: list[bool] = []
         self.obligation_var: dict[tuple[bool, Formula], int] = {}
-        self.substitution: dict[int, int] = {}
+        self.substitution = _Progressions(self)
         self.compose_cache: dict[int, int] = {}
         self.prog_cache: dict[Formula, int] = {}
         # Matcher states: ("ev", event BDD), ("seq", node, k, item state),
@@ -153,27 +167,18 @@ class _Compiler:
             self.obligations.append(key)
             self.strong.append(strong)
             self.obligation_var[key] = v
-            # The substitution is filled lazily in successor(): progressing f
-            # here could need this very obligation.
+            # The substitution is filled when first used: progressing f here
+            # could need this very obligation.
         return self.m.var(v)
 
     def successor(self, state: int) -> int:
         """The transition function of ``state``: a BDD over props + obligations."""
         m = self.m
         if m._lo[state] == FALSE and m._hi[state] == TRUE:  # one obligation
-            v = m._var[state]
-            hit = self.substitution.get(v)
-            if hit is None:
-                _, f = self.obligations[_BASE - v]
-                hit = self.substitution[v] = self.prog(f)
-            return hit
-        for v in self.m.support(state):
-            if v not in self.substitution:
-                _, f = self.obligations[_BASE - v]
-                self.substitution[v] = self.prog(f)
+            return self.substitution[m._var[state]]
         if len(self.compose_cache) > self.budget:
             self.compose_cache.clear()  # a cache only: bound its memory
-        return self.m.compose(state, self.substitution, self.compose_cache)
+        return m.compose(state, self.substitution, self.compose_cache)
 
     def accepts_at_end(self, state: int) -> bool:
         """Does ``state`` hold of the empty rest of the trace (every S false, W true)?"""
