@@ -100,10 +100,15 @@ def _flat(f: Formula) -> list[Formula]:
 def node_budget(max_states: int) -> int:
     """The decision-diagram node budget of a compile under ``max_states``.
 
-    About 20 nodes per allowed state, at least 200,000 and at most
-    4,000,000: the tables then stay within a few hundred MB.
+    About 5 nodes per allowed state, at least 200,000 and at most
+    2,000,000.  A node costs about 230 bytes with its share of the tables,
+    so under the default ``max_states`` a blow-up stops at 500,000 nodes,
+    near 120 MB (plus caches, each emptied at a quarter of the budget);
+    the largest DFAs of the benchmarks need 8 nodes per state for 16,384
+    states (``all`` of 14), 1 per state for a 50,000-state chain, and at
+    most 55,000 nodes for a few hundred states over 18 propositions.
     """
-    return min(4_000_000, max(200_000, 20 * max_states))
+    return min(2_000_000, max(200_000, 5 * max_states))
 
 
 @dataclass(frozen=True, slots=True, eq=False, repr=False)
