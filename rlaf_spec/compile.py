@@ -23,9 +23,15 @@ pattern inside ``seq`` is again a pattern.  So completing every item as
 early as possible loses nothing: a matcher state says which items are done
 (``all``) or which item is running (``seq``), and reading a letter moves it
 to exactly one next state.  ``all(p1, ..., pn)`` has one matcher state per
-set of pending items, and a state's move is the product of its items' moves,
-built once per distinct combination of sub-diagrams: work linear in the
-states and edges of the DFA, as in issue 9.
+set of pending items, and a state's move is the product of two moves: those
+of the states with half of its pending items each (split by the first
+proposition each item reads), memoised on pairs of diagram nodes, so that
+states sharing a half share its work.
+
+States are numbered, and their diagrams built, in the order minimisation
+numbers them (breadth-first, low branch first), and the initial state is
+written like the others (``S`` pushed through ``&`` and ``|``): where no two
+states merge, minimisation returns the construction as it is.
 
 Nothing here recurses on the formula or on a diagram: every pass keeps an
 explicit stack, so formulas nested 100,000 deep compile (or stop at a size
