@@ -29,7 +29,12 @@ is timed beside it. Each ltlf2dfa run has ``--timeout`` seconds.
 Usage::
 
     .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
-        [--mona-timeout 30] [--scale-only] [--no-reference] [--markdown docs/benchmarks-compile.md]
+        [--mona-timeout 30] [--scale-only] [--no-reference] [--cpu-time]
+        [--markdown docs/benchmarks-compile.md]
+
+``--cpu-time`` times our side by this process's CPU time and MONA by its
+process's (``getrusage`` of the children): the stable comparison when other
+jobs share the cores.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import argparse
 import csv
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -65,6 +71,9 @@ SCALE_LIMIT_S = 2.0
 JSON_MAX_EDGES = 600_000  # to_json is timed up to this many edges
 EDGES_PER_S_GOAL = 50_000
 MONA_RATIO_GOAL = 3.0
+# The clock of our timings: wall time, or (--cpu-time) this process's CPU time, the
+# stable figure when other jobs share the cores; MONA's is then its process's CPU time.
+CLOCK: Callable[[], float] = time.perf_counter
 
 
 def _conj(parts: list[str]) -> str:
@@ -133,24 +142,31 @@ def mona_alone(ref: Reference, text: str, timeout: float,
         path.write_text(program)
         best: float | None = None
         for _ in range(runs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _children_cpu()
             try:
                 proc = subprocess.run(["mona", "-q", "-u", str(path)], capture_output=True,
                                       timeout=timeout)
             except subprocess.TimeoutExpired:
                 return None, f">{timeout:g}s"
-            elapsed = time.perf_counter() - t0
+            elapsed = (time.perf_counter() - t0 if CLOCK is time.perf_counter
+                       else _children_cpu() - c0)
             if proc.returncode != 0:
                 return None, f"mona exit {proc.returncode}"
             best = elapsed if best is None else min(best, elapsed)
     return best, ""
 
 
+def _children_cpu() -> float:
+    """CPU time (user + system) of the finished child processes so far."""
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
 def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
               ref: Reference | None, mona_timeout: float, tsv: bool) -> ScaleRow:
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     dfa = rlaf_spec.compile(text)
-    first = time.perf_counter() - t0
+    first = CLOCK() - t0
     compile_s = median_time(lambda: rlaf_spec.compile(text), runs) if first < 1.0 else first
     edges = dfa.edge_count()
     json_s = None
@@ -159,9 +175,9 @@ def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
         from rlaf_spec import dfa as dfa_module
 
         dfa_module._guards.cache_clear()
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         dfa.to_json()
-        json_s = time.perf_counter() - t0
+        json_s = CLOCK() - t0
         dfa_module._guards.cache_clear()
     mona_s, note = (mona_alone(ref, text, mona_timeout) if ref is not None else (None, "-"))
     return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected, compile_s,
@@ -201,13 +217,13 @@ def _spec_dfa(path: Path) -> rlaf_spec.DFA:
 
 
 def median_time(fn: Callable[[], object], runs: int) -> float:
-    """Median wall time of ``fn()`` over ``runs`` calls, after one warm-up call."""
+    """Median time (``CLOCK``) of ``fn()`` over ``runs`` calls, after one warm-up call."""
     fn()
     times = []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(CLOCK() - t0)
     return statistics.median(times)
 
 
@@ -221,9 +237,9 @@ def json_time(text: str, dfa: rlaf_spec.DFA, max_edges: int = 20_000) -> float |
     edges = dfa.edge_count()
     if edges > max_edges:
         return None
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     rlaf_spec.compile(text).to_json()
-    return time.perf_counter() - t0
+    return CLOCK() - t0
 
 
 def quick_member(row: dict[str, str]) -> bool:
@@ -306,7 +322,13 @@ def main() -> int:
                     help="seconds per MONA run in the scale section")
     ap.add_argument("--scale-only", action="store_true",
                     help="only the scale section (issue 9 families and our own)")
+    ap.add_argument("--cpu-time", action="store_true",
+                    help="time ours by this process's CPU time and MONA by its process's "
+                         "(stable when other jobs share the cores); default: wall time")
     args = ap.parse_args()
+    global CLOCK
+    if args.cpu_time:
+        CLOCK = time.process_time
 
     ref: Reference | None = None
     ref_note = ""
@@ -405,6 +427,7 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
         f" --timeout {args.timeout:g} --runs {args.runs}" + \
         (f" --mona-timeout {args.mona_timeout:g}" if args.mona_timeout != 30 else "") + \
         (" --scale-only" if args.scale_only else "") + \
+        (" --cpu-time" if args.cpu_time else "") + \
         (" --no-reference" if args.no_reference else "")
     out = ["# Compile benchmark: rlaf_spec vs ltlf2dfa + MONA", "",
            f"Command: `.venv/bin/python {cmd}` (the Makefile's `make bench` runs it with the "
@@ -425,7 +448,11 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
            "program written, MONA run and its listing read back, no guard simplification; "
            "it includes starting MONA through a shell), both timed inside a warm worker "
            "process, so the worker's start-up is excluded. Ratio = ltlf2dfa `to_dfa` / ours; "
-           f"`>` marks a timeout ({args.timeout:g} s per run) and so a lower bound.", ""]
+           f"`>` marks a timeout ({args.timeout:g} s per run) and so a lower bound."
+           + (" With `--cpu-time` ours are CPU times of this process while ltlf2dfa's stay "
+              "wall times of its worker, so these ratios flatter us when the cores are "
+              "shared; the scale section below compares CPU with CPU." if args.cpu_time
+              else ""), ""]
     families: dict[str, list[Row]] = {}
     for r in rows:
         families.setdefault(r.family, []).append(r)
@@ -480,7 +507,11 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
            "`to_json` is one run of `dfa.to_json()` on that DFA from a cold guard table (every "
            f"edge's guard printed as a minimised DNF; `-` past {JSON_MAX_EDGES:,} edges). "
            "`MONA` is MONA alone on ltlf2dfa's MSO encoding of the formula (`mona -q -u FILE`, "
-           f"best of 3, process start included, {args.mona_timeout:g} s per run). Ratio = our "
+           f"best of 3, process start included, {args.mona_timeout:g} s per run). "
+           + ("All of these are CPU times (ours: this process's; MONA: its process's, "
+              "from `getrusage`), since other jobs share the cores. " if args.cpu_time
+              else "All of these are wall times. ")
+           + "Ratio = our "
            f"compile / MONA (goal: at most {MONA_RATIO_GOAL:g}). Families above the line come "
            "from `ltlf_scale.tsv`; `+` families and the others below are ours (12-20 props, "
            "state counts in closed form).", ""]
