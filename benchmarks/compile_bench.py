@@ -29,12 +29,11 @@ is timed beside it. Each ltlf2dfa run has ``--timeout`` seconds.
 Usage::
 
     .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
-        [--mona-timeout 30] [--scale-only] [--no-reference] [--cpu-time]
-        [--markdown docs/benchmarks-compile.md]
+        [--mona-timeout 30] [--scale-only] [--no-reference] [--markdown docs/benchmarks-compile.md]
 
-``--cpu-time`` times our side by this process's CPU time and MONA by its
-process's (``getrusage`` of the children): the stable comparison when other
-jobs share the cores.
+The scale section gives wall and CPU times side by side (ours: this
+process's CPU time; MONA: its process's, from ``getrusage``): on shared
+cores the CPU times are the stable comparison.
 """
 
 from __future__ import annotations
@@ -71,9 +70,6 @@ SCALE_LIMIT_S = 2.0
 JSON_MAX_EDGES = 600_000  # to_json is timed up to this many edges
 EDGES_PER_S_GOAL = 50_000
 MONA_RATIO_GOAL = 3.0
-# The clock of our timings: wall time, or (--cpu-time) this process's CPU time, the
-# stable figure when other jobs share the cores; MONA's is then its process's CPU time.
-CLOCK: Callable[[], float] = time.perf_counter
 
 
 def _conj(parts: list[str]) -> str:
@@ -109,7 +105,7 @@ def own_families() -> list[tuple[str, str, str, int]]:
 
 @dataclass
 class ScaleRow:
-    """One formula of the scale section."""
+    """One formula of the scale section: wall and CPU times side by side."""
 
     family: str
     ident: str
@@ -118,42 +114,54 @@ class ScaleRow:
     states: int
     expected: int
     compile_s: float
+    compile_cpu: float
     edges: int
     json_s: float | None
+    json_cpu: float | None
     mona_s: float | None
+    mona_cpu: float | None
     mona_note: str = ""
     tsv: bool = False
 
     @property
     def ratio(self) -> float | None:
-        """Our compile time over MONA's (the goal: at most 3)."""
+        """Our compile wall time over MONA's (the goal: at most 3)."""
         return self.compile_s / self.mona_s if self.mona_s else None
+
+    @property
+    def cpu_ratio(self) -> float | None:
+        """Our compile CPU time over MONA's process's."""
+        return self.compile_cpu / self.mona_cpu if self.mona_cpu else None
 
 
 def mona_alone(ref: Reference, text: str, timeout: float,
-               runs: int = 3) -> tuple[float | None, str]:
-    """Best wall time of ``mona -q -u`` on ltlf2dfa's MONA program, process start included."""
+               runs: int = 3) -> tuple[float | None, float | None, str]:
+    """Best wall time and best CPU time of ``mona -q -u`` on ltlf2dfa's MONA program.
+
+    Process start included; the CPU time is the child's user + system time.
+    """
     try:
         program = ref.mona_program(text)
     except ReferenceFailure as exc:
-        return None, f"{exc.kind}"
+        return None, None, f"{exc.kind}"
     with tempfile.TemporaryDirectory(prefix="rlaf-mona-") as tmp:
         path = Path(tmp) / "formula.mona"
         path.write_text(program)
         best: float | None = None
+        best_cpu: float | None = None
         for _ in range(runs):
             t0, c0 = time.perf_counter(), _children_cpu()
             try:
                 proc = subprocess.run(["mona", "-q", "-u", str(path)], capture_output=True,
                                       timeout=timeout)
             except subprocess.TimeoutExpired:
-                return None, f">{timeout:g}s"
-            elapsed = (time.perf_counter() - t0 if CLOCK is time.perf_counter
-                       else _children_cpu() - c0)
+                return None, None, f">{timeout:g}s"
+            elapsed, cpu = time.perf_counter() - t0, _children_cpu() - c0
             if proc.returncode != 0:
-                return None, f"mona exit {proc.returncode}"
+                return None, None, f"mona exit {proc.returncode}"
             best = elapsed if best is None else min(best, elapsed)
-    return best, ""
+            best_cpu = cpu if best_cpu is None else min(best_cpu, cpu)
+    return best, best_cpu, ""
 
 
 def _children_cpu() -> float:
@@ -164,24 +172,31 @@ def _children_cpu() -> float:
 
 def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
               ref: Reference | None, mona_timeout: float, tsv: bool) -> ScaleRow:
-    t0 = CLOCK()
+    t0 = time.perf_counter()
     dfa = rlaf_spec.compile(text)
-    first = CLOCK() - t0
-    compile_s = median_time(lambda: rlaf_spec.compile(text), runs) if first < 1.0 else first
+    first = time.perf_counter() - t0
+    walls, cpus = [], []
+    for _ in range(runs if first < 1.0 else 1):
+        t0, c0 = time.perf_counter(), time.process_time()
+        rlaf_spec.compile(text)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     edges = dfa.edge_count()
-    json_s = None
+    json_s = json_cpu = None
     if edges <= JSON_MAX_EDGES:
         # Guards are memoised per DFA value: start from a cold table.
         from rlaf_spec import dfa as dfa_module
 
         dfa_module._guards.cache_clear()
-        t0 = CLOCK()
+        t0, c0 = time.perf_counter(), time.process_time()
         dfa.to_json()
-        json_s = CLOCK() - t0
+        json_s, json_cpu = time.perf_counter() - t0, time.process_time() - c0
         dfa_module._guards.cache_clear()
-    mona_s, note = (mona_alone(ref, text, mona_timeout) if ref is not None else (None, "-"))
-    return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected, compile_s,
-                    edges, json_s, mona_s, note, tsv)
+    mona_s, mona_cpu, note = (mona_alone(ref, text, mona_timeout) if ref is not None
+                              else (None, None, "-"))
+    return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected,
+                    statistics.median(walls), statistics.median(cpus), edges, json_s, json_cpu,
+                    mona_s, mona_cpu, note, tsv)
 
 
 @dataclass
@@ -217,13 +232,13 @@ def _spec_dfa(path: Path) -> rlaf_spec.DFA:
 
 
 def median_time(fn: Callable[[], object], runs: int) -> float:
-    """Median time (``CLOCK``) of ``fn()`` over ``runs`` calls, after one warm-up call."""
+    """Median wall time of ``fn()`` over ``runs`` calls, after one warm-up call."""
     fn()
     times = []
     for _ in range(runs):
-        t0 = CLOCK()
+        t0 = time.perf_counter()
         fn()
-        times.append(CLOCK() - t0)
+        times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
@@ -237,9 +252,9 @@ def json_time(text: str, dfa: rlaf_spec.DFA, max_edges: int = 20_000) -> float |
     edges = dfa.edge_count()
     if edges > max_edges:
         return None
-    t0 = CLOCK()
+    t0 = time.perf_counter()
     rlaf_spec.compile(text).to_json()
-    return CLOCK() - t0
+    return time.perf_counter() - t0
 
 
 def quick_member(row: dict[str, str]) -> bool:
@@ -322,13 +337,7 @@ def main() -> int:
                     help="seconds per MONA run in the scale section")
     ap.add_argument("--scale-only", action="store_true",
                     help="only the scale section (issue 9 families and our own)")
-    ap.add_argument("--cpu-time", action="store_true",
-                    help="time ours by this process's CPU time and MONA by its process's "
-                         "(stable when other jobs share the cores); default: wall time")
     args = ap.parse_args()
-    global CLOCK
-    if args.cpu_time:
-        CLOCK = time.process_time
 
     ref: Reference | None = None
     ref_note = ""
@@ -405,9 +414,10 @@ def main() -> int:
         members += [(f, i, t, e, False) for f, i, t, e in own_families()]
     for family, ident, text, expected, tsv in members:
         srow = scale_row(family, ident, text, expected, args.runs, ref, args.mona_timeout, tsv)
-        log(f"{ident:14s} {srow.states:6d} states  compile {fmt_s(srow.compile_s):>9s}  "
-            f"to_json {fmt_s(srow.json_s):>9s} ({srow.edges} edges)  "
-            f"MONA {fmt_s(srow.mona_s) if srow.mona_s else srow.mona_note}")
+        log(f"{ident:14s} {srow.states:6d} states  compile {fmt_s(srow.compile_s):>9s} "
+            f"(CPU {fmt_s(srow.compile_cpu)})  to_json {fmt_s(srow.json_s):>9s} "
+            f"({srow.edges} edges)  MONA {fmt_s(srow.mona_s) if srow.mona_s else srow.mona_note}"
+            f" (CPU {fmt_s(srow.mona_cpu)})")
         family_rows.append(srow)
 
     report = render(rows, spec_rows, scale_rows, args, ref, ref_note)
@@ -427,7 +437,6 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
         f" --timeout {args.timeout:g} --runs {args.runs}" + \
         (f" --mona-timeout {args.mona_timeout:g}" if args.mona_timeout != 30 else "") + \
         (" --scale-only" if args.scale_only else "") + \
-        (" --cpu-time" if args.cpu_time else "") + \
         (" --no-reference" if args.no_reference else "")
     out = ["# Compile benchmark: rlaf_spec vs ltlf2dfa + MONA", "",
            f"Command: `.venv/bin/python {cmd}` (the Makefile's `make bench` runs it with the "
@@ -448,11 +457,7 @@ def render(rows: list[Row], spec_rows: list[Row], scale_rows: list[Row],
            "program written, MONA run and its listing read back, no guard simplification; "
            "it includes starting MONA through a shell), both timed inside a warm worker "
            "process, so the worker's start-up is excluded. Ratio = ltlf2dfa `to_dfa` / ours; "
-           f"`>` marks a timeout ({args.timeout:g} s per run) and so a lower bound."
-           + (" With `--cpu-time` ours are CPU times of this process while ltlf2dfa's stay "
-              "wall times of its worker, so these ratios flatter us when the cores are "
-              "shared; the scale section below compares CPU with CPU." if args.cpu_time
-              else ""), ""]
+           f"`>` marks a timeout ({args.timeout:g} s per run) and so a lower bound.", ""]
     families: dict[str, list[Row]] = {}
     for r in rows:
         families.setdefault(r.family, []).append(r)
@@ -508,46 +513,69 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
            f"edge's guard printed as a minimised DNF; `-` past {JSON_MAX_EDGES:,} edges). "
            "`MONA` is MONA alone on ltlf2dfa's MSO encoding of the formula (`mona -q -u FILE`, "
            f"best of 3, process start included, {args.mona_timeout:g} s per run). "
-           + ("All of these are CPU times (ours: this process's; MONA: its process's, "
-              "from `getrusage`), since other jobs share the cores. " if args.cpu_time
-              else "All of these are wall times. ")
+           + "`wall` and `CPU` are the same runs timed by the clock and by the CPU time "
+           "(ours: this process's; MONA: its process's user + system time, from "
+           "`getrusage`, best of 3): when other jobs share the cores, wall times stretch "
+           "with the load and the CPU times are the stable comparison. "
            + "Ratio = our "
            f"compile / MONA (goal: at most {MONA_RATIO_GOAL:g}). Families above the line come "
            "from `ltlf_scale.tsv`; `+` families and the others below are ours (12-20 props, "
            "state counts in closed form).", ""]
-    out += ["| family | id | props | states | compile | to_json | edges | edges/s | MONA alone "
-            "| ratio |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    out += ["| family | id | props | states | compile wall | compile CPU | to_json wall | "
+            "to_json CPU | edges | edges/s (CPU) | MONA wall | MONA CPU | ratio wall | ratio CPU |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+
+    def fmt_ratio(x: float | None) -> str:
+        if x is None:
+            return "-"
+        return f"{x:.2f}x" if x >= 0.01 else f"{x:.1e}x"
+
     for r in rows:
         states = str(r.states) + ("" if r.states == r.expected else f" (expected {r.expected}!)")
-        rate = f"{r.edges / r.json_s:,.0f}" if r.json_s else "-"
+        rate = f"{r.edges / r.json_cpu:,.0f}" if r.json_cpu else "-"
         mona = fmt_s(r.mona_s) if r.mona_s else (r.mona_note or "-")
-        ratio = (f"{r.ratio:.2f}x" if r.ratio >= 0.01 else f"{r.ratio:.1e}x") if r.ratio else "-"
+        cpu_cell = fmt_s(r.mona_cpu) if r.mona_cpu else (r.mona_note or "-")
         out.append(f"| {r.family} | {r.ident} | {r.props} | {states} | {fmt_s(r.compile_s)} | "
-                   f"{fmt_s(r.json_s)} | {r.edges:,} | {rate} | {mona} | {ratio} |")
+                   f"{fmt_s(r.compile_cpu)} | {fmt_s(r.json_s)} | {fmt_s(r.json_cpu)} | "
+                   f"{r.edges:,} | {rate} | {mona} | {cpu_cell} | {fmt_ratio(r.ratio)} | "
+                   f"{fmt_ratio(r.cpu_ratio)} |")
     tsv = [r for r in rows if r.tsv]
-    out += ["", "### Goals", ""]
+    out += ["", "### Goals", "", "Each goal is checked on wall times and on CPU times.", ""]
     measured = [r for r in tsv if r.ratio is not None]
-    over = [r for r in measured if r.ratio is not None and r.ratio > MONA_RATIO_GOAL]
+
+    def verdict(bad: list[str]) -> str:
+        return "**met**" if not bad else "**not met** on " + ", ".join(bad)
+
+    over = [f"`{r.ident}` ({r.ratio:.1f}x)" for r in measured
+            if r.ratio is not None and r.ratio > MONA_RATIO_GOAL]
+    over_cpu = [f"`{r.ident}` ({r.cpu_ratio:.1f}x)" for r in measured
+                if r.cpu_ratio is not None and r.cpu_ratio > MONA_RATIO_GOAL]
     out.append(f"- Compile at most {MONA_RATIO_GOAL:g}x MONA alone on every formula of "
                f"`ltlf_scale.tsv` where MONA finished ({len(measured)} of {len(tsv)}): "
-               + ("**met**." if not over else "**not met** on " + ", ".join(
-                   f"`{r.ident}` ({r.ratio:.1f}x)" for r in over) + "."))
+               f"wall {verdict(over)}; CPU {verdict(over_cpu)}.")
     quick = [r for r in measured if r.mona_s is not None and r.mona_s < 1.0]
     ours_total = sum(r.compile_s for r in quick)
     mona_total = sum(r.mona_s or 0.0 for r in quick)
+    ours_cpu = sum(r.compile_cpu for r in quick)
+    mona_cpu = sum(r.mona_cpu or 0.0 for r in quick)
     out.append(f"- Faster than MONA in total over the {len(quick)} formulas where MONA needs "
-               f"under 1 s: ours {fmt_s(ours_total)}, MONA {fmt_s(mona_total)}: "
-               + ("**met**." if ours_total < mona_total else "**not met**."))
-    big = [r for r in rows if r.json_s and r.edges >= 50_000]
-    slow_json = [r for r in big if r.edges / (r.json_s or 1) < EDGES_PER_S_GOAL]
+               f"under 1 s: wall ours {fmt_s(ours_total)}, MONA {fmt_s(mona_total)}: "
+               + ("**met**" if ours_total < mona_total else "**not met**")
+               + f"; CPU ours {fmt_s(ours_cpu)}, MONA {fmt_s(mona_cpu)}: "
+               + ("**met**." if ours_cpu < mona_cpu else "**not met**."))
+    big = [r for r in rows if r.json_s and r.json_cpu and r.edges >= 50_000]
+    slow_json = [f"`{r.ident}`" for r in big if r.edges / (r.json_s or 1) < EDGES_PER_S_GOAL]
+    slow_cpu = [f"`{r.ident}`" for r in big if r.edges / (r.json_cpu or 1) < EDGES_PER_S_GOAL]
     out.append(f"- `to_json()` at least {EDGES_PER_S_GOAL:,} edges/s on the DFAs with 50,000 "
-               "edges or more (" + ", ".join(f"`{r.ident}` {r.edges / (r.json_s or 1):,.0f}/s"
-                                              for r in big) + "): "
-               + ("**met**." if not slow_json else "**not met**."))
+               "edges or more (CPU: "
+               + ", ".join(f"`{r.ident}` {r.edges / (r.json_cpu or 1):,.0f}/s" for r in big)
+               + "): "
+               f"wall {verdict(slow_json)}; CPU {verdict(slow_cpu)}.")
     for ident in ("all_12", "fconj_12"):
         hit = [r for r in rows if r.ident == ident]
         if hit:
-            out.append(f"- `{ident}` compiles in under 1 s: {fmt_s(hit[0].compile_s)}: "
+            out.append(f"- `{ident}` compiles in under 1 s: wall {fmt_s(hit[0].compile_s)}, "
+                       f"CPU {fmt_s(hit[0].compile_cpu)}: "
                        + ("**met**." if hit[0].compile_s < 1.0 else "**not met**."))
     wrong = [r for r in rows if r.states != r.expected]
     out.append("- State counts: " + ("all minimal (equal to the tsv / closed form)." if not wrong
