@@ -30,6 +30,7 @@ Usage::
 
     .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
         [--mona-timeout 30] [--scale-only] [--no-reference] [--markdown docs/benchmarks-compile.md]
+    .venv/bin/python benchmarks/compile_bench.py --fuzz 2000
 
 The scale section gives wall and CPU times side by side (ours: this
 process's CPU time; MONA: its process's, from ``getrusage``): on shared
@@ -40,8 +41,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import platform
+import random
 import resource
 import statistics
 import subprocess
@@ -337,7 +340,12 @@ def main() -> int:
                     help="seconds per MONA run in the scale section")
     ap.add_argument("--scale-only", action="store_true",
                     help="only the scale section (issue 9 families and our own)")
+    ap.add_argument("--fuzz", type=int, metavar="N",
+                    help="instead: compile N generated formulas (every operator, nesting "
+                         "up to 20,000 deep, repeat counts up to 1,000) and report outcomes")
     args = ap.parse_args()
+    if args.fuzz:
+        return fuzz(args.fuzz)
 
     ref: Reference | None = None
     ref_note = ""
@@ -581,6 +589,131 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
     out.append("- State counts: " + ("all minimal (equal to the tsv / closed form)." if not wrong
                                      else "MISMATCH on " + ", ".join(r.ident for r in wrong) + "."))
     return out
+
+
+# -- fuzzing (--fuzz N): every operator, deep nesting, big repeat counts -------------
+
+_PROPS = ["a", "b", "c", "d"]
+_UNARY = ["!", "X ", "WX ", "F ", "G "]
+_BINARY = [" & ", " | ", " -> ", " <-> ", " U ", " R ", " W "]
+
+
+def _event(r: random.Random) -> str:
+    p = r.choice(_PROPS)
+    if r.random() < 0.7:
+        return p
+    return f"!{p}" if r.random() < 0.5 else f"({p} & {r.choice(_PROPS)})"
+
+
+def _pattern(r: random.Random, depth: int) -> str:
+    if depth <= 0 or r.random() < 0.4:
+        return _event(r)
+    k = r.random()
+    items = ", ".join(_pattern(r, depth - 1) for _ in range(r.randint(1, 4)))
+    if k < 0.4:
+        return f"seq({items})"
+    if k < 0.8:
+        return f"all({items})"
+    return f"repeat({r.randint(1, 5)}, {_pattern(r, depth - 1)})"
+
+
+def _base(r: random.Random, depth: int) -> str:
+    if depth <= 0:
+        return r.choice(_PROPS + ["true", "false", "last"])
+    k = r.random()
+    if k < 0.2:
+        return _pattern(r, 2)
+    if k < 0.5:
+        return r.choice(_UNARY) + "(" + _base(r, depth - 1) + ")"
+    return "(" + _base(r, depth - 1) + r.choice(_BINARY) + _base(r, depth - 1) + ")"
+
+
+def _loguniform(r: random.Random, hi: int) -> int:
+    return int(math.exp(r.uniform(0, math.log(hi))))
+
+
+def _wrapped(r: random.Random, f: str, itemable: bool) -> str:
+    """``f`` wrapped n times (n log-uniform up to 20,000) in operators or patterns."""
+    pre: list[str] = []
+    post: list[str] = []
+    for _ in range(_loguniform(r, 20_000)):
+        k = r.random()
+        if itemable and k < 0.1:
+            f = "".join(pre) + f + "".join(reversed(post))
+            pre, post = [], []
+            c = r.random()
+            if c < 0.4:
+                f = f"seq({f}, {_event(r)})" if r.random() < 0.5 else f"seq({_event(r)}, {f})"
+            elif c < 0.7:
+                f = f"all({_event(r)}, {f})"
+            else:
+                count = _loguniform(r, 1000) if r.random() < 0.3 else r.randint(1, 4)
+                f = f"repeat({count}, {f})"
+            continue
+        itemable = False
+        if k < 0.6:
+            pre.append(r.choice(_UNARY) + "(")
+            post.append(")")
+        elif r.random() < 0.5:
+            pre.append("(" + r.choice(_PROPS) + r.choice(_BINARY))
+            post.append(")")
+        else:
+            pre.append("(")
+            post.append(r.choice(_BINARY) + r.choice(_PROPS) + ")")
+    return "".join(pre) + f + "".join(reversed(post))
+
+
+def fuzz_formula(seed: int) -> str:
+    """Formula number ``seed`` of the fuzz run (a text, deterministic in ``seed``)."""
+    r = random.Random(seed)
+    if r.random() < 0.5:
+        return _wrapped(r, _pattern(r, 3), True)
+    return _wrapped(r, _base(r, 4), False) if r.random() < 0.7 else _base(r, 6)
+
+
+def fuzz(n: int) -> int:
+    """Compile (and, up to 20,000 edges, serialise) ``n`` fuzz formulas under the defaults.
+
+    Prints the outcomes, CPU and wall times and the peak memory; returns 1 if
+    any formula raised anything but a :class:`rlaf_spec.SpecError`.
+    """
+    outcomes: dict[str, int] = {}
+    cpu: list[float] = []
+    slow: list[tuple[float, float, str, str]] = []
+    bad: list[str] = []
+    start = time.perf_counter()
+    for seed in range(n):
+        text = fuzz_formula(seed)
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            dfa = rlaf_spec.compile(text)
+            if dfa.edge_count() <= 20_000:
+                dfa.to_json()
+            kind = "dfa"
+        except rlaf_spec.StateLimitError:
+            kind = "state-limit error"
+        except rlaf_spec.SpecError:
+            kind = "spec error"
+        except Exception as exc:  # noqa: BLE001 - what the fuzzing looks for
+            kind = type(exc).__name__
+            bad.append(f"seed {seed}: {kind}: {text[:120]}")
+        wall, used = time.perf_counter() - t0, time.process_time() - c0
+        outcomes[kind] = outcomes.get(kind, 0) + 1
+        cpu.append(used)
+        if used > 5 or wall > 5:
+            slow.append((used, wall, kind, f"seed {seed}: {text[:100]}"))
+    cpu.sort()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"fuzz: {n} formulas in {time.perf_counter() - start:.0f} s (load average "
+          f"{os.getloadavg()[0]:.1f}); outcomes {outcomes}")
+    print(f"CPU time per formula: median {fmt_s(cpu[n // 2])}, p99 {fmt_s(cpu[int(n * 0.99)])}, "
+          f"max {fmt_s(cpu[-1])}; over 5 s of CPU: {sum(1 for s in slow if s[0] > 5)}, "
+          f"over 5 s of wall time: {sum(1 for s in slow if s[1] > 5)}; peak RSS {peak:.0f} MB")
+    for used, wall, kind, what in sorted(slow, reverse=True)[:10]:
+        print(f"  slow: CPU {used:.1f} s, wall {wall:.1f} s, {kind}: {what}")
+    for line in bad:
+        print("  FAILED", line)
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
