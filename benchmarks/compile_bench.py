@@ -30,14 +30,22 @@ Usage::
 
     .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
         [--mona-timeout 30] [--scale-only] [--no-reference] [--markdown docs/benchmarks-compile.md]
+    .venv/bin/python benchmarks/compile_bench.py --fuzz 2000
+
+The scale section gives wall and CPU times side by side (ours: this
+process's CPU time; MONA: its process's, from ``getrusage``): on shared
+cores the CPU times are the stable comparison.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import platform
+import random
+import resource
 import statistics
 import subprocess
 import sys
@@ -100,7 +108,7 @@ def own_families() -> list[tuple[str, str, str, int]]:
 
 @dataclass
 class ScaleRow:
-    """One formula of the scale section."""
+    """One formula of the scale section: wall and CPU times side by side."""
 
     family: str
     ident: str
@@ -109,41 +117,60 @@ class ScaleRow:
     states: int
     expected: int
     compile_s: float
+    compile_cpu: float
     edges: int
     json_s: float | None
+    json_cpu: float | None
     mona_s: float | None
+    mona_cpu: float | None
     mona_note: str = ""
     tsv: bool = False
 
     @property
     def ratio(self) -> float | None:
-        """Our compile time over MONA's (the goal: at most 3)."""
+        """Our compile wall time over MONA's (the goal: at most 3)."""
         return self.compile_s / self.mona_s if self.mona_s else None
+
+    @property
+    def cpu_ratio(self) -> float | None:
+        """Our compile CPU time over MONA's process's."""
+        return self.compile_cpu / self.mona_cpu if self.mona_cpu else None
 
 
 def mona_alone(ref: Reference, text: str, timeout: float,
-               runs: int = 3) -> tuple[float | None, str]:
-    """Best wall time of ``mona -q -u`` on ltlf2dfa's MONA program, process start included."""
+               runs: int = 3) -> tuple[float | None, float | None, str]:
+    """Best wall time and best CPU time of ``mona -q -u`` on ltlf2dfa's MONA program.
+
+    Process start included; the CPU time is the child's user + system time.
+    """
     try:
         program = ref.mona_program(text)
     except ReferenceFailure as exc:
-        return None, f"{exc.kind}"
+        return None, None, f"{exc.kind}"
     with tempfile.TemporaryDirectory(prefix="rlaf-mona-") as tmp:
         path = Path(tmp) / "formula.mona"
         path.write_text(program)
         best: float | None = None
+        best_cpu: float | None = None
         for _ in range(runs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _children_cpu()
             try:
                 proc = subprocess.run(["mona", "-q", "-u", str(path)], capture_output=True,
                                       timeout=timeout)
             except subprocess.TimeoutExpired:
-                return None, f">{timeout:g}s"
-            elapsed = time.perf_counter() - t0
+                return None, None, f">{timeout:g}s"
+            elapsed, cpu = time.perf_counter() - t0, _children_cpu() - c0
             if proc.returncode != 0:
-                return None, f"mona exit {proc.returncode}"
+                return None, None, f"mona exit {proc.returncode}"
             best = elapsed if best is None else min(best, elapsed)
-    return best, ""
+            best_cpu = cpu if best_cpu is None else min(best_cpu, cpu)
+    return best, best_cpu, ""
+
+
+def _children_cpu() -> float:
+    """CPU time (user + system) of the finished child processes so far."""
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
 
 
 def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
@@ -151,21 +178,28 @@ def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
     t0 = time.perf_counter()
     dfa = rlaf_spec.compile(text)
     first = time.perf_counter() - t0
-    compile_s = median_time(lambda: rlaf_spec.compile(text), runs) if first < 1.0 else first
+    walls, cpus = [], []
+    for _ in range(runs if first < 1.0 else 1):
+        t0, c0 = time.perf_counter(), time.process_time()
+        rlaf_spec.compile(text)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
     edges = dfa.edge_count()
-    json_s = None
+    json_s = json_cpu = None
     if edges <= JSON_MAX_EDGES:
         # Guards are memoised per DFA value: start from a cold table.
         from rlaf_spec import dfa as dfa_module
 
         dfa_module._guards.cache_clear()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         dfa.to_json()
-        json_s = time.perf_counter() - t0
+        json_s, json_cpu = time.perf_counter() - t0, time.process_time() - c0
         dfa_module._guards.cache_clear()
-    mona_s, note = (mona_alone(ref, text, mona_timeout) if ref is not None else (None, "-"))
-    return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected, compile_s,
-                    edges, json_s, mona_s, note, tsv)
+    mona_s, mona_cpu, note = (mona_alone(ref, text, mona_timeout) if ref is not None
+                              else (None, None, "-"))
+    return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected,
+                    statistics.median(walls), statistics.median(cpus), edges, json_s, json_cpu,
+                    mona_s, mona_cpu, note, tsv)
 
 
 @dataclass
@@ -306,7 +340,12 @@ def main() -> int:
                     help="seconds per MONA run in the scale section")
     ap.add_argument("--scale-only", action="store_true",
                     help="only the scale section (issue 9 families and our own)")
+    ap.add_argument("--fuzz", type=int, metavar="N",
+                    help="instead: compile N generated formulas (every operator, nesting "
+                         "up to 20,000 deep, repeat counts up to 1,000) and report outcomes")
     args = ap.parse_args()
+    if args.fuzz:
+        return fuzz(args.fuzz)
 
     ref: Reference | None = None
     ref_note = ""
@@ -383,9 +422,10 @@ def main() -> int:
         members += [(f, i, t, e, False) for f, i, t, e in own_families()]
     for family, ident, text, expected, tsv in members:
         srow = scale_row(family, ident, text, expected, args.runs, ref, args.mona_timeout, tsv)
-        log(f"{ident:14s} {srow.states:6d} states  compile {fmt_s(srow.compile_s):>9s}  "
-            f"to_json {fmt_s(srow.json_s):>9s} ({srow.edges} edges)  "
-            f"MONA {fmt_s(srow.mona_s) if srow.mona_s else srow.mona_note}")
+        log(f"{ident:14s} {srow.states:6d} states  compile {fmt_s(srow.compile_s):>9s} "
+            f"(CPU {fmt_s(srow.compile_cpu)})  to_json {fmt_s(srow.json_s):>9s} "
+            f"({srow.edges} edges)  MONA {fmt_s(srow.mona_s) if srow.mona_s else srow.mona_note}"
+            f" (CPU {fmt_s(srow.mona_cpu)})")
         family_rows.append(srow)
 
     report = render(rows, spec_rows, scale_rows, args, ref, ref_note)
@@ -480,48 +520,200 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
            "`to_json` is one run of `dfa.to_json()` on that DFA from a cold guard table (every "
            f"edge's guard printed as a minimised DNF; `-` past {JSON_MAX_EDGES:,} edges). "
            "`MONA` is MONA alone on ltlf2dfa's MSO encoding of the formula (`mona -q -u FILE`, "
-           f"best of 3, process start included, {args.mona_timeout:g} s per run). Ratio = our "
+           f"best of 3, process start included, {args.mona_timeout:g} s per run). "
+           + "`wall` and `CPU` are the same runs timed by the clock and by the CPU time "
+           "(ours: this process's; MONA: its process's user + system time, from "
+           "`getrusage`, best of 3): when other jobs share the cores, wall times stretch "
+           "with the load and the CPU times are the stable comparison. "
+           + "Ratio = our "
            f"compile / MONA (goal: at most {MONA_RATIO_GOAL:g}). Families above the line come "
            "from `ltlf_scale.tsv`; `+` families and the others below are ours (12-20 props, "
            "state counts in closed form).", ""]
-    out += ["| family | id | props | states | compile | to_json | edges | edges/s | MONA alone "
-            "| ratio |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    out += ["| family | id | props | states | compile wall | compile CPU | to_json wall | "
+            "to_json CPU | edges | edges/s (CPU) | MONA wall | MONA CPU | ratio wall | ratio CPU |",
+            "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+
+    def fmt_ratio(x: float | None) -> str:
+        if x is None:
+            return "-"
+        return f"{x:.2f}x" if x >= 0.01 else f"{x:.1e}x"
+
     for r in rows:
         states = str(r.states) + ("" if r.states == r.expected else f" (expected {r.expected}!)")
-        rate = f"{r.edges / r.json_s:,.0f}" if r.json_s else "-"
+        rate = f"{r.edges / r.json_cpu:,.0f}" if r.json_cpu else "-"
         mona = fmt_s(r.mona_s) if r.mona_s else (r.mona_note or "-")
-        ratio = (f"{r.ratio:.2f}x" if r.ratio >= 0.01 else f"{r.ratio:.1e}x") if r.ratio else "-"
+        cpu_cell = fmt_s(r.mona_cpu) if r.mona_cpu else (r.mona_note or "-")
         out.append(f"| {r.family} | {r.ident} | {r.props} | {states} | {fmt_s(r.compile_s)} | "
-                   f"{fmt_s(r.json_s)} | {r.edges:,} | {rate} | {mona} | {ratio} |")
+                   f"{fmt_s(r.compile_cpu)} | {fmt_s(r.json_s)} | {fmt_s(r.json_cpu)} | "
+                   f"{r.edges:,} | {rate} | {mona} | {cpu_cell} | {fmt_ratio(r.ratio)} | "
+                   f"{fmt_ratio(r.cpu_ratio)} |")
     tsv = [r for r in rows if r.tsv]
-    out += ["", "### Goals", ""]
+    out += ["", "### Goals", "", "Each goal is checked on wall times and on CPU times.", ""]
     measured = [r for r in tsv if r.ratio is not None]
-    over = [r for r in measured if r.ratio is not None and r.ratio > MONA_RATIO_GOAL]
+
+    def verdict(bad: list[str]) -> str:
+        return "**met**" if not bad else "**not met** on " + ", ".join(bad)
+
+    over = [f"`{r.ident}` ({r.ratio:.1f}x)" for r in measured
+            if r.ratio is not None and r.ratio > MONA_RATIO_GOAL]
+    over_cpu = [f"`{r.ident}` ({r.cpu_ratio:.1f}x)" for r in measured
+                if r.cpu_ratio is not None and r.cpu_ratio > MONA_RATIO_GOAL]
     out.append(f"- Compile at most {MONA_RATIO_GOAL:g}x MONA alone on every formula of "
                f"`ltlf_scale.tsv` where MONA finished ({len(measured)} of {len(tsv)}): "
-               + ("**met**." if not over else "**not met** on " + ", ".join(
-                   f"`{r.ident}` ({r.ratio:.1f}x)" for r in over) + "."))
+               f"wall {verdict(over)}; CPU {verdict(over_cpu)}.")
     quick = [r for r in measured if r.mona_s is not None and r.mona_s < 1.0]
     ours_total = sum(r.compile_s for r in quick)
     mona_total = sum(r.mona_s or 0.0 for r in quick)
+    ours_cpu = sum(r.compile_cpu for r in quick)
+    mona_cpu = sum(r.mona_cpu or 0.0 for r in quick)
     out.append(f"- Faster than MONA in total over the {len(quick)} formulas where MONA needs "
-               f"under 1 s: ours {fmt_s(ours_total)}, MONA {fmt_s(mona_total)}: "
-               + ("**met**." if ours_total < mona_total else "**not met**."))
-    big = [r for r in rows if r.json_s and r.edges >= 50_000]
-    slow_json = [r for r in big if r.edges / (r.json_s or 1) < EDGES_PER_S_GOAL]
+               f"under 1 s: wall ours {fmt_s(ours_total)}, MONA {fmt_s(mona_total)}: "
+               + ("**met**" if ours_total < mona_total else "**not met**")
+               + f"; CPU ours {fmt_s(ours_cpu)}, MONA {fmt_s(mona_cpu)}: "
+               + ("**met**." if ours_cpu < mona_cpu else "**not met**."))
+    big = [r for r in rows if r.json_s and r.json_cpu and r.edges >= 50_000]
+    slow_json = [f"`{r.ident}`" for r in big if r.edges / (r.json_s or 1) < EDGES_PER_S_GOAL]
+    slow_cpu = [f"`{r.ident}`" for r in big if r.edges / (r.json_cpu or 1) < EDGES_PER_S_GOAL]
     out.append(f"- `to_json()` at least {EDGES_PER_S_GOAL:,} edges/s on the DFAs with 50,000 "
-               "edges or more (" + ", ".join(f"`{r.ident}` {r.edges / (r.json_s or 1):,.0f}/s"
-                                              for r in big) + "): "
-               + ("**met**." if not slow_json else "**not met**."))
+               "edges or more (CPU: "
+               + ", ".join(f"`{r.ident}` {r.edges / (r.json_cpu or 1):,.0f}/s" for r in big)
+               + "): "
+               f"wall {verdict(slow_json)}; CPU {verdict(slow_cpu)}.")
     for ident in ("all_12", "fconj_12"):
         hit = [r for r in rows if r.ident == ident]
         if hit:
-            out.append(f"- `{ident}` compiles in under 1 s: {fmt_s(hit[0].compile_s)}: "
+            out.append(f"- `{ident}` compiles in under 1 s: wall {fmt_s(hit[0].compile_s)}, "
+                       f"CPU {fmt_s(hit[0].compile_cpu)}: "
                        + ("**met**." if hit[0].compile_s < 1.0 else "**not met**."))
     wrong = [r for r in rows if r.states != r.expected]
     out.append("- State counts: " + ("all minimal (equal to the tsv / closed form)." if not wrong
                                      else "MISMATCH on " + ", ".join(r.ident for r in wrong) + "."))
     return out
+
+
+# -- fuzzing (--fuzz N): every operator, deep nesting, big repeat counts -------------
+
+_PROPS = ["a", "b", "c", "d"]
+_UNARY = ["!", "X ", "WX ", "F ", "G "]
+_BINARY = [" & ", " | ", " -> ", " <-> ", " U ", " R ", " W "]
+
+
+def _event(r: random.Random) -> str:
+    p = r.choice(_PROPS)
+    if r.random() < 0.7:
+        return p
+    return f"!{p}" if r.random() < 0.5 else f"({p} & {r.choice(_PROPS)})"
+
+
+def _pattern(r: random.Random, depth: int) -> str:
+    if depth <= 0 or r.random() < 0.4:
+        return _event(r)
+    k = r.random()
+    items = ", ".join(_pattern(r, depth - 1) for _ in range(r.randint(1, 4)))
+    if k < 0.4:
+        return f"seq({items})"
+    if k < 0.8:
+        return f"all({items})"
+    return f"repeat({r.randint(1, 5)}, {_pattern(r, depth - 1)})"
+
+
+def _base(r: random.Random, depth: int) -> str:
+    if depth <= 0:
+        return r.choice(_PROPS + ["true", "false", "last"])
+    k = r.random()
+    if k < 0.2:
+        return _pattern(r, 2)
+    if k < 0.5:
+        return r.choice(_UNARY) + "(" + _base(r, depth - 1) + ")"
+    return "(" + _base(r, depth - 1) + r.choice(_BINARY) + _base(r, depth - 1) + ")"
+
+
+def _loguniform(r: random.Random, hi: int) -> int:
+    return int(math.exp(r.uniform(0, math.log(hi))))
+
+
+def _wrapped(r: random.Random, f: str, itemable: bool) -> str:
+    """``f`` wrapped n times (n log-uniform up to 20,000) in operators or patterns."""
+    pre: list[str] = []
+    post: list[str] = []
+    for _ in range(_loguniform(r, 20_000)):
+        k = r.random()
+        if itemable and k < 0.1:
+            f = "".join(pre) + f + "".join(reversed(post))
+            pre, post = [], []
+            c = r.random()
+            if c < 0.4:
+                f = f"seq({f}, {_event(r)})" if r.random() < 0.5 else f"seq({_event(r)}, {f})"
+            elif c < 0.7:
+                f = f"all({_event(r)}, {f})"
+            else:
+                count = _loguniform(r, 1000) if r.random() < 0.3 else r.randint(1, 4)
+                f = f"repeat({count}, {f})"
+            continue
+        itemable = False
+        if k < 0.6:
+            pre.append(r.choice(_UNARY) + "(")
+            post.append(")")
+        elif r.random() < 0.5:
+            pre.append("(" + r.choice(_PROPS) + r.choice(_BINARY))
+            post.append(")")
+        else:
+            pre.append("(")
+            post.append(r.choice(_BINARY) + r.choice(_PROPS) + ")")
+    return "".join(pre) + f + "".join(reversed(post))
+
+
+def fuzz_formula(seed: int) -> str:
+    """Formula number ``seed`` of the fuzz run (a text, deterministic in ``seed``)."""
+    r = random.Random(seed)
+    if r.random() < 0.5:
+        return _wrapped(r, _pattern(r, 3), True)
+    return _wrapped(r, _base(r, 4), False) if r.random() < 0.7 else _base(r, 6)
+
+
+def fuzz(n: int) -> int:
+    """Compile (and, up to 20,000 edges, serialise) ``n`` fuzz formulas under the defaults.
+
+    Prints the outcomes, CPU and wall times and the peak memory; returns 1 if
+    any formula raised anything but a :class:`rlaf_spec.SpecError`.
+    """
+    outcomes: dict[str, int] = {}
+    cpu: list[float] = []
+    slow: list[tuple[float, float, str, str]] = []
+    bad: list[str] = []
+    start = time.perf_counter()
+    for seed in range(n):
+        text = fuzz_formula(seed)
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            dfa = rlaf_spec.compile(text)
+            if dfa.edge_count() <= 20_000:
+                dfa.to_json()
+            kind = "dfa"
+        except rlaf_spec.StateLimitError:
+            kind = "state-limit error"
+        except rlaf_spec.SpecError:
+            kind = "spec error"
+        except Exception as exc:  # noqa: BLE001 - what the fuzzing looks for
+            kind = type(exc).__name__
+            bad.append(f"seed {seed}: {kind}: {text[:120]}")
+        wall, used = time.perf_counter() - t0, time.process_time() - c0
+        outcomes[kind] = outcomes.get(kind, 0) + 1
+        cpu.append(used)
+        if used > 5 or wall > 5:
+            slow.append((used, wall, kind, f"seed {seed}: {text[:100]}"))
+    cpu.sort()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"fuzz: {n} formulas in {time.perf_counter() - start:.0f} s (load average "
+          f"{os.getloadavg()[0]:.1f}); outcomes {outcomes}")
+    print(f"CPU time per formula: median {fmt_s(cpu[n // 2])}, p99 {fmt_s(cpu[int(n * 0.99)])}, "
+          f"max {fmt_s(cpu[-1])}; over 5 s of CPU: {sum(1 for s in slow if s[0] > 5)}, "
+          f"over 5 s of wall time: {sum(1 for s in slow if s[1] > 5)}; peak RSS {peak:.0f} MB")
+    for used, wall, kind, what in sorted(slow, reverse=True)[:10]:
+        print(f"  slow: CPU {used:.1f} s, wall {wall:.1f} s, {kind}: {what}")
+    for line in bad:
+        print("  FAILED", line)
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
