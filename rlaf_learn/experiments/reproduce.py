@@ -262,8 +262,9 @@ ABLATIONS: tuple[Ablation, ...] = (
             "distance: none": _online(distance="none"),
             "crm": ("crm", None),
         },
-        text="`online` with its defaults (potential prior from the subtask score with "
-             "graph distances, refits from relabelled windows, Q correction), then each "
+        text="`online` with its defaults (the value prior read off the subtask score's "
+             "parts with graph distances, `q_init` -20, refits from relabelled windows, Q "
+             "correction), then each "
              "part taken away or changed: windows only from the DFA state they had (*no "
              "relabelling*); the learned potential given as a reward on arrival, "
              "`r = -c + phi(s', q')`, instead of `gamma phi(s', q') - phi(s, q)` (*no "
