@@ -29,6 +29,7 @@ from rlaf_learn.tasks.solve import optimal_plan
 
 __all__ = ["GRID_POINTS", "METRICS", "RATES", "SOLVED", "SOLVED_LENGTH", "Curves", "Run",
            "binned", "by_env", "curves", "episode_curve", "horizon", "load_run", "load_runs",
+           "reward_horizon",
            "optimum", "run_metrics", "solved", "step_grid"]
 
 #: Points of the common env-step grid every curve is put on.
@@ -196,7 +197,10 @@ def curves(run: Run, budget: int | None = None, points: int = GRID_POINTS) -> Cu
     """Put ``run`` on the env-step grid ``0 .. budget`` (default: its own budget)."""
     edges = step_grid(budget or run.budget, points)
     centres = (edges[:-1] + edges[1:]) / 2
-    rps = binned(run.env_steps, run.true_return, edges)
+    # Only the episodes that ended within the grid: over a horizon shorter than the run,
+    # later ones must not lend their returns to it (a run with none there has no curve).
+    inside = run.env_steps <= edges[-1]
+    rps = binned(run.env_steps[inside], run.true_return[inside], edges)
     if run.eval_steps.size:
         succ, greedy = _step_values(run.eval_steps, run.eval_success, centres), True
     else:
@@ -238,10 +242,13 @@ METRICS = (
     ("steps_to_95", "env steps to 95%", "env steps (reward data included) of the first "
      "greedy evaluation with success >= 0.95 at <= 1.1x the optimal length (censored at "
      "the budget when never reached)"),
-    ("auc_success", "success AUC", "area under the greedy success curve over the horizon, "
-     "divided by the horizon (0..1)"),
-    ("auc_reward", "reward AUC", "area under reward per cumulative steps over the horizon, "
-     "divided by the horizon: the mean true return of training up to it"),
+    ("auc_success", "success AUC", "area under the greedy success curve up to the env's "
+     "horizon (where the fastest method reaches the criterion on every seed), divided by it "
+     "(0..1)"),
+    ("auc_reward", "reward AUC", "area under reward per cumulative steps up to the env's "
+     "reward horizon (where the fastest method's curve has converged), divided by it: the "
+     "mean true return of training up to there ('-' for a run with no training episode "
+     "within it)"),
     ("wall_s", "wall s", "wall time of the run (training and evaluation)"),
 )
 
@@ -267,14 +274,42 @@ def horizon(runs: Iterable[Run], budget: int) -> int:
     return budget if not math.isfinite(best) else max(1, min(budget, math.ceil(best)))
 
 
-def run_metrics(run: Run, budget: int | None = None,
-                span: int | None = None) -> dict[str, float]:
+def reward_horizon(runs: Iterable[Run], budget: int, tolerance: float = 0.05) -> int:
+    """The env steps by which the fastest method's reward per cumulative steps has
+    converged (DESIGN 5.2): per method, the mean of its seeds' curves on the budget's grid
+    is converged from the first bin after which it stays within ``tolerance`` of its range
+    of its last value; the earliest such point over the methods (the budget if none).
+
+    Training returns keep exploring long after a greedy policy is optimal (epsilon
+    decays over 300,000 agent steps), so this horizon is later than :func:`horizon`.
+    """
+    edges = step_grid(budget)
+    by: dict[str, list[np.ndarray]] = {}
+    for r in runs:
+        by.setdefault(r.method, []).append(curves(r, budget).reward_per_steps)
+    best = budget
+    for cs in by.values():
+        stack = np.array(cs)
+        if not np.isfinite(stack).any(axis=0).all():
+            continue  # some bin without any seed's episodes: no curve to judge
+        mean = np.nanmean(stack, axis=0)
+        final, lo, hi = mean[-1], mean.min(), mean.max()
+        bad = np.flatnonzero(np.abs(mean - final) > tolerance * (hi - lo))
+        i = int(bad[-1]) + 1 if bad.size else 0
+        if i < mean.size:
+            best = min(best, math.ceil(edges[i + 1]))
+    return int(best)
+
+
+def run_metrics(run: Run, budget: int | None = None, span: int | None = None,
+                reward_span: int | None = None) -> dict[str, float]:
     """The per-seed numbers of ``run`` (keys of :data:`METRICS`, plus ``reached_95``): the
-    areas over ``0 .. span`` (default: the budget), steps to the criterion censored at
-    ``budget``."""
+    success area over ``0 .. span``, the reward area over ``0 .. reward_span`` (both
+    default to the budget), steps to the criterion censored at ``budget``."""
     s = run.summary
     budget = budget or run.budget
     c = curves(run, span or budget)
+    cr = curves(run, reward_span or budget)
     opt = s.get("optimal_steps")
     length = float(s.get("mean_length", math.nan))
     at = run.solved_at()
@@ -285,8 +320,8 @@ def run_metrics(run: Run, budget: int | None = None,
         "steps_to_95": at if at is not None else float(budget),
         "reached_95": float(at is not None),
         "auc_success": float(c.success.mean()),
-        "auc_reward": float(np.nanmean(c.reward_per_steps)) if c.reward_per_steps.size
-        and np.isfinite(c.reward_per_steps).any() else math.nan,
+        "auc_reward": float(np.nanmean(cr.reward_per_steps)) if cr.reward_per_steps.size
+        and np.isfinite(cr.reward_per_steps).any() else math.nan,
         "wall_s": float(s.get("wall_s", math.nan)),
     }
 

@@ -29,6 +29,7 @@ from rlaf_learn.experiments.curves import (
     horizon,
     load_runs,
     optimum,
+    reward_horizon,
     run_metrics,
 )
 from rlaf_learn.experiments.grid import FAILED_DIR, Job, env_slug
@@ -36,7 +37,8 @@ from rlaf_learn.experiments.plots import plot_env
 from rlaf_learn.experiments.run_files import write_csv, write_text
 from rlaf_learn.experiments.stats import Interval, holm, interval, mann_whitney_u
 
-__all__ = ["Comparison", "Row", "env_sentence", "env_table", "failures", "rank_methods",
+__all__ = ["Comparison", "Row", "env_sentence", "env_table", "failures", "horizons_sentence",
+           "rank_methods",
            "report_markdown", "summarise", "write_report", "write_summary_csv"]
 
 
@@ -49,7 +51,9 @@ class Row:
     seeds: tuple[int, ...]
     budget: int
     horizon: int
-    """Env steps the areas under the curves span (the env's :func:`horizon`)."""
+    """Env steps the success area spans (the env's :func:`horizon`)."""
+    reward_horizon: int
+    """Env steps the reward area spans (the env's :func:`reward_horizon`)."""
     optimal_steps: int | None
     metrics: dict[str, Interval]
     reached_95: int
@@ -66,12 +70,15 @@ def summarise(runs: Iterable[Run]) -> list[Row]:
     for env, methods in by_env(runs).items():
         budget = max(r.budget for rs in methods.values() for r in rs)
         opt = optimum(env)
-        span = horizon([r for rs in methods.values() for r in rs], budget)
+        everyone = [r for rs in methods.values() for r in rs]
+        span = horizon(everyone, budget)
+        rspan = max(span, reward_horizon(everyone, budget))
         for method, rs in methods.items():
-            per = [run_metrics(r, budget, span) for r in rs]
+            per = [run_metrics(r, budget, span, rspan) for r in rs]
             keys = [k for k, _, _ in METRICS]
             rows.append(Row(
-                env, method, tuple(r.seed for r in rs), budget, span, opt[0] if opt else None,
+                env, method, tuple(r.seed for r in rs), budget, span, rspan,
+                opt[0] if opt else None,
                 {k: interval([p[k] for p in per], k in RATES) for k in keys},
                 int(sum(p["reached_95"] for p in per)),
                 {k: tuple(p[k] for p in per) for k in keys}))
@@ -113,7 +120,7 @@ def rank_methods(rows: Sequence[Row], metric: str = HEADLINE,
     for r in rows:
         envs.setdefault(r.env, []).append(r)
     for env, rs in envs.items():
-        scored = [r for r in rs if math.isfinite(r.metrics[metric].mean)]
+        scored = [r for r in rs if all(math.isfinite(x) for x in r.per_seed[metric])]
         if not scored:
             continue
         sign = -1.0 if metric in LOWER_IS_BETTER else 1.0
@@ -159,18 +166,27 @@ def env_sentence(cmp: Comparison, rows: Sequence[Row], metric: str = HEADLINE) -
     return head + (f"; it is significantly ahead of {beaten}, but not of {ties} ({test}).")
 
 
+def horizons_sentence(row: Row) -> str:
+    """What the areas of an env's rows span."""
+    return (f"Success AUC over the first {row.horizon:,} env steps (where the fastest method "
+            f"reaches the criterion on every seed), reward AUC over the first "
+            f"{row.reward_horizon:,} (where the fastest method's reward per cumulative steps "
+            f"has converged); budget {row.budget:,}.")
+
+
 def _num(x: float) -> str:
     return "" if not math.isfinite(x) else f"{x:.6g}"
 
 
 def write_summary_csv(rows: Sequence[Row], path: str | os.PathLike[str]) -> Path:
     """``summary.csv``: per env and method, each metric's mean and 95% interval over seeds."""
-    cols = ["env", "method", "seeds", "budget", "horizon", "optimal_steps", "reached_95"]
+    cols = ["env", "method", "seeds", "budget", "horizon", "reward_horizon", "optimal_steps",
+            "reached_95"]
     for k, _, _ in METRICS:
         cols += [k, f"{k}_lo", f"{k}_hi"]
     lines = []
     for r in rows:
-        line: list[Any] = [r.env, r.method, len(r.seeds), r.budget, r.horizon,
+        line: list[Any] = [r.env, r.method, len(r.seeds), r.budget, r.horizon, r.reward_horizon,
                            r.optimal_steps if r.optimal_steps is not None else "",
                            r.reached_95]
         for k, _, _ in METRICS:
@@ -214,11 +230,7 @@ def report_markdown(rows: Sequence[Row], title: str = "Comparison",
         out += [f"{h}# `{env}`", ""]
         if env in ranks:
             out += [env_sentence(ranks[env], env_rows), ""]
-        span = env_rows[0].horizon
-        out += env_table(env_rows) + ["", f"Areas (AUC) over the first {span:,} env steps"
-                                      + (" (the budget)." if span == env_rows[0].budget else
-                                         ", by which the fastest method has converged on "
-                                         "every seed."), ""]
+        out += env_table(env_rows) + ["", horizons_sentence(env_rows[0]), ""]
         if figures and env in figures:
             out += [f"![{env}]({figures[env]})", ""]
     if failures:

@@ -42,6 +42,7 @@ from rlaf_learn.experiments.report import (
     Row,
     env_sentence,
     env_table,
+    horizons_sentence,
     rank_methods,
     summarise,
     write_summary_csv,
@@ -103,6 +104,12 @@ def judge_outperform(rows: Sequence[Row], claim: Claim) -> Verdict:
         if not pairs:
             per_env[env] = (FAILS, "no runs of the methods the claim compares")
             continue
+        # A method with no value on some seed (no training episode within the horizon)
+        # cannot be compared there: such pairs are neither wins nor losses.
+        undefined = [(o, b) for o, b in pairs if not all(
+            math.isfinite(x) for x in (*got[o].per_seed[claim.metric],
+                                       *got[b].per_seed[claim.metric]))]
+        pairs = [pr for pr in pairs if pr not in undefined]
         raw = [mann_whitney_u(got[o].per_seed[claim.metric], got[b].per_seed[claim.metric])[1]
                for o, b in pairs]
         adj = holm(raw)
@@ -114,10 +121,16 @@ def judge_outperform(rows: Sequence[Row], claim: Claim) -> Verdict:
                 wins.append((o, b))
             elif p < claim.alpha and diff < 0:
                 losses.append((o, b))
-        verdict = HOLDS if len(wins) == len(pairs) else FAILS if not wins else PARTLY
-        reason = f"{len(wins)}/{len(pairs)} pairs significantly better"
+        n = len(pairs) + len(undefined)
+        verdict = HOLDS if len(wins) == n else FAILS if not wins else PARTLY
+        reason = f"{len(wins)}/{n} pairs significantly better"
         if losses:
-            reason += f", {len(losses)}/{len(pairs)} significantly worse"
+            reason += f", {len(losses)}/{n} significantly worse"
+        if undefined:
+            lacking = sorted({m for pr in undefined for m in pr
+                              if not all(math.isfinite(x) for x in got[m].per_seed[claim.metric])})
+            reason += (f", {len(undefined)}/{n} not comparable ("
+                       + ", ".join(f"`{m}`" for m in lacking) + " without a value on some seed)")
         per_env[env] = (verdict, reason)
     verdicts = [v for v, _ in per_env.values()]
     overall = (HOLDS if verdicts and all(v == HOLDS for v in verdicts)
@@ -365,8 +378,8 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
              "succeeds in >= 95% of 10 episodes at <= 1.1x the optimal length. *reward "
              "AUC* is the area under reward per cumulative steps (true return of the "
              "training episodes against env steps spent, reward data included) up to the "
-             "env's horizon, where the fastest method has converged on every seed, divided "
-             "by it.", ""]
+             "env's reward horizon, where the fastest method's curve has converged, divided "
+             "by it (each env's table says where that is).", ""]
     for study in studies:
         jobs = study.jobs()
         folder = out / study.name
@@ -436,7 +449,7 @@ def results_section(studies: Sequence[Study], out: Path, figures: Path, docs: Pa
             rel = os.path.relpath(png, docs)
             sentence = [env_sentence(ranks[env], env_rows), ""] if env in ranks else []
             lines += [f"#### `{env}`", "", *sentence, *env_table(env_rows), "",
-                      f"![{env}]({rel})", ""]
+                      horizons_sentence(env_rows[0]), "", f"![{env}]({rel})", ""]
     for ablation in ablations:
         lines += ablation_section(ablation, out)
     lines.append(END)
