@@ -251,3 +251,18 @@ def test_a_study_reports_its_finished_runs_of_its_own_config(tmp_path: Path) -> 
     assert "**Verdict: holds.**" in text
     assert "9 of 10 runs finished" in text and "1 finished with other settings" in text
     assert (tmp_path / "figures" / "toy-rlaf_IronSword-v0.png").stat().st_size > 1000
+
+
+def test_the_horizons_end_where_the_fastest_method_has_converged(tmp_path: Path) -> None:
+    from rlaf_learn.experiments.curves import horizon, reward_horizon
+
+    env = "rlaf/IronSword-v0"
+    for seed in range(3):  # returns rise to their level at 500 env steps for every run
+        fake_run(tmp_path, env, "crm", seed, level=10.0, solved_at=300)
+        fake_run(tmp_path, env, "static", seed, level=10.0, solved_at=700)
+    runs = load_runs(tmp_path)
+    assert horizon(runs, 1000) == 300  # crm's latest seed reaches the criterion at 300
+    assert 450 <= reward_horizon(runs, 1000) <= 520
+    # Over a horizon shorter than the run, later episodes lend nothing to the curve.
+    early = curves(runs[0], 40)
+    assert np.isnan(early.reward_per_steps).all()
