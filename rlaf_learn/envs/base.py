@@ -178,7 +178,7 @@ class TabularModel:
         pos = self.positions
         out = {}
         for p in self.props:
-            targets = pos[np.array([p in self.labels(s) for s in range(self.n_states)])]
+            targets = pos[self.holds(p)]
             if not targets.size:
                 out[p] = np.full(self.n_states, np.inf)
                 continue
@@ -206,6 +206,10 @@ class TabularModel:
     def labels(self, s: int) -> frozenset[str]:
         """The propositions true in state ``s``."""
         return self.label_sets[int(self.label_ids[s])]
+
+    def holds(self, prop: str) -> np.ndarray:
+        """``(S,)`` bool: the states where ``prop`` is true."""
+        return np.array([prop in lab for lab in self.label_sets])[self.label_ids]
 
 
 class LabelledEnv(gym.Env[Any, Any]):

@@ -38,7 +38,7 @@ from rlaf_learn.experiments.run_files import write_csv, write_text
 from rlaf_learn.experiments.stats import Interval, holm, interval, mann_whitney_u
 
 __all__ = ["Comparison", "Row", "env_sentence", "env_table", "failures", "horizons_sentence",
-           "rank_methods",
+           "rank_methods", "steps_text",
            "report_markdown", "summarise", "write_report", "write_summary_csv"]
 
 
@@ -135,6 +135,17 @@ def rank_methods(rows: Sequence[Row], metric: str = HEADLINE,
     return out
 
 
+def steps_text(row: Row, at_least: bool = False) -> str:
+    """``mean [lo, hi]`` of a row's env steps to the criterion (the mean alone for one
+    seed), with ``(k/n reached)`` when some seeds never got there; ``at_least`` marks such
+    a censored mean with ``>=``."""
+    iv = row.metrics["steps_to_95"]
+    text = f"{iv.mean:,.0f} [{iv.lo:,.0f}, {iv.hi:,.0f}]" if iv.n > 1 else f"{iv.mean:,.0f}"
+    if row.reached_95 < len(row.seeds):
+        text = (">= " if at_least else "") + f"{text} ({row.reached_95}/{len(row.seeds)} reached)"
+    return text
+
+
 def _p(p: float) -> str:
     return "p < 0.001" if p < 0.001 else f"p = {p:.3f}"
 
@@ -146,9 +157,7 @@ def env_sentence(cmp: Comparison, rows: Sequence[Row], metric: str = HEADLINE) -
     title = next(t for k, t, _ in METRICS if k == metric)
     what = ("needs the fewest env steps to the criterion" if metric == "steps_to_95" else
             f"has the {'smallest' if metric in LOWER_IS_BETTER else 'largest'} {title}")
-    value = best.metrics[metric]
-    shown = (f"{value.mean:,.0f} [{value.lo:,.0f}, {value.hi:,.0f}]" if metric == "steps_to_95"
-             else value.fmt())
+    shown = steps_text(best) if metric == "steps_to_95" else best.metrics[metric].fmt()
     head = f"On `{cmp.env}`, `{cmp.best}` {what} ({shown}, {len(best.seeds)} seeds)"
     if not cmp.others:
         return head + "; it is the only method."
@@ -204,11 +213,7 @@ def env_table(rows: Sequence[Row]) -> list[str]:
     for r in rows:
         m = r.metrics
         opt = f" ({r.optimal_steps})" if r.optimal_steps else ""
-        reach = m["steps_to_95"]
-        steps = (f"{reach.mean:,.0f} [{reach.lo:,.0f}, {reach.hi:,.0f}]" if reach.n > 1
-                 else f"{reach.mean:,.0f}")
-        if r.reached_95 < len(r.seeds):
-            steps = f">= {steps} ({r.reached_95}/{len(r.seeds)} reached)"
+        steps = steps_text(r, at_least=True)
         lines.append("| " + " | ".join([
             f"`{r.method}`", str(len(r.seeds)), m["final_success"].fmt(),
             m["mean_length"].fmt(1) + opt, steps, m["auc_success"].fmt(),

@@ -44,6 +44,7 @@ from rlaf_learn.experiments.report import (
     env_table,
     horizons_sentence,
     rank_methods,
+    steps_text,
     summarise,
     write_summary_csv,
 )
@@ -300,11 +301,7 @@ def ablation_section(ablation: Ablation, out: Path) -> list[str]:
         jobs = study.jobs()
         done = [j for j in jobs if is_finished(job_dir(folder, j))]
         for r in summarise(load_runs(folder, done)):
-            iv = r.metrics["steps_to_95"]
-            text = f"{iv.mean:,.0f} [{iv.lo:,.0f}, {iv.hi:,.0f}]" if iv.n > 1 else \
-                f"{iv.mean:,.0f}"
-            if r.reached_95 < len(r.seeds):
-                text += f" ({r.reached_95}/{len(r.seeds)} reached)"
+            text = steps_text(r)
             if len(r.seeds) < ablation.seeds:
                 text += f" ({len(r.seeds)} seeds)"
             cells[(r.env, label)] = text
@@ -471,12 +468,8 @@ def _claim_table(rows: Sequence[Row], claim: Claim, verdict: Verdict) -> list[st
         best_base = max(base, key=lambda r: sign * r.metrics[claim.metric].mean, default=None)
 
         def shown(r: Row) -> str:
-            iv = r.metrics[claim.metric]
-            if claim.metric != "steps_to_95":
-                return iv.fmt()
-            text = f"{iv.mean:,.0f} [{iv.lo:,.0f}, {iv.hi:,.0f}]"
-            return text if r.reached_95 == len(r.seeds) else \
-                f"{text} ({r.reached_95}/{len(r.seeds)} reached)"
+            return steps_text(r) if claim.metric == "steps_to_95" else \
+                r.metrics[claim.metric].fmt()
 
         ours = " | ".join(shown(got[o]) if o in got else "-" for o in claim.ours)
         bb = f"`{best_base.method}` {shown(best_base)}" if best_base else "-"

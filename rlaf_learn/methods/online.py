@@ -369,7 +369,7 @@ class OnlineMethod(Method):
         dist = model.distances_of(self.settings.weights.distance)
         gaps = []
         for p in model.props:
-            at = np.array([p in model.labels(x) for x in range(model.n_states)])
+            at = model.holds(p)
             for p2 in model.props:
                 d = dist[p2][at] if p2 != p and at.any() else np.zeros(0)
                 d = d[np.isfinite(d)]

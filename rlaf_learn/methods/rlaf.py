@@ -361,12 +361,12 @@ class DynamicMethod(_Learned):
 
     # ---- rounds
     def _round(self, rng: np.random.Generator, new: Segments | None) -> RewardTable | None:
+        if new is None:
+            return None
         t0 = time.perf_counter()
         from rlaf_learn.feedback.reward_model import train_reward  # torch: only when used
 
         s = self.settings
-        if new is None:
-            return None
         segments = new if self.segments is None else concat(self.segments, new)
         scores = self.score(segments)
         # New pairs are drawn among all segments so far, so old and new get compared.
