@@ -119,7 +119,11 @@ def _spec(tmp_path: Path, props: str, formula: str) -> str:
 @pytest.mark.parametrize(("extra", "message"), [
     (["--env", "rlaf/Nope-v0"], "unknown environment 'rlaf/Nope-v0'"),
     (["--env", IRON, "--method", "statc"], "did you mean 'static'"),
-    (["--env", "rlaf/IronSwordContinuous-v0"], "continuous"),
+    (["--env", "rlaf/IronSwordContinuous-v0", "--agent", "tabular"],
+     "is continuous: it has no tabular model; train it with --agent td3"),
+    (["--env", "rlaf/IronSwordContinuous-v0"],
+     "--method dynamic runs on the tabular route only"),
+    (["--env", IRON, "--agent", "td3", "--method", "crm"], "--agent td3 needs bounded Box"),
     (["--env", IRON, "--method", "static", "--steps", "5000"], "use --steps 90064 or more"),
     (["--env", IRON, "--method", "known", "--steps", "10"], "use --steps 64 or more"),
     (["--env", IRON, "--envs", "0"], "n_envs=0 (--envs) must be in [1, 1000000]"),

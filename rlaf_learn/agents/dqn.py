@@ -20,7 +20,6 @@ with
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -30,50 +29,14 @@ from gymnasium import spaces
 from torch import nn
 
 from rlaf_learn.agents.encoders import Encoder, mlp
-from rlaf_learn.agents.off_policy import OffPolicyAgent, OffPolicyConfig
+from rlaf_learn.agents.neural_config import DQNConfig
+from rlaf_learn.agents.off_policy import OffPolicyAgent
 from rlaf_learn.agents.q_learning import greedy_actions
 from rlaf_learn.agents.replay import RewardFn
-from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import ProductWrapper
 from rlaf_spec.errors import RlafError
 
 __all__ = ["DQN", "DQNConfig", "QNetwork"]
-
-
-@dataclass(frozen=True)
-class DQNConfig(OffPolicyConfig):
-    """Settings of :class:`DQN` (beside those of every neural agent)."""
-
-    lr: float = 5e-4
-    """Adam learning rate of the Q-network."""
-    tau: float = 0.02
-    """Target-network update: 1 copies it every target_update_interval updates; below 1,
-    Polyak averaging with this weight at every update. On the image-grid toy of
-    tests/test_neural_agents.py soft updates with 0.02 gave the optimal policy after 2000
-    env steps on seeds 0, 1 and 2, periodic copies every 200 updates on one seed of four
-    after 3000."""
-    target_update_interval: int = 500
-    """Updates between target-network copies (with tau = 1)."""
-    epsilon_start: float = 1.0
-    """Exploration rate after learning_starts."""
-    epsilon_end: float = 0.05
-    """Exploration rate after epsilon_decay_steps env steps (and from then on)."""
-    epsilon_decay_steps: int = 20_000
-    """Env steps over which epsilon decays linearly."""
-    max_grad_norm: float = 10.0
-    """Gradient norms are clipped to this."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require_fields(self, {
-            "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),
-            "target_update_interval": (self.target_update_interval >= 1, "must be >= 1"),
-            "epsilon_start": (0.0 <= self.epsilon_start <= 1.0, "must be in [0, 1]"),
-            "epsilon_end": (0.0 <= self.epsilon_end <= self.epsilon_start,
-                            "must be in [0, epsilon_start]"),
-            "epsilon_decay_steps": (self.epsilon_decay_steps >= 0, "must be >= 0"),
-            "max_grad_norm": (self.max_grad_norm > 0, "must be > 0"),
-        })
 
 
 class QNetwork(nn.Module):

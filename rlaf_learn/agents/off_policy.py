@@ -25,8 +25,6 @@ matters only for counterfactual replay from another DFA state.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,74 +32,14 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
+from rlaf_learn.agents.neural_config import MAX_BUFFER_BYTES, OffPolicyConfig
 from rlaf_learn.agents.observations import ObsParts, obs_parts
-from rlaf_learn.agents.q_learning import MAX_STEPS, EpisodeBatch, EvalResult
+from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, RewardFn, encode_letter
-from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import ProductWrapper
 from rlaf_spec.errors import RlafError
 
 __all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_optimizer_state"]
-
-#: Upper bound of the replay capacity (each transition costs two observations).
-MAX_CAPACITY = 100_000_000
-#: Upper bound of the replay buffer's memory (it is preallocated, filled as it goes).
-MAX_BUFFER_BYTES = 8 * 2**30
-
-
-@dataclass(frozen=True)
-class OffPolicyConfig:
-    """Settings every neural agent has (DQN and TD3 add their own)."""
-
-    buffer_size: int = 500_000
-    """Replay capacity in transitions; the default holds a whole default-length run, so
-    relabelling reaches every transition the agent has seen."""
-    batch_size: int = 256
-    """Transitions per gradient update."""
-    learning_starts: int = 1_000
-    """Env steps before the first update (actions meanwhile: uniformly random)."""
-    train_freq: int = 1
-    """Env steps between rounds of updates."""
-    gradient_steps: int = 1
-    """Updates per round; the update-to-data ratio is gradient_steps / train_freq."""
-    gamma: float = 0.99
-    """Discount factor."""
-    lr: float = 1e-3
-    """Adam learning rate of every network."""
-    hidden: tuple[int, ...] = (128, 128)
-    """Hidden layer widths of each MLP head: two layers of 128 give TD3 1.8-2.9x the updates
-    per second of two of 256 on this 2-core machine (154 vs 86 and 216 vs 74 a second in
-    two runs, batch 256, benchmarks/td3_bench.py --probe) and are ample for observations
-    of a few dozen features."""
-    counterfactual: bool = False
-    """Sample each update's transitions across every live DFA state (as crm does)."""
-    max_episode_steps: int | None = None
-    """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
-    torch_threads: int = 1
-    """torch intra-op threads (set process-wide when the agent is made): on this shared
-    2-core machine one thread made 154 and 216 TD3 updates a second in two runs, two
-    threads 11 and 13 (the second thread waits for a core; benchmarks/td3_bench.py
-    --probe)."""
-
-    def __post_init__(self) -> None:
-        require_fields(self, {
-            "buffer_size": (1 <= self.buffer_size <= MAX_CAPACITY,
-                            f"must be in [1, {MAX_CAPACITY}]"),
-            "batch_size": (1 <= self.batch_size <= 1_000_000, "must be in [1, 1000000]"),
-            "learning_starts": (0 <= self.learning_starts <= MAX_STEPS,
-                                f"must be in [0, {MAX_STEPS}]"),
-            "train_freq": (1 <= self.train_freq <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
-            "gradient_steps": (0 <= self.gradient_steps <= 10_000, "must be in [0, 10000]"),
-            "gamma": (0.0 < self.gamma < 1.0, "must be in (0, 1)"),
-            "lr": (0.0 < self.lr < 1.0 and math.isfinite(self.lr), "must be in (0, 1)"),
-            "hidden": (len(self.hidden) >= 1 and all(1 <= h <= 65_536 for h in self.hidden),
-                       "must be one or more widths in [1, 65536]"),
-            "max_episode_steps": (self.max_episode_steps is None
-                                  or 1 <= self.max_episode_steps <= MAX_STEPS,
-                                  f"must be in [1, {MAX_STEPS}]"),
-            "torch_threads": (1 <= self.torch_threads <= 256, "must be in [1, 256]"),
-        })
-
 
 def flat_optimizer_state(name: str, opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
     """An optimiser's per-parameter state as flat ``name.index.key`` tensors (its

@@ -26,7 +26,6 @@ speed over stable-baselines3 comes from (``benchmarks/td3_bench.py``).
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -35,52 +34,13 @@ from gymnasium import spaces
 from torch import nn
 
 from rlaf_learn.agents.encoders import Encoder, EnsembleMLP, mlp
-from rlaf_learn.agents.off_policy import OffPolicyAgent, OffPolicyConfig
+from rlaf_learn.agents.neural_config import TD3Config
+from rlaf_learn.agents.off_policy import OffPolicyAgent
 from rlaf_learn.agents.replay import RewardFn
-from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import ProductWrapper
 from rlaf_spec.errors import RlafError
 
 __all__ = ["TD3", "Actor", "TD3Config", "TwinCritic"]
-
-
-@dataclass(frozen=True)
-class TD3Config(OffPolicyConfig):
-    """Settings of :class:`TD3` (beside those of every neural agent); the defaults are the
-    paper's (Fujimoto et al. 2018, table 3), but for the smaller networks."""
-
-    actor_lr: float = 1e-3
-    """Adam learning rate of the actor (lr is the critics')."""
-    tau: float = 0.005
-    """Polyak weight of the target networks at each delayed update."""
-    policy_delay: int = 2
-    """Critic updates per actor (and target) update."""
-    policy_noise: float = 0.2
-    """Std of the target policy smoothing noise, in normalised action units."""
-    noise_clip: float = 0.5
-    """Bound of the target policy smoothing noise, in normalised action units."""
-    exploration_noise: float = 0.1
-    """Std of the Gaussian exploration noise, in normalised action units."""
-    pre_activation_weight: float = 0.03
-    """Weight of a penalty on the squared pre-tanh action in the actor loss (as rlkit's
-    policy_pre_activation_weight; 0 is the paper's TD3). With a sparse automaton reward
-    the critics' first estimates have a random slope in the action; an actor that follows
-    it saturates its tanh within a few hundred updates, where its gradient vanishes and it
-    stays put. On the 1-D toy of tests/test_neural_agents.py, 3000 env steps: 3 of 4
-    seeds optimal with 0.03 or 0.1, 0 to 2 of 6 without (a tenth of the actor rate did
-    not help either)."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require_fields(self, {
-            "actor_lr": (0.0 < self.actor_lr < 1.0, "must be in (0, 1)"),
-            "pre_activation_weight": (self.pre_activation_weight >= 0.0, "must be >= 0"),
-            "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),
-            "policy_delay": (self.policy_delay >= 1, "must be >= 1"),
-            "policy_noise": (self.policy_noise >= 0.0, "must be >= 0"),
-            "noise_clip": (self.noise_clip >= 0.0, "must be >= 0"),
-            "exploration_noise": (self.exploration_noise >= 0.0, "must be >= 0"),
-        })
 
 
 class Actor(nn.Module):

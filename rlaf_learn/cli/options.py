@@ -22,6 +22,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, get_args, get_origin
 
+from rlaf_learn.agents.neural_config import DQNConfig, TD3Config
 from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.experiments.config import EvalConfig, TrainConfig
 from rlaf_learn.methods import METHODS
@@ -72,8 +73,14 @@ def _walk(cls: type, path: tuple[str, ...], prefix: str, group: str,
 
 def train_options() -> list[Option]:
     """Every flag of ``rlaf train`` that sets a config value, in help order."""
-    opts = list(_walk(TrainConfig, (), "", "run", skip=(*_NOT_FLAGS, "agent", "evaluation")))
+    opts = list(_walk(TrainConfig, (), "", "run",
+                      skip=(*_NOT_FLAGS, "agent", "dqn", "td3", "evaluation")))
     opts += _walk(QConfig, ("agent",), "", "agent (tabular Q-learning)")
+    # --max-episode-steps (the tabular agent's) serves every route: resolve() copies it.
+    opts += _walk(DQNConfig, ("dqn",), "dqn-", "agent (--agent dqn)",
+                  skip=("max_episode_steps",))
+    opts += _walk(TD3Config, ("td3",), "td3-", "agent (--agent td3)",
+                  skip=("max_episode_steps",))
     opts += _walk(EvalConfig, ("evaluation",), "", "evaluation")
     by_flag: dict[str, Option] = {}
     for name, method in METHODS.items():
@@ -124,6 +131,12 @@ def _parser_for(tp: Any) -> tuple[Any, dict[str, Any]]:
         return float, {}
     if tp is str:
         return str, {}
+    if origin is tuple and get_args(tp)[0] is int:
+        def widths(text: str) -> tuple[int, ...]:
+            return tuple(_int(part) for part in text.split(","))
+
+        widths.__name__ = "comma-separated integers"
+        return widths, {}
     raise TypeError(f"no command-line form for settings of type {tp!r}")
 
 

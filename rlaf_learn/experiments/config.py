@@ -10,17 +10,25 @@ per-env default, and ``config.json`` of a run folder holds the result.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
+import gymnasium as gym
+from gymnasium import spaces
+
+from rlaf_learn.agents.neural_config import DQNConfig, TD3Config
 from rlaf_learn.agents.q_learning import MAX_STEPS, QConfig
 from rlaf_learn.envs.registry import ENVS, EnvEntry, entry
-from rlaf_learn.methods import get_method
+from rlaf_learn.methods import METHODS, get_method
 from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
-from rlaf_learn.tasks.enumerate import NEURAL_HINT
 from rlaf_learn.tasks.task import get_task, is_user_env, portable_fields
 from rlaf_spec.errors import RlafError
 
-__all__ = ["BUDGETS", "DEFAULT_BUDGET", "EvalConfig", "MAX_SEED", "TrainConfig", "resolve"]
+__all__ = ["AGENTS", "BUDGETS", "DEFAULT_BUDGET", "NEURAL_BUDGET", "EvalConfig", "MAX_SEED",
+           "TrainConfig", "neural_methods", "resolve"]
+
+#: The values of ``--agent``.
+AGENTS = ("auto", "tabular", "dqn", "td3")
+AgentType = Literal["auto", "tabular", "dqn", "td3"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +90,11 @@ BUDGETS: dict[str, int] = {
        for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
 }
 
+#: The budget of a run on the neural route (DQN, TD3), whose env steps cost a gradient
+#: update each: about 10 minutes of TD3 at the default network size on this 2-core machine
+#: (benchmarks/td3_bench.py measured 150-220 updates a second).
+NEURAL_BUDGET = 100_000
+
 #: Largest seed: numpy's seed sequences take any non-negative integer; this keeps seeds
 #: printable and JSON-safe.
 MAX_SEED = 2**63 - 1
@@ -121,8 +134,17 @@ class TrainConfig:
     steps: int | None = None
     """Budget of env steps, the method's own data collection included; None: the env's
     default (1.5M, more on the larger envs)."""
+    agent_type: AgentType = field(default="auto", metadata={"flag": "--agent"})
+    """Which agent learns: tabular (Q-learning on the product's tables), dqn (a Q-network;
+    discrete actions), td3 (Box actions); auto: tabular where the env has a tabular model
+    (an rlaf grid, or your env with a Discrete observation or --state-key), else dqn or
+    td3 by the action space."""
     agent: QConfig = field(default_factory=QConfig)
     """The tabular Q-learner."""
+    dqn: DQNConfig = field(default_factory=DQNConfig, metadata={"prefix": "dqn-"})
+    """The DQN agent (--agent dqn)."""
+    td3: TD3Config = field(default_factory=TD3Config, metadata={"prefix": "td3-"})
+    """The TD3 agent (--agent td3)."""
     evaluation: EvalConfig = field(default_factory=EvalConfig)
     """The greedy evaluations."""
     settings: Any = None
@@ -139,6 +161,9 @@ class TrainConfig:
                       f"must be in [1, {MAX_STEPS}]"),
             "checkpoint_seconds": (0 < self.checkpoint_seconds <= 1e9, "must be > 0"),
         })
+        if self.agent_type not in AGENTS:
+            raise SettingError(f"agent_type={self.agent_type!r}: expected one of "
+                               + ", ".join(AGENTS))
         cls = get_method(self.method).Settings
         if self.settings is not None and not isinstance(self.settings, cls):
             raise SettingError(f"settings of type {type(self.settings).__name__} do not fit "
@@ -170,6 +195,11 @@ class TrainConfig:
         return config
 
 
+def neural_methods() -> list[str]:
+    """The methods that run on the neural route (those with an automaton reward)."""
+    return [m for m, kind in METHODS.items() if kind.neural]
+
+
 def _env_entry(config: TrainConfig) -> EnvEntry:
     """The registry entry of an rlaf env; for a user's env, one with its step limit, which
     it must have (registered with gymnasium, given to its task, or --max-episode-steps)."""
@@ -180,29 +210,74 @@ def _env_entry(config: TrainConfig) -> EnvEntry:
         if limit is None:
             raise RlafError(f"{config.env} has no registered step limit; give "
                             "--max-episode-steps N (the episode length at which to truncate)")
-        return EnvEntry(config.env, task.env_name, "", limit, True, "your env")
+        discrete = config.state_key is not None or task.state_key is not None
+        return EnvEntry(config.env, task.env_name, "", limit, discrete, "your env")
     e = entry(config.env)
     given = [f for f in ("labeller", "distance_function", "state_key", "env_kwargs")
              if getattr(config, f) is not None]
     if given:
         raise RlafError(f"--{given[0].replace('_', '-')} is for your own env; {config.env} "
                         "labels its own states (drop the flag)")
-    if not e.discrete:
-        raise RlafError(f"{config.env} is continuous: it has no tabular model, and "
-                        f"{NEURAL_HINT}; the discrete envs: "
-                        + ", ".join(i for i, x in ENVS.items() if x.discrete))
     return e
 
 
-def resolve(config: TrainConfig) -> TrainConfig:
-    """``config`` with every ``None`` replaced by its default for the env, and checked.
+def _spaces(config: TrainConfig) -> tuple[gym.Space[Any], gym.Space[Any]]:
+    """The observation and action spaces of the config's env (made once to look)."""
+    if is_user_env(config.env):
+        env = get_task(config.env, config.labeller, config.spec, config.distance_function,
+                       config.state_key, config.env_kwargs).make_env()
+    else:
+        env = gym.make(config.env)
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
 
-    Errors say which setting to change; they do not need the env built.
+
+def _agent_type(config: TrainConfig, e: EnvEntry) -> str:
+    """The route ``--agent`` names, ``auto`` decided, and checked against the env."""
+    kind = config.agent_type
+    if kind == "tabular" or (kind == "auto" and e.discrete):
+        if not e.discrete and not is_user_env(config.env):
+            raise RlafError(f"{config.env} is continuous: it has no tabular model; train it "
+                            "with --agent td3 (or --agent auto); the discrete envs: "
+                            + ", ".join(i for i, x in ENVS.items() if x.discrete))
+        return "tabular"
+    obs, act = _spaces(config)
+    if kind == "auto" and isinstance(obs, spaces.Discrete):
+        return "tabular"  # a user's env with a Discrete observation is enumerated
+    if kind == "auto":
+        kind = "dqn" if isinstance(act, spaces.Discrete) else "td3"
+    if kind == "dqn" and not isinstance(act, spaces.Discrete):
+        raise RlafError(f"--agent dqn needs Discrete actions; {config.env} has {act}: use "
+                        "--agent td3")
+    if kind == "td3" and not (isinstance(act, spaces.Box) and act.is_bounded("both")):
+        raise RlafError(f"--agent td3 needs bounded Box actions; {config.env} has {act}: use "
+                        "--agent dqn")
+    return kind
+
+
+def resolve(config: TrainConfig) -> TrainConfig:
+    """``config`` with every ``None`` replaced by its default for the env, ``--agent auto``
+    decided, and checked.
+
+    Errors say which setting to change; they build the env at most once, to read its
+    spaces.
     """
     e = _env_entry(config)  # an unknown id raises, listing the known ones
     config = replace(config, **portable_fields(config.env))  # a registered task's parts
+    kind = _agent_type(config, e)
     agent = config.agent
     if agent.max_episode_steps is None:
         agent = replace(agent, max_episode_steps=e.max_episode_steps)
-    return replace(config, steps=config.steps or BUDGETS.get(config.env, DEFAULT_BUDGET),
-                   agent=agent, settings=config.method_settings.resolve(config.env))
+    limit = agent.max_episode_steps
+    config = replace(config, agent_type=kind, agent=agent,
+                     dqn=replace(config.dqn, max_episode_steps=limit),
+                     td3=replace(config.td3, max_episode_steps=limit))
+    if kind != "tabular" and config.method not in neural_methods():
+        raise RlafError(f"--method {config.method} runs on the tabular route only (it needs "
+                        f"the product's tables); with --agent {kind} choose one of "
+                        + ", ".join(neural_methods()))
+    default = NEURAL_BUDGET if kind != "tabular" else BUDGETS.get(config.env, DEFAULT_BUDGET)
+    return replace(config, steps=config.steps or default,
+                   settings=config.method_settings.resolve(config.env))

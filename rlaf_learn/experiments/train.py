@@ -36,11 +36,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
 
-from rlaf_learn.agents.q_learning import QLearner, RewardTable, evaluate
+from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult, QLearner, RewardTable, evaluate
 from rlaf_learn.experiments.checkpoint import (
     CHECKPOINT_DIR,
     Checkpoint,
@@ -52,6 +52,7 @@ from rlaf_learn.experiments.checkpoint import (
     save_checkpoint,
 )
 from rlaf_learn.experiments.config import BUDGETS, EvalConfig, TrainConfig, resolve
+from rlaf_learn.experiments.curves import solved as solved_points
 from rlaf_learn.experiments.episode_log import EpisodeLog
 from rlaf_learn.experiments.learning_curve import plot_learning_curve
 from rlaf_learn.experiments.run_files import lock_folder, make_folder, write_csv, write_json
@@ -104,12 +105,20 @@ class Progress:
     rounds: int
 
 
+if TYPE_CHECKING:
+    from rlaf_learn.experiments.neural import NeuralRun
+
+
 class TrainingInterrupted(Exception):
     """Training stopped on request; the checkpoint in :attr:`out_dir` resumes it."""
 
     def __init__(self, out_dir: Path, env_steps: int) -> None:
         super().__init__(f"interrupted at {env_steps} env steps; checkpoint in {out_dir}")
         self.out_dir, self.env_steps = out_dir, env_steps
+
+
+#: A run on either route (they share one interface).
+AnyRun = Union["_Run", "NeuralRun"]
 
 
 def _check_learner(learner: QLearner) -> None:
@@ -167,19 +176,75 @@ class _Run:
         self.done = False
 
     @property
+    def agent_steps(self) -> int:
+        """Env steps of the agent."""
+        return self.learner.env_steps if self.learner else 0
+
+    @property
+    def data_steps(self) -> int:
+        """Env steps of the method's own data collection."""
+        return self.method.env_steps
+
+    @property
     def env_steps(self) -> int:
-        return (self.learner.env_steps if self.learner else 0) + self.method.env_steps
+        return self.agent_steps + self.data_steps
+
+    @property
+    def rounds(self) -> int:
+        return int(getattr(self.method, "rounds", 0))
 
     def start(self) -> None:
         table = self.method.start(self.rng)
         self.learner = QLearner(self.product, self.q_config, table)
         self.learner.q[:] = self.method.q_init
 
-    def evaluate(self, round_end: bool) -> dict[str, float]:
+    def round_end(self) -> int | None:
+        """The agent steps at which the method next updates its reward (None: never)."""
+        return self.method.round_end(self.agent_steps)
+
+    def finished(self) -> bool:
+        return self.method.finished(self.evals)
+
+    def update(self) -> None:
+        """The end of a round: the method may give the agent a new reward table."""
+        assert self.learner is not None
+        table = self.method.update(self.learner, self.rng)
+        if table is not None:
+            self.learner.set_table(table)
+
+    def train_chunk(self, chunk: int) -> EpisodeBatch:
+        """``chunk`` more agent steps; the episodes that finished."""
+        learner = self.learner
+        assert learner is not None
+        t1 = time.perf_counter()
+        batch = learner.run(chunk, self.rng, self.method.observer)
+        self.q_seconds += time.perf_counter() - t1
+        if not np.isfinite(learner.q).all():
+            a = self.config.agent
+            raise RlafError(f"Q-learning diverged (non-finite Q values) at {self.env_steps} "
+                            f"env steps; lower --lr (now {a.lr}) or --gamma (now {a.gamma})")
+        return batch
+
+    def _greedy(self, n: int, rng: np.random.Generator) -> EvalResult:
         assert self.learner is not None and self.learner.max_episode_steps is not None
+        return evaluate(self.product, self.learner.q, n, self.learner.max_episode_steps, rng)
+
+    def final_evaluation(self) -> EvalResult:
+        return self._greedy(self.config.evaluation.final_eval_episodes,
+                            np.random.default_rng([self.config.seed, 2]))
+
+    def info(self) -> dict[str, Any]:
+        """What the summary says of the agent and the method."""
+        assert self.learner is not None
+        return {"agent": "tabular", "n_envs": self.config.agent.n_envs,
+                "counterfactual": self.learner.config.counterfactual,
+                "q_learning_s": round(self.q_seconds, 3),
+                "reward_env_steps": self.method.env_steps,
+                "reward_model_s": round(self.method.reward_seconds, 3), **self.method.info()}
+
+    def evaluate(self, round_end: bool) -> dict[str, float]:
         t0 = time.perf_counter()
-        ev = evaluate(self.product, self.learner.q, self.config.evaluation.eval_episodes,
-                      self.learner.max_episode_steps, self.eval_rng)
+        ev = self._greedy(self.config.evaluation.eval_episodes, self.eval_rng)
         self.eval_seconds += time.perf_counter() - t0
         row = {"env_steps": self.env_steps, "wall_s": round(self.wall, 3),
                "success_rate": ev.success_rate, "mean_length": ev.mean_length,
@@ -220,6 +285,16 @@ class _Run:
         self.eval_seconds, self.done = float(s["eval_seconds"]), bool(s["done"])
 
 
+def make_run(config: TrainConfig) -> AnyRun:
+    """The run of a resolved config, on the route its ``agent_type`` names."""
+    if config.agent_type == "tabular":
+        return _Run(config)
+    # The neural route imports torch; the tabular one never does.
+    from rlaf_learn.experiments.neural import NeuralRun
+
+    return NeuralRun(config)
+
+
 def train(config: TrainConfig, out_dir: str | os.PathLike[str],
           progress: Callable[[Progress], None] | None = None,
           should_stop: Callable[[], bool] | None = None, *,
@@ -240,7 +315,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     """
     t0 = time.perf_counter()
     config = resolve(config)
-    run = _Run(config)
+    run = make_run(config)
     out = Path(out_dir)
     if out.is_dir():  # refuse a foreign folder before putting a lock file into it
         refuse_foreign(out, overwrite)
@@ -252,7 +327,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
         return _first(run, out, progress, should_stop, t0)
 
 
-def _first(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
+def _first(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
            should_stop: Callable[[], bool] | None, t0: float) -> dict[str, Any]:
     """Start ``run`` from nothing, its config.json already written."""
     try:
@@ -269,7 +344,7 @@ def _first(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
         raise
 
 
-def _continue(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
+def _continue(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
               should_stop: Callable[[], bool] | None, t0: float,
               rerun: bool = False) -> dict[str, Any]:
     """Continue ``run`` from the checkpoint in ``out`` (from the start when it has none).
@@ -312,49 +387,41 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
     with lock_folder(out):
         config = read_config(out, "the run cannot be resumed; start it over with the "
                                    "original `rlaf train` command and --overwrite")
-        run = _Run(config)
+        run = make_run(config)
         refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
         sweep(out)
         return _continue(run, out, progress, should_stop, t0)
 
 
-def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
+def _loop(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
           should_stop: Callable[[], bool] | None) -> dict[str, Any]:
-    c, learner, method = run.config, run.learner, run.method
-    assert learner is not None and c.steps is not None
+    c = run.config
+    assert c.steps is not None
     last_save = time.perf_counter()
     t_mark = time.perf_counter()
     while not run.done:
-        q_steps = learner.env_steps
+        agent_steps = run.agent_steps
         budget_left = c.steps - run.env_steps
-        round_end = method.round_end(q_steps)
-        round_left = round_end - q_steps if round_end is not None else None
+        round_end = run.round_end()
+        round_left = round_end - agent_steps if round_end is not None else None
         # The evaluation points are the same for every method, in env steps of any kind
         # (DESIGN 5.2); a method's own data collection may jump over some of them.
         point = c.evaluation.next_point(run.env_steps)
         chunk = min(point - run.env_steps, budget_left,
                     round_left if round_left is not None else budget_left)
-        if chunk <= 0 or method.finished(run.evals):
+        if chunk <= 0 or run.finished():
             run.done = True
             break
-        t1 = time.perf_counter()
-        batch = learner.run(chunk, run.rng, method.observer)
-        run.q_seconds += time.perf_counter() - t1
-        if not np.isfinite(learner.q).all():
-            raise RlafError(f"Q-learning diverged (non-finite Q values) at {run.env_steps} "
-                            f"env steps; lower --lr (now {c.agent.lr}) or --gamma (now "
-                            f"{c.agent.gamma})")
-        run.log.extend(batch, method.env_steps)
+        batch = run.train_chunk(chunk)
+        run.log.extend(batch, run.data_steps)
         now = time.perf_counter()
         run.wall += now - t_mark
         t_mark = now
-        at_round = round_end is not None and learner.env_steps >= round_end
+        at_round = round_end is not None and run.agent_steps >= round_end
         if run.env_steps >= point or at_round or run.env_steps >= c.steps:
             run.evaluate(round_end=at_round)
-        if at_round and run.env_steps < c.steps and not method.finished(run.evals):
-            table = method.update(learner, run.rng)
-            if table is not None:
-                learner.set_table(table)
+        if at_round and run.env_steps < c.steps and not run.finished():
+            run.update()
             now = time.perf_counter()
             run.wall += now - t_mark
             t_mark = now
@@ -363,7 +430,7 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
             ev = run.evals[-1] if run.evals else {}
             progress(Progress(run.env_steps, c.steps, len(run.log), ts, tl,
                               ev.get("success_rate", math.nan), ev.get("mean_length", math.nan),
-                              getattr(method, "rounds", 0)))
+                              run.rounds))
         if should_stop is not None and should_stop():
             run.save(out)
             run.log.write_csv(out / METRICS_FILE)
@@ -375,29 +442,26 @@ def _loop(run: _Run, out: Path, progress: Callable[[Progress], None] | None,
     return _finish(run, out, t_mark)
 
 
-def _finish(run: _Run, out: Path, t_mark: float) -> dict[str, Any]:
-    c, learner = run.config, run.learner
-    assert learner is not None and learner.max_episode_steps is not None
-    ev = evaluate(run.product, learner.q, c.evaluation.final_eval_episodes,
-                  learner.max_episode_steps, np.random.default_rng([c.seed, 2]))
+def _finish(run: AnyRun, out: Path, t_mark: float) -> dict[str, Any]:
+    c = run.config
+    ev = run.final_evaluation()
     run.wall += time.perf_counter() - t_mark
-    solved = next((e for e in run.evals if e["success_rate"] >= 0.95
-                   and run.optimal is not None and e["mean_length"] <= 1.1 * run.optimal), None)
+    solved = next((e for e in run.evals
+                   if solved_points(np.array([e["success_rate"]]), np.array([e["mean_length"]]),
+                                    run.optimal)[0]), None)
+    info = run.info()
     summary: dict[str, Any] = {
         "env": c.env, "method": c.method, "seed": c.seed, "spec": c.spec,
         "success_rate": ev.success_rate, "mean_length": ev.mean_length,
         "mean_true_return": ev.mean_true_return, "optimal_steps": run.optimal,
         "length_ratio": ev.mean_length / run.optimal if run.optimal else None,
-        "env_steps": run.env_steps, "budget": c.steps, "agent_env_steps": learner.env_steps,
-        "reward_env_steps": run.method.env_steps, "episodes": len(run.log),
-        "wall_s": round(run.wall, 3), "q_learning_s": round(run.q_seconds, 3),
-        "reward_model_s": round(run.method.reward_seconds, 3),
-        "eval_s": round(run.eval_seconds, 3),
+        "env_steps": run.env_steps, "budget": c.steps, "agent_env_steps": run.agent_steps,
+        "reward_env_steps": info.pop("reward_env_steps"), "episodes": len(run.log),
+        "wall_s": round(run.wall, 3), "eval_s": round(run.eval_seconds, 3),
         "solved_env_steps": solved["env_steps"] if solved else None,
         "solved_wall_s": solved["wall_s"] if solved else None,
-        "n_envs": c.agent.n_envs, "counterfactual": learner.config.counterfactual,
         "steps_per_s": round(run.env_steps / run.wall) if run.wall > 0 else None,
-        **run.method.info(),
+        **info,
     }
     summary = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
                for k, v in summary.items()}

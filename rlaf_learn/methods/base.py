@@ -11,7 +11,10 @@ through the same runner (:func:`rlaf_learn.experiments.train.train`); a method o
 - whether each real transition is replayed for every DFA state
   (:attr:`Method.counterfactual`),
 - which settings it takes: a frozen dataclass, :attr:`Method.Settings`, declared
-  beside the method, from which the CLI makes its flags.
+  beside the method, from which the CLI makes its flags,
+- whether it also runs on the neural route (DQN, TD3: :mod:`rlaf_learn.experiments.neural`),
+  where there is no table: a method whose reward is a function of the DFA step
+  alone gives it as :meth:`Method.automaton_reward`.
 
 Methods are looked up by name in :data:`METHODS`; :func:`register_method`
 adds one without touching the runner or the CLI.
@@ -20,6 +23,7 @@ adds one without touching the runner or the CLI.
 from __future__ import annotations
 
 import difflib
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -27,6 +31,7 @@ import numpy as np
 
 from rlaf_learn.agents.q_learning import Observer, QLearner, RewardTable
 from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec import DFA
 from rlaf_spec.errors import RlafError
 
 if TYPE_CHECKING:
@@ -62,6 +67,8 @@ class Method:
     counterfactual: ClassVar[bool] = False
     #: The reward is learned from the DFA's preferences (RLAF), not given.
     learned: ClassVar[bool] = False
+    #: The method also runs on the neural route (it has an :meth:`automaton_reward`).
+    neural: ClassVar[bool] = False
 
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
@@ -78,6 +85,14 @@ class Method:
         #: The agent's Q-values before any update (0: every untried action looks as good
         #: as an unpunished one).
         self.q_init = 0.0
+
+    @classmethod
+    def automaton_reward(cls, dfa: DFA, gamma: float
+                         ) -> Callable[[int, Collection[str], int], float] | None:
+        """The method's reward as ``f(q, letter, q')`` of the DFA step alone, which the
+        neural route applies to replayed transitions (for a method with :attr:`neural`);
+        ``None``: the method needs the tabular model (it runs on the tabular route only)."""
+        return None
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         """The reward the agent starts with (may collect data and learn)."""

@@ -10,89 +10,157 @@
 
 "Progress" (the DFA moves strictly closer to acceptance) and "out of order"
 (no progress on a letter holding a subgoal proposition) are read off the DFA
-(:attr:`TabularProduct.progress`, :func:`rlaf_learn.tasks.ground_truth.event_props`),
-never per environment, and every reward is keyed by ``(q, label)``
-(:meth:`TabularProduct.flat_table`), never by ``(q, q')``.
+(:func:`rlaf_learn.tasks.ground_truth.event_props`), never per environment.
+Each reward is one function ``f(q, letter, q')`` of the DFA state and the
+letter read (:class:`AutomatonRewards`), so it is the same on both routes:
+the tabular one tabulates it by ``(q, label)`` (:meth:`TabularProduct.flat_table`),
+the neural one applies it to replayed transitions
+(:func:`~rlaf_learn.agents.replay.letter_reward`). It is keyed by the letter,
+never by ``(q, q')``: ``q'`` is ``delta(q, letter)``.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable, Collection
 
 import numpy as np
 
 from rlaf_learn.agents.q_learning import RewardTable
 from rlaf_learn.methods.base import Method, register_method
-from rlaf_learn.tasks.ground_truth import event_props
+from rlaf_learn.tasks.ground_truth import event_props, known_reward_function
 from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec import DFA
+from rlaf_spec.analysis import distances
 
-__all__ = ["lpopl_table", "rm_table", "shaping_table"]
+__all__ = ["AutomatonRewards", "letter_table", "lpopl_table", "rm_table", "shaping_table"]
+
+#: ``f(q, letter, q') -> reward``: an automaton reward.
+LetterReward = Callable[[int, Collection[str], int], float]
 
 
-def _events(product: TabularProduct) -> tuple[np.ndarray, np.ndarray]:
-    """``(accepts[q, l], out_of_order[q, l])`` read off the DFA."""
-    acc = product.accepting
-    accepts = ~acc[:, None] & acc[product.delta]
-    subgoals, _ = event_props(product.dfa)
-    has_subgoal = np.array([bool(lab & subgoals) for lab in product.model.label_sets])
-    out_of_order = ~acc[:, None] & ~product.progress & has_subgoal[None, :]
-    return accepts, out_of_order
+class AutomatonRewards:
+    """The baseline rewards of one DFA, each a function ``f(q, letter, q')``."""
+
+    def __init__(self, dfa: DFA) -> None:
+        self.dfa = dfa
+        dist = distances(dfa)
+        finite = [d for d in dist.values() if np.isfinite(d)]
+        # A rejecting sink's potential: one below the lowest finite one.
+        self.phi = {q: -(d if np.isfinite(d) else max(finite) + 1.0) for q, d in dist.items()}
+        self.dist = dist
+        self.subgoals, _ = event_props(dfa)
+
+    def progress(self, q: int, q2: int) -> bool:
+        """The DFA moved strictly closer to acceptance (from a non-accepting state)."""
+        return q not in self.dfa.accepting and self.dist[q2] < self.dist[q]
+
+    def accepts(self, q: int, q2: int) -> bool:
+        """The step enters acceptance."""
+        return q not in self.dfa.accepting and q2 in self.dfa.accepting
+
+    def out_of_order(self, q: int, letter: Collection[str], q2: int) -> bool:
+        """No progress on a letter holding a subgoal proposition."""
+        return (q not in self.dfa.accepting and not self.progress(q, q2)
+                and bool(self.subgoals.intersection(letter)))
+
+    def shaping(self, q: int, letter: Collection[str], q2: int) -> float:
+        """DFA reward shaping: +1 for a progress transition, -0.1 for any other."""
+        return 1.0 if self.progress(q, q2) else -0.1
+
+    def rm(self, q: int, letter: Collection[str], q2: int) -> float:
+        """Reward machine: +5 progress, +10 entering acceptance (instead of +5), -1 out of
+        order, and -0.1 on every step."""
+        event = (10.0 if self.accepts(q, q2) else 5.0 if self.progress(q, q2)
+                 else -1.0 if self.out_of_order(q, letter, q2) else 0.0)
+        return -0.1 + event
+
+    def lpopl(self, gamma: float) -> LetterReward:
+        """Potential-based shaping with ``Phi(q) = -dist(q)``: ``-0.1 + gamma Phi(q') -
+        Phi(q)``, +10 entering acceptance."""
+        def reward(q: int, letter: Collection[str], q2: int) -> float:
+            return (-0.1 + gamma * self.phi[q2] - self.phi[q]
+                    + (10.0 if self.accepts(q, q2) else 0.0))
+        return reward
+
+    def known(self) -> LetterReward:
+        """The ``known`` reward (:func:`~rlaf_learn.tasks.ground_truth.known_reward`)."""
+        known = known_reward_function(self.dfa)
+        return lambda q, letter, q2: known(q, letter)
+
+
+def letter_table(product: TabularProduct, fn: LetterReward) -> RewardTable:
+    """An automaton reward tabulated over the product (episodes end where it ends them)."""
+    labels = product.model.label_sets
+    r = np.array([[fn(q, labels[j], int(product.delta[q, j])) for j in range(len(labels))]
+                  for q in range(product.dfa.states)], dtype=np.float64)
+    return RewardTable.ending(product.flat_table(r.reshape(product.delta.shape)))
 
 
 def shaping_table(product: TabularProduct) -> RewardTable:
-    """DFA reward shaping: +1 for a progress transition, -0.1 for any other."""
-    return RewardTable.ending(product.flat_table(np.where(product.progress, 1.0, -0.1)))
+    """DFA reward shaping (:meth:`AutomatonRewards.shaping`) as a table."""
+    return letter_table(product, AutomatonRewards(product.dfa).shaping)
 
 
 def rm_table(product: TabularProduct) -> RewardTable:
-    """Reward machine: +5 progress, +10 entering acceptance (instead of +5), -1 out of
-    order, and -0.1 on every step."""
-    accepts, out_of_order = _events(product)
-    r = np.full(product.delta.shape, -0.1)
-    r += np.where(accepts, 10.0, np.where(product.progress, 5.0, np.where(out_of_order, -1.0, 0)))
-    return RewardTable.ending(product.flat_table(r))
+    """The reward machine (:meth:`AutomatonRewards.rm`) as a table."""
+    return letter_table(product, AutomatonRewards(product.dfa).rm)
 
 
 def lpopl_table(product: TabularProduct, gamma: float) -> RewardTable:
-    """Potential-based shaping with ``Phi(q) = -dist(q)``: ``-0.1 + gamma Phi(q') - Phi(q)``,
-    +10 entering acceptance. A rejecting sink gets one below the lowest finite potential."""
-    dist = product.dfa_distance
-    finite = dist[np.isfinite(dist)]
-    phi = -np.where(np.isfinite(dist), dist, finite.max() + 1.0)
-    accepts, _ = _events(product)
-    r = -0.1 + gamma * phi[product.delta] - phi[:, None] + np.where(accepts, 10.0, 0.0)
-    return RewardTable.ending(product.flat_table(r))
+    """Potential-based shaping (:meth:`AutomatonRewards.lpopl`) as a table."""
+    return letter_table(product, AutomatonRewards(product.dfa).lpopl(gamma))
+
+
+class _AutomatonMethod(Method):
+    """A method whose reward is a fixed automaton reward: the same on both routes."""
+
+    neural = True
+
+    @classmethod
+    def automaton_reward(cls, dfa: DFA, gamma: float) -> LetterReward:
+        raise NotImplementedError
+
+    def start(self, rng: np.random.Generator) -> RewardTable:
+        return letter_table(self.product, self.automaton_reward(self.product.dfa, self.gamma))
 
 
 @register_method
-class KnownMethod(Method):
+class KnownMethod(_AutomatonMethod):
     """The hand-crafted ``known`` reward, the ground truth every method is judged by."""
 
     name = "known"
     summary = "hand-crafted: +3 subgoal, +9 goal, -1/-3 out of order, -0.1 a step"
+
+    @classmethod
+    def automaton_reward(cls, dfa: DFA, gamma: float) -> LetterReward:
+        return AutomatonRewards(dfa).known()
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         return RewardTable.ending(self.product.flat_reward)
 
 
 @register_method
-class ShapingMethod(Method):
-    """DFA reward shaping (:func:`shaping_table`)."""
+class ShapingMethod(_AutomatonMethod):
+    """DFA reward shaping (:meth:`AutomatonRewards.shaping`)."""
 
     name = "shaping"
     summary = "DFA reward shaping: +1 a progress transition, -0.1 otherwise"
 
-    def start(self, rng: np.random.Generator) -> RewardTable:
-        return shaping_table(self.product)
+    @classmethod
+    def automaton_reward(cls, dfa: DFA, gamma: float) -> LetterReward:
+        return AutomatonRewards(dfa).shaping
 
 
 @register_method
-class RewardMachineMethod(Method):
-    """A reward machine over the DFA (:func:`rm_table`)."""
+class RewardMachineMethod(_AutomatonMethod):
+    """A reward machine over the DFA (:meth:`AutomatonRewards.rm`)."""
 
     name = "rm"
     summary = "reward machine: +5 progress, +10 acceptance, -1 out of order, -0.1 a step"
 
-    def start(self, rng: np.random.Generator) -> RewardTable:
-        return rm_table(self.product)
+    @classmethod
+    def automaton_reward(cls, dfa: DFA, gamma: float) -> LetterReward:
+        return AutomatonRewards(dfa).rm
 
 
 @register_method
@@ -105,11 +173,12 @@ class CounterfactualRewardMachineMethod(RewardMachineMethod):
 
 
 @register_method
-class LpoplMethod(Method):
-    """Potential-based shaping with minus the DFA distance (:func:`lpopl_table`)."""
+class LpoplMethod(_AutomatonMethod):
+    """Potential-based shaping with minus the DFA distance (:meth:`AutomatonRewards.lpopl`)."""
 
     name = "lpopl"
     summary = "potential-based shaping, Phi = -DFA distance, -0.1 base, +10 acceptance"
 
-    def start(self, rng: np.random.Generator) -> RewardTable:
-        return lpopl_table(self.product, self.gamma)
+    @classmethod
+    def automaton_reward(cls, dfa: DFA, gamma: float) -> LetterReward:
+        return AutomatonRewards(dfa).lpopl(gamma)

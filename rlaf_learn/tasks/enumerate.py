@@ -64,7 +64,7 @@ ONE_HOT_LIMIT = 2048
 
 #: ``labeller(env, obs, info, where) -> frozenset`` (a checked labeller).
 _Labeller = Callable[[gym.Env[Any, Any], Any, dict[str, Any], str], frozenset[str]]
-NEURAL_HINT = "it needs the neural route (--agent dqn), which is not built yet"
+NEURAL_HINT = "it needs the neural route (rlaf train --agent dqn or td3)"
 
 
 def _p_table(env: gym.Env[Any, Any], n_obs: int, n_actions: int) -> Any:

@@ -62,7 +62,7 @@ from rlaf_spec.errors import RlafError
 
 __all__ = ["TASKS", "CheckedLabeller", "Labeller", "Task", "check_method", "get_task",
            "is_user_env", "load_callable", "make_user_env", "parse_env_kwargs", "register_task",
-           "portable_fields", "tabular_product"]
+           "neural_product", "portable_fields", "tabular_product"]
 
 log = logging.getLogger(__name__)
 
@@ -381,9 +381,10 @@ class LabelCoverage(gym.Wrapper[Any, Any, Any, Any]):
     """Warns once, after :data:`WARN_AFTER_EPISODES` episodes, about the spec's propositions
     the labeller has never made true (the task may be impossible as labelled)."""
 
-    def __init__(self, env: gym.Env[Any, Any], labeller: CheckedLabeller) -> None:
+    def __init__(self, env: ProductWrapper, labeller: CheckedLabeller) -> None:
         super().__init__(env)
         self.labeller, self.episodes, self.warned = labeller, 0, False
+        self.dfa = env.dfa  # what the agents read of a product
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
@@ -452,6 +453,19 @@ def tabular_product(env: str, spec: str | None = None, labeller: str | None = No
         return TabularProduct.from_env(env, spec)
     task = get_task(env, labeller, spec, distance, state_key, env_kwargs, max_episode_steps)
     return task.tabular_product(max_episode_steps=max_episode_steps)
+
+
+def neural_product(env: str, spec: str | None = None, labeller: str | None = None,
+                   distance: str | None = None, state_key: str | None = None,
+                   env_kwargs: str | None = None, max_episode_steps: int | None = None
+                   ) -> gym.Env[Any, Any]:
+    """The product of a config's env as a gymnasium env with ``{"env": obs, "dfa": q}``
+    observations (the neural route): an rlaf id with its spec, or a user env's task."""
+    if not is_user_env(env):
+        made = gym.make(env, max_episode_steps=max_episode_steps)
+        return ProductWrapper(made, spec, observation="dict")
+    task = get_task(env, labeller, spec, distance, state_key, env_kwargs, max_episode_steps)
+    return task.product_env(observation="dict")
 
 
 def check_method(product: TabularProduct, method: str, env: str) -> None:

@@ -1,0 +1,151 @@
+"""The settings of the neural agents, without torch (the CLI and config files read them).
+
+:class:`OffPolicyConfig` holds what DQN and TD3 share; :class:`DQNConfig`
+(:mod:`rlaf_learn.agents.dqn`) and :class:`TD3Config`
+(:mod:`rlaf_learn.agents.td3`) add their own. Defaults are chosen for a 2-core
+CPU; each says why.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rlaf_learn.agents.q_learning import MAX_STEPS
+from rlaf_learn.settings import require_fields
+
+__all__ = ["MAX_BUFFER_BYTES", "MAX_CAPACITY", "DQNConfig", "OffPolicyConfig", "TD3Config"]
+
+#: Upper bound of the replay capacity (each transition costs two observations).
+MAX_CAPACITY = 100_000_000
+#: Upper bound of the replay buffer's memory (it is preallocated, filled as it goes).
+MAX_BUFFER_BYTES = 8 * 2**30
+
+
+@dataclass(frozen=True)
+class OffPolicyConfig:
+    """Settings every neural agent has (DQN and TD3 add their own)."""
+
+    buffer_size: int = 500_000
+    """Replay capacity in transitions; the default holds a whole default-length run, so
+    relabelling reaches every transition the agent has seen."""
+    batch_size: int = 256
+    """Transitions per gradient update."""
+    learning_starts: int = 1_000
+    """Env steps before the first update (actions meanwhile: uniformly random)."""
+    train_freq: int = 1
+    """Env steps between rounds of updates."""
+    gradient_steps: int = 1
+    """Updates per round; the update-to-data ratio is gradient_steps / train_freq."""
+    gamma: float = 0.99
+    """Discount factor."""
+    lr: float = 1e-3
+    """Adam learning rate of every network."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of each MLP head: two layers of 128 give TD3 1.8-2.9x the updates
+    per second of two of 256 on this 2-core machine (154 vs 86 and 216 vs 74 a second in
+    two runs, batch 256, benchmarks/td3_bench.py --probe) and are ample for observations
+    of a few dozen features."""
+    counterfactual: bool = False
+    """Sample each update's transitions across every live DFA state (as crm does)."""
+    max_episode_steps: int | None = None
+    """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
+    torch_threads: int = 1
+    """torch intra-op threads (set process-wide when the agent is made): on this shared
+    2-core machine one thread made 154 and 216 TD3 updates a second in two runs, two
+    threads 11 and 13 (the second thread waits for a core; benchmarks/td3_bench.py
+    --probe)."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "buffer_size": (1 <= self.buffer_size <= MAX_CAPACITY,
+                            f"must be in [1, {MAX_CAPACITY}]"),
+            "batch_size": (1 <= self.batch_size <= 1_000_000, "must be in [1, 1000000]"),
+            "learning_starts": (0 <= self.learning_starts <= MAX_STEPS,
+                                f"must be in [0, {MAX_STEPS}]"),
+            "train_freq": (1 <= self.train_freq <= MAX_STEPS, f"must be in [1, {MAX_STEPS}]"),
+            "gradient_steps": (0 <= self.gradient_steps <= 10_000, "must be in [0, 10000]"),
+            "gamma": (0.0 < self.gamma < 1.0, "must be in (0, 1)"),
+            "lr": (0.0 < self.lr < 1.0 and math.isfinite(self.lr), "must be in (0, 1)"),
+            "hidden": (len(self.hidden) >= 1 and all(1 <= h <= 65_536 for h in self.hidden),
+                       "must be one or more widths in [1, 65536]"),
+            "max_episode_steps": (self.max_episode_steps is None
+                                  or 1 <= self.max_episode_steps <= MAX_STEPS,
+                                  f"must be in [1, {MAX_STEPS}]"),
+            "torch_threads": (1 <= self.torch_threads <= 256, "must be in [1, 256]"),
+        })
+
+
+@dataclass(frozen=True)
+class DQNConfig(OffPolicyConfig):
+    """Settings of :class:`DQN` (beside those of every neural agent)."""
+
+    lr: float = 5e-4
+    """Adam learning rate of the Q-network."""
+    tau: float = 0.02
+    """Target-network update: 1 copies it every target_update_interval updates; below 1,
+    Polyak averaging with this weight at every update. On the image-grid toy of
+    tests/test_neural_agents.py soft updates with 0.02 gave the optimal policy after 2000
+    env steps on seeds 0, 1 and 2, periodic copies every 200 updates on one seed of four
+    after 3000."""
+    target_update_interval: int = 500
+    """Updates between target-network copies (with tau = 1)."""
+    epsilon_start: float = 1.0
+    """Exploration rate after learning_starts."""
+    epsilon_end: float = 0.05
+    """Exploration rate after epsilon_decay_steps env steps (and from then on)."""
+    epsilon_decay_steps: int = 20_000
+    """Env steps over which epsilon decays linearly."""
+    max_grad_norm: float = 10.0
+    """Gradient norms are clipped to this."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_fields(self, {
+            "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),
+            "target_update_interval": (self.target_update_interval >= 1, "must be >= 1"),
+            "epsilon_start": (0.0 <= self.epsilon_start <= 1.0, "must be in [0, 1]"),
+            "epsilon_end": (0.0 <= self.epsilon_end <= self.epsilon_start,
+                            "must be in [0, epsilon_start]"),
+            "epsilon_decay_steps": (self.epsilon_decay_steps >= 0, "must be >= 0"),
+            "max_grad_norm": (self.max_grad_norm > 0, "must be > 0"),
+        })
+
+
+@dataclass(frozen=True)
+class TD3Config(OffPolicyConfig):
+    """Settings of :class:`TD3` (beside those of every neural agent); the defaults are the
+    paper's (Fujimoto et al. 2018, table 3), but for the smaller networks."""
+
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor (lr is the critics')."""
+    tau: float = 0.005
+    """Polyak weight of the target networks at each delayed update."""
+    policy_delay: int = 2
+    """Critic updates per actor (and target) update."""
+    policy_noise: float = 0.2
+    """Std of the target policy smoothing noise, in normalised action units."""
+    noise_clip: float = 0.5
+    """Bound of the target policy smoothing noise, in normalised action units."""
+    exploration_noise: float = 0.1
+    """Std of the Gaussian exploration noise, in normalised action units."""
+    pre_activation_weight: float = 0.03
+    """Weight of a penalty on the squared pre-tanh action in the actor loss (as rlkit's
+    policy_pre_activation_weight; 0 is the paper's TD3). With a sparse automaton reward
+    the critics' first estimates have a random slope in the action; an actor that follows
+    it saturates its tanh within a few hundred updates, where its gradient vanishes and it
+    stays put. On the 1-D toy of tests/test_neural_agents.py, 3000 env steps: 3 of 4
+    seeds optimal with 0.03 or 0.1, 0 to 2 of 6 without (a tenth of the actor rate did
+    not help either)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require_fields(self, {
+            "actor_lr": (0.0 < self.actor_lr < 1.0, "must be in (0, 1)"),
+            "pre_activation_weight": (self.pre_activation_weight >= 0.0, "must be >= 0"),
+            "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),
+            "policy_delay": (self.policy_delay >= 1, "must be >= 1"),
+            "policy_noise": (self.policy_noise >= 0.0, "must be >= 0"),
+            "noise_clip": (self.noise_clip >= 0.0, "must be >= 0"),
+            "exploration_noise": (self.exploration_noise >= 0.0, "must be >= 0"),
+        })

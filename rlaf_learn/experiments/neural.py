@@ -1,0 +1,162 @@
+"""The neural route of the runner: DQN or TD3 on the product, for envs no table can hold.
+
+A :class:`NeuralRun` is what :func:`rlaf_learn.experiments.train.train` drives
+when ``--agent`` is ``dqn`` or ``td3`` (DESIGN 5): the same run folder, the
+same fair evaluation clock, the same progress, checkpoint and resume as the
+tabular route, with an :class:`~rlaf_learn.agents.off_policy.OffPolicyAgent`
+in place of the Q-table. The method's reward is its automaton reward
+``f(q, letter, q')`` (:meth:`~rlaf_learn.methods.base.Method.automaton_reward`),
+applied to every stored transition and, for ``crm``, to transitions replayed
+from every live DFA state.
+
+The agent acts in whole episodes (its ``run`` returns only between them, so
+that a checkpoint is exact), so an evaluation point is taken at the end of the
+first episode at or past it, and the budget may be passed by part of one
+episode. The optimal length of a continuous task is not known: its criterion
+is the greedy success rate alone.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rlaf_learn.agents.dqn import DQN
+from rlaf_learn.agents.off_policy import OffPolicyAgent
+from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
+from rlaf_learn.agents.replay import letter_reward
+from rlaf_learn.agents.td3 import TD3
+from rlaf_learn.experiments.checkpoint import Checkpoint, restore_rng, rng_state, save_checkpoint
+from rlaf_learn.experiments.config import TrainConfig
+from rlaf_learn.experiments.episode_log import EpisodeLog
+from rlaf_learn.methods import get_method
+from rlaf_learn.tasks.task import neural_product
+from rlaf_spec.errors import RlafError
+
+__all__ = ["NeuralRun"]
+
+
+class NeuralRun:
+    """The mutable state of one run on the neural route, checkpointable as a whole.
+
+    It has the interface of the tabular route's run (:mod:`rlaf_learn.experiments.train`):
+    ``start``, ``train_chunk``, ``evaluate``, ``final_evaluation``, ``save``, ``load``.
+    """
+
+    def __init__(self, config: TrainConfig) -> None:
+        self.config = config
+        kind = get_method(config.method)
+        agent_config = config.dqn if config.agent_type == "dqn" else config.td3
+        if kind.counterfactual and not agent_config.counterfactual:
+            agent_config = replace(agent_config, counterfactual=True)
+        self.agent_config = agent_config
+        self.product = self._product()
+        self.eval_product = self._product()
+        fn = kind.automaton_reward(self.product.dfa, agent_config.gamma)
+        if fn is None:  # resolve() has checked; a method registered since has not
+            raise RlafError(f"--method {config.method} has no reward for the neural route")
+        self.reward_fn = letter_reward(self.product.dfa, fn)
+        self.optimal: int | None = None  # not known without a model
+        self.rng = np.random.default_rng([config.seed, 0])
+        self.eval_rng = np.random.default_rng([config.seed, 1])
+        self.log = EpisodeLog()
+        self.evals: list[dict[str, float]] = []
+        self.agent: OffPolicyAgent | None = None
+        self.wall = 0.0
+        self.agent_seconds = 0.0
+        self.eval_seconds = 0.0
+        self.done = False
+        self.rounds = 0
+        #: Env steps spent on reward data: none, the rewards are the automaton's.
+        self.data_steps = 0
+
+    def _product(self) -> Any:
+        c = self.config
+        return neural_product(c.env, c.spec, c.labeller, c.distance_function, c.state_key,
+                              c.env_kwargs, c.agent.max_episode_steps)
+
+    @property
+    def agent_steps(self) -> int:
+        return self.agent.env_steps if self.agent else 0
+
+    @property
+    def env_steps(self) -> int:
+        return self.agent_steps
+
+    def min_steps(self) -> int:
+        return 1
+
+    def start(self) -> None:
+        cls = DQN if self.config.agent_type == "dqn" else TD3
+        self.agent = cls(self.product, self.agent_config, self.reward_fn,  # type: ignore[arg-type]
+                         self.rng)
+
+    def round_end(self) -> int | None:
+        return None
+
+    def finished(self) -> bool:
+        return False
+
+    def update(self) -> None:
+        """No rounds: the reward never changes."""
+
+    def train_chunk(self, chunk: int) -> EpisodeBatch:
+        assert self.agent is not None
+        t0 = time.perf_counter()
+        batch = self.agent.run(self.product, chunk)
+        self.agent_seconds += time.perf_counter() - t0
+        return batch
+
+    def _greedy(self, n: int, rng: np.random.Generator) -> EvalResult:
+        assert self.agent is not None
+        return self.agent.evaluate(self.eval_product, n, rng)
+
+    def evaluate(self, round_end: bool) -> dict[str, float]:
+        t0 = time.perf_counter()
+        ev = self._greedy(self.config.evaluation.eval_episodes, self.eval_rng)
+        self.eval_seconds += time.perf_counter() - t0
+        row = {"env_steps": self.env_steps, "wall_s": round(self.wall, 3),
+               "success_rate": ev.success_rate, "mean_length": ev.mean_length,
+               "mean_true_return": ev.mean_true_return, "round_end": int(round_end)}
+        self.evals.append(row)
+        return row
+
+    def final_evaluation(self) -> EvalResult:
+        return self._greedy(self.config.evaluation.final_eval_episodes,
+                            np.random.default_rng([self.config.seed, 2]))
+
+    def info(self) -> dict[str, Any]:
+        assert self.agent is not None
+        return {"agent": self.config.agent_type, "n_envs": 1,
+                "counterfactual": self.agent_config.counterfactual,
+                "agent_s": round(self.agent_seconds, 3), "updates": self.agent.n_updates,
+                "reward_env_steps": 0, "reward_model_s": 0.0}
+
+    # ---- checkpoints
+    def save(self, out_dir: Path) -> None:
+        assert self.agent is not None
+        arrays = {f"agent.{k}": v for k, v in self.agent.arrays().items()}
+        arrays.update({f"log.{k}": v for k, v in self.log.arrays().items()})
+        state = {"rng": rng_state(self.rng), "eval_rng": rng_state(self.eval_rng),
+                 "evals": self.evals, "wall": self.wall, "agent_seconds": self.agent_seconds,
+                 "eval_seconds": self.eval_seconds, "done": self.done,
+                 "agent": self.agent.state()}
+        save_checkpoint(out_dir, state, arrays, self.agent.tensors())
+
+    def load(self, ck: Checkpoint) -> None:
+        a, s = ck.arrays, ck.state
+        self.rng = restore_rng(s["rng"])
+        self.start()  # networks and buffer of the right shapes, then their saved values
+        assert self.agent is not None  # its generator is self.rng: load restores both
+        self.agent.load(s["agent"], {k[6:]: v for k, v in a.items() if k.startswith("agent.")},
+                        dict(ck.tensors))
+        self.log = EpisodeLog.from_arrays({k[4:]: v for k, v in a.items()
+                                           if k.startswith("log.")})
+        self.eval_rng = restore_rng(s["eval_rng"])
+        self.evals = list(s["evals"])
+        self.wall, self.agent_seconds = float(s["wall"]), float(s["agent_seconds"])
+        self.eval_seconds, self.done = float(s["eval_seconds"]), bool(s["done"])
