@@ -156,6 +156,18 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     raise TypeError(f"settings field of unsupported type {tp!r} at {where}")
 
 
+def _nested(f: dataclasses.Field[Any], tp: Any, value: Any, where: str) -> Any:
+    """:func:`_convert` of one field; a nested settings object's flags carry the field's
+    ``metadata["prefix"]`` (``--reward-lr``), and so do its errors."""
+    prefix = f.metadata.get("prefix")
+    if not prefix:
+        return _convert(tp, value, where)
+    try:
+        return _convert(tp, value, where)
+    except SettingError as exc:
+        raise SettingError(str(exc).replace(" (--", f" (--{prefix}", 1)) from None
+
+
 def from_json(cls: type[T], data: Any, where: str = "config") -> T:
     """An instance of the settings dataclass ``cls`` from ``data``, every key and type checked.
 
@@ -171,6 +183,6 @@ def from_json(cls: type[T], data: Any, where: str = "config") -> T:
     if unknown:
         raise SettingError(f"{where}: unknown setting{'s' * (len(unknown) > 1)} "
                            f"{', '.join(unknown)}; known: {', '.join(fields)}")
-    kwargs = {name: _convert(hints[name], value, f"{where}.{name}")
+    kwargs = {name: _nested(fields[name], hints[name], value, f"{where}.{name}")
               for name, value in data.items()}
     return cls(**kwargs)

@@ -48,6 +48,11 @@ class OffPolicyConfig:
     of a few dozen features."""
     counterfactual: bool = False
     """Sample each update's transitions across every live DFA state (as crm does)."""
+    coverage_starts: bool = False
+    """Start each training episode at a random point of the env (the reset option
+    random_start, which the rlaf envs take; other envs ignore it) in a random live DFA
+    state (evaluation always starts at the start state): DESIGN 5.1's coverage, for
+    the agent's own experience."""
     max_episode_steps: int | None = None
     """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
     torch_threads: int = 1

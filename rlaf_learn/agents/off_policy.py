@@ -151,7 +151,8 @@ class OffPolicyAgent:
         target = self.env_steps + env_steps
         steps_at, lengths, successes, returns = [], [], [], []
         while self.env_steps < target:
-            obs, info = product.reset(seed=int(self.rng.integers(2**31)))
+            obs, info = product.reset(seed=int(self.rng.integers(2**31)),
+                                      options=self._start_options())
             parts, q = self.parts.split(obs["env"]), int(obs["dfa"])
             length, ret, accepted = 0, 0.0, bool(info["accepted"])
             ended = accepted or bool(info["rejected"])
@@ -184,6 +185,14 @@ class OffPolicyAgent:
 
     def _random_action(self) -> Any:
         raise NotImplementedError
+
+    def _start_options(self) -> dict[str, Any] | None:
+        """The reset options of a training episode: with ``coverage_starts``, a random
+        point of the env and a random live DFA state."""
+        if not self.config.coverage_starts:
+            return None
+        live = self.automaton.live
+        return {"random_start": True, "dfa_state": int(live[self.rng.integers(live.size)])}
 
     def evaluate(self, product: ProductWrapper, n_episodes: int, rng: np.random.Generator
                  ) -> EvalResult:

@@ -1,4 +1,4 @@
-"""``rlaf train``: train an agent on a discrete env from its spec, into a run folder.
+"""``rlaf train``: train an agent on an env from its spec, into a run folder.
 
 Registered into the ``rlaf`` dispatcher (:mod:`rlaf_learn.cli`) by
 :func:`register`. The library (:func:`rlaf_learn.experiments.train.train`) does the work;
@@ -21,6 +21,7 @@ from types import FrameType
 
 from rlaf_learn.cli.options import add_options, config_from_args, given_values, train_options
 from rlaf_learn.cli.progress import train_progress
+from rlaf_learn.experiments.config import choose_agent
 from rlaf_learn.methods import METHODS
 from rlaf_spec.errors import RlafError
 
@@ -32,15 +33,17 @@ EXIT_INTERRUPTED = 130
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``train`` to the dispatcher's sub-commands."""
     p = sub.add_parser(
-        "train", help="train an agent from a spec on a discrete env",
-        description="Train a tabular Q-learning agent on the product of a discrete rlaf env "
-                    "and its spec (or of your own env, whose model is enumerated, with "
-                    "--labeller and --spec), with the reward of METHOD. Writes DIR/config.json, "
+        "train", help="train an agent from a spec",
+        description="Train an agent on the product of an rlaf env and its spec (or of your "
+                    "own env, with --labeller and --spec), with the reward of METHOD: "
+                    "tabular Q-learning where the env has a tabular model (yours is "
+                    "enumerated), else DQN (Discrete actions) or TD3 (Box actions); --agent "
+                    "chooses. Writes DIR/config.json, "
                     "metrics.csv, eval.csv, summary.json, learning_curve.png and a checkpoint. "
                     "Every setting has a flag; those marked 'per env' default to the env's "
                     "own value (see docs/training.md).")
     p.add_argument("--env", metavar="ENV_ID",
-                   help="discrete env id, e.g. rlaf/DungeonQuest-v0; or your own env, a "
+                   help="an rlaf env id, e.g. rlaf/DungeonQuest-v0; or your own env, a "
                         "gymnasium id or package.module:Class, with --labeller and --spec "
                         "(docs/your-environment.md)")
     p.add_argument("--method", metavar="METHOD",
@@ -92,7 +95,7 @@ def _train(args: argparse.Namespace) -> int:
             raise RlafError("--resume DIR continues a run with its saved settings; give it "
                             "alone (to change settings, start a new run with --config "
                             "DIR/config.json and the flags to change)")
-        desc, out = f"resume {args.resume}", args.resume
+        desc, out, agent = f"resume {args.resume}", args.resume, None
     else:
         if not args.out:
             raise RlafError("`rlaf train` needs --out DIR (or --resume DIR to continue a run)")
@@ -108,7 +111,9 @@ def _train(args: argparse.Namespace) -> int:
                                 f"run), got {type(base).__name__}")
         config = config_from_args(values, args.env, args.method, base,
                                   args.config or "command line")
-        desc, out = f"{config.method} {config.env.removeprefix('rlaf/')}", args.out
+        agent = choose_agent(config)  # "td3 (--agent auto: ...)"
+        desc = f"{config.method} {config.env.removeprefix('rlaf/')} [{agent.split()[0]}]"
+        out = args.out
     show, close = train_progress(desc)
     try:
         with _signals(flag):
@@ -126,6 +131,8 @@ def _train(args: argparse.Namespace) -> int:
     keys = ("success_rate", "mean_length", "optimal_steps", "mean_true_return", "env_steps",
             "wall_s", "reward_model_s", "heldout_accuracy")
     print(json.dumps({k: summary.get(k) for k in keys if k in summary}))
+    if agent is not None:
+        print(f"agent: {agent}", file=sys.stderr)
     print(f"run folder: {out} (summary.json, metrics.csv, learning_curve.png)",
           file=sys.stderr)
     return 0

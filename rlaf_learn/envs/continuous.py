@@ -112,6 +112,37 @@ class ContinuousGridWorld(LabelledEnv):
                 default=math.inf)
         return max(0.0, d - self.radius)
 
+    def obs_positions(self, obs: np.ndarray) -> np.ndarray:
+        """The positions ``(B, 2)`` in cells of a batch of observations ``(B, ...)``."""
+        return np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)[:, :2]
+
+    def obs_distances(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """For a batch of observations, the straight-line distance in env steps at full
+        speed to the nearest disc of each proposition (0 inside): :meth:`distance` read off
+        observations, for rewards of replayed transitions (the neural route's potential)."""
+        xy = self.obs_positions(obs)
+        out = {}
+        for p, centres in self.objects.items():
+            if not len(centres):
+                out[p] = np.full(len(xy), np.inf)
+                continue
+            d = np.hypot(xy[:, None, 0] - centres[None, :, 0],
+                         xy[:, None, 1] - centres[None, :, 1]).min(axis=1)
+            out[p] = np.maximum(d - self.radius, 0.0) / self.speed
+        return out
+
+    def subgoal_gap(self) -> float:
+        """The typical distance between subgoals, in env steps at full speed: from each
+        disc of one proposition to the nearest disc of another, averaged over the discs
+        and the ordered pairs of propositions (at least one step)."""
+        gaps = []
+        for p, a in self.objects.items():
+            for p2, b in self.objects.items():
+                if p2 != p and len(a) and len(b):
+                    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+                    gaps.append(float(np.maximum(d.min(axis=1) - self.radius, 0.0).mean()))
+        return max(1.0, float(np.mean(gaps)) / self.speed) if gaps else 1.0
+
     def _obs(self) -> np.ndarray:
         return self.pos.astype(np.float32)
 

@@ -70,6 +70,11 @@ class WarehouseRobotics(ContinuousGridWorld):
         return any(self._blocked(x + dx, y + dy)
                    for dx, dy in ((margin, 0), (-margin, 0), (0, margin), (0, -margin)))
 
+    def obs_positions(self, obs: np.ndarray) -> np.ndarray:
+        """Positions in cells: the first two features, scaled back."""
+        o = np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)
+        return o[:, :2] * np.array([self.layout.width, self.layout.height])
+
     def _obs(self) -> np.ndarray:
         x, y = float(self.pos[0]), float(self.pos[1])
         near_object = min(math.hypot(cx - x, cy - y) for cx, cy, _ in self._centres) \

@@ -24,7 +24,7 @@ from rlaf_learn.tasks.task import get_task, is_user_env, portable_fields
 from rlaf_spec.errors import RlafError
 
 __all__ = ["AGENTS", "BUDGETS", "DEFAULT_BUDGET", "NEURAL_BUDGET", "EvalConfig", "MAX_SEED",
-           "TrainConfig", "neural_methods", "resolve"]
+           "TrainConfig", "choose_agent", "neural_methods", "resolve"]
 
 #: The values of ``--agent``.
 AGENTS = ("auto", "tabular", "dqn", "td3")
@@ -234,27 +234,40 @@ def _spaces(config: TrainConfig) -> tuple[gym.Space[Any], gym.Space[Any]]:
         env.close()
 
 
-def _agent_type(config: TrainConfig, e: EnvEntry) -> str:
-    """The route ``--agent`` names, ``auto`` decided, and checked against the env."""
+def _space_name(space: gym.Space[Any]) -> str:
+    return type(space).__name__ if not isinstance(space, spaces.Discrete) else "Discrete"
+
+
+def _agent_type(config: TrainConfig, e: EnvEntry) -> tuple[AgentType, str]:
+    """The route ``--agent`` names, ``auto`` decided and checked against the env; and why."""
     kind = config.agent_type
     if kind == "tabular" or (kind == "auto" and e.discrete):
         if not e.discrete and not is_user_env(config.env):
             raise RlafError(f"{config.env} is continuous: it has no tabular model; train it "
                             "with --agent td3 (or --agent auto); the discrete envs: "
                             + ", ".join(i for i, x in ENVS.items() if x.discrete))
-        return "tabular"
+        return "tabular", f"{config.env} has a tabular model"
     obs, act = _spaces(config)
     if kind == "auto" and isinstance(obs, spaces.Discrete):
-        return "tabular"  # a user's env with a Discrete observation is enumerated
+        # a user's env with a Discrete observation is enumerated
+        return "tabular", f"{config.env} has a Discrete observation"
+    why = f"{config.env} has a {_space_name(obs)} observation and {_space_name(act)} actions"
     if kind == "auto":
         kind = "dqn" if isinstance(act, spaces.Discrete) else "td3"
+    assert kind in ("dqn", "td3")
     if kind == "dqn" and not isinstance(act, spaces.Discrete):
         raise RlafError(f"--agent dqn needs Discrete actions; {config.env} has {act}: use "
                         "--agent td3")
     if kind == "td3" and not (isinstance(act, spaces.Box) and act.is_bounded("both")):
         raise RlafError(f"--agent td3 needs bounded Box actions; {config.env} has {act}: use "
                         "--agent dqn")
-    return kind
+    return kind, why
+
+
+def choose_agent(config: TrainConfig) -> str:
+    """Which agent a config trains, and why: ``"dqn (--agent auto: ...)"``."""
+    kind, why = _agent_type(config, _env_entry(config))
+    return kind if config.agent_type != "auto" else f"{kind} (--agent auto: {why})"
 
 
 def resolve(config: TrainConfig) -> TrainConfig:
@@ -266,7 +279,7 @@ def resolve(config: TrainConfig) -> TrainConfig:
     """
     e = _env_entry(config)  # an unknown id raises, listing the known ones
     config = replace(config, **portable_fields(config.env))  # a registered task's parts
-    kind = _agent_type(config, e)
+    kind, _ = _agent_type(config, e)
     agent = config.agent
     if agent.max_episode_steps is None:
         agent = replace(agent, max_episode_steps=e.max_episode_steps)

@@ -4,10 +4,11 @@ A :class:`NeuralRun` is what :func:`rlaf_learn.experiments.train.train` drives
 when ``--agent`` is ``dqn`` or ``td3`` (DESIGN 5): the same run folder, the
 same fair evaluation clock, the same progress, checkpoint and resume as the
 tabular route, with an :class:`~rlaf_learn.agents.off_policy.OffPolicyAgent`
-in place of the Q-table. The method's reward is its automaton reward
-``f(q, letter, q')`` (:meth:`~rlaf_learn.methods.base.Method.automaton_reward`),
-applied to every stored transition and, for ``crm``, to transitions replayed
-from every live DFA state.
+in place of the Q-table. The method's reward
+(:meth:`~rlaf_learn.methods.base.Method.neural_reward`: an automaton reward
+``f(q, letter, q')``, or ``online``'s potential read off observations) is
+applied to every stored transition and, for ``crm`` and ``online``, to
+transitions replayed from every live DFA state.
 
 The agent acts in whole episodes (its ``run`` returns only between them, so
 that a checkpoint is exact), so an evaluation point is taken at the end of the
@@ -28,7 +29,6 @@ import numpy as np
 from rlaf_learn.agents.dqn import DQN
 from rlaf_learn.agents.off_policy import OffPolicyAgent
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
-from rlaf_learn.agents.replay import letter_reward
 from rlaf_learn.agents.td3 import TD3
 from rlaf_learn.experiments.checkpoint import Checkpoint, restore_rng, rng_state, save_checkpoint
 from rlaf_learn.experiments.config import TrainConfig
@@ -56,10 +56,11 @@ class NeuralRun:
         self.agent_config = agent_config
         self.product = self._product()
         self.eval_product = self._product()
-        fn = kind.automaton_reward(self.product.dfa, agent_config.gamma)
+        fn = kind.neural_reward(self.product.dfa, self.product.unwrapped,
+                                config.method_settings, agent_config.gamma)
         if fn is None:  # resolve() has checked; a method registered since has not
             raise RlafError(f"--method {config.method} has no reward for the neural route")
-        self.reward_fn = letter_reward(self.product.dfa, fn)
+        self.reward_fn = fn
         self.optimal: int | None = None  # not known without a model
         self.rng = np.random.default_rng([config.seed, 0])
         self.eval_rng = np.random.default_rng([config.seed, 1])

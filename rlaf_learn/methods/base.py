@@ -13,8 +13,8 @@ through the same runner (:func:`rlaf_learn.experiments.train.train`); a method o
 - which settings it takes: a frozen dataclass, :attr:`Method.Settings`, declared
   beside the method, from which the CLI makes its flags,
 - whether it also runs on the neural route (DQN, TD3: :mod:`rlaf_learn.experiments.neural`),
-  where there is no table: a method whose reward is a function of the DFA step
-  alone gives it as :meth:`Method.automaton_reward`.
+  where there is no table (:meth:`Method.neural_reward`; a method whose reward is a
+  function of the DFA step alone gives it as :meth:`Method.automaton_reward`).
 
 Methods are looked up by name in :data:`METHODS`; :func:`register_method`
 adds one without touching the runner or the CLI.
@@ -27,9 +27,11 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import gymnasium as gym
 import numpy as np
 
 from rlaf_learn.agents.q_learning import Observer, QLearner, RewardTable
+from rlaf_learn.agents.replay import RewardFn, letter_reward
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
 from rlaf_spec.errors import RlafError
@@ -67,7 +69,7 @@ class Method:
     counterfactual: ClassVar[bool] = False
     #: The reward is learned from the DFA's preferences (RLAF), not given.
     learned: ClassVar[bool] = False
-    #: The method also runs on the neural route (it has an :meth:`automaton_reward`).
+    #: The method also runs on the neural route (it has a :meth:`neural_reward`).
     neural: ClassVar[bool] = False
 
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
@@ -85,6 +87,15 @@ class Method:
         #: The agent's Q-values before any update (0: every untried action looks as good
         #: as an unpunished one).
         self.q_init = 0.0
+
+    @classmethod
+    def neural_reward(cls, dfa: DFA, env: gym.Env[Any, Any], settings: Any, gamma: float
+                      ) -> RewardFn | None:
+        """The method's reward on the neural route, for the replayed transitions of a
+        product of ``env`` (unwrapped: the env itself) and ``dfa``; by default its
+        :meth:`automaton_reward`; ``None``: the method runs on the tabular route only."""
+        fn = cls.automaton_reward(dfa, gamma)
+        return None if fn is None else letter_reward(dfa, fn)
 
     @classmethod
     def automaton_reward(cls, dfa: DFA, gamma: float

@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from rlaf_learn.agents.q_learning import QLearner, RewardTable
+from rlaf_learn.agents.replay import RewardFn, Transitions
 from rlaf_learn.feedback.preferences import preferences
 from rlaf_learn.feedback.scoring import (
     ScoreWeights,
@@ -70,11 +71,14 @@ from rlaf_learn.methods.base import Method, register_method
 from rlaf_learn.methods.rlaf import check_distance
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec import DFA
+from rlaf_spec.analysis import distances, next_subgoals, rejecting_sinks
 
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["OnlineSettings", "fit_potential", "relabel_windows", "shaped_table"]
+__all__ = ["OnlineSettings", "fit_potential", "neural_potential", "relabel_windows",
+           "shaped_table"]
 
 
 @dataclass(frozen=True)
@@ -237,6 +241,51 @@ def shaped_table(product: TabularProduct, phi: np.ndarray, gamma: float,
     return RewardTable.ending(np.ascontiguousarray(np.where(live, r, 0.0), dtype=np.float64))
 
 
+def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float) -> RewardFn:
+    """``online``'s reward for replayed transitions (the neural route): the base reward of
+    :func:`shaped_table` plus ``gamma phi(s', q') - phi(s, q)``, with ``phi`` the value prior
+    read off observations.
+
+    ``phi(s, q)`` is minus the discounted cost of the steps predicted to acceptance: the
+    env's distance (``env.obs_distances``, in steps) from ``s`` to the nearest next
+    subgoal of ``q``, then ``env.subgoal_gap()`` per further DFA level; 0 in done
+    states. An env without ``obs_distances`` (or ``distance="none"``) gives the levels
+    alone. The potential is not refitted on this route: on the tabular route refits added
+    nothing measurable to the prior (docs/results.md, the ablation of ``online``).
+    """
+    c, g = settings.step_cost, gamma
+    n_q = dfa.states
+    dist = distances(dfa)
+    done = np.zeros(n_q, bool)
+    done[list(dfa.accepting)] = True
+    sink = np.zeros(n_q, bool)
+    sink[list(rejecting_sinks(dfa))] = True
+    done |= sink
+    to_go = np.array([max(dist[q] - 1.0, 0.0) if np.isfinite(dist[q]) else 0.0
+                      for q in range(n_q)])
+    goals = [sorted(next_subgoals(dfa, q)) if not done[q] else [] for q in range(n_q)]
+    measure = getattr(env, "obs_distances", None) if settings.distance != "none" else None
+    gap = float(env.subgoal_gap()) if hasattr(env, "subgoal_gap") else 1.0
+
+    def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+        steps = gap * to_go[q]
+        if measure is not None:
+            d = measure(obs.get("", obs))
+            near = np.zeros(q.size)
+            for k in np.unique(q).tolist():
+                at = q == k
+                if goals[k]:
+                    near[at] = np.min([d[p][at] for p in goals[k] if p in d] or [0.0], axis=0)
+            steps = steps + near
+        return np.where(done[q], 0.0, -c * (1.0 - g ** steps) / (1.0 - g))
+
+    def reward(t: Transitions) -> np.ndarray:
+        base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
+        return base + g * phi(t.next_obs, t.next_q) - phi(t.obs, t.q)
+
+    return reward
+
+
 @register_method
 class OnlineMethod(Method):
     """RLAF, online: a potential learned from the agent's own relabelled windows."""
@@ -248,6 +297,12 @@ class OnlineMethod(Method):
     settings: OnlineSettings
     counterfactual = True
     learned = True
+    neural = True
+
+    @classmethod
+    def neural_reward(cls, dfa: DFA, env: Any, settings: Any, gamma: float) -> RewardFn:
+        """The value-prior potential (:func:`neural_potential`), not refitted."""
+        return neural_potential(dfa, env, settings, gamma)
 
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:

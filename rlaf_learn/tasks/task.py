@@ -49,7 +49,7 @@ from collections.abc import Callable, Collection, Hashable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import gymnasium as gym
 
@@ -208,6 +208,10 @@ def check_env_name(env: str) -> None:
                     "register_task name)")
 
 
+def _text(where: str | Callable[[], str]) -> str:
+    return where() if callable(where) else where
+
+
 class CheckedLabeller:
     """A user's labeller whose every answer is checked against the spec's propositions.
 
@@ -222,14 +226,21 @@ class CheckedLabeller:
         self.seen: set[str] = set()
 
     def __call__(self, env: gym.Env[Any, Any], obs: Any, info: dict[str, Any],
-                 where: str = "") -> frozenset[str]:
+                 where: str | Callable[[], str] = "") -> frozenset[str]:
         try:
             out = self.fn(env, obs, info)
         except RlafError:
             raise
         except Exception as exc:
-            raise RlafError(f"labeller {self.name}{where} raised {type(exc).__name__}: "
-                            f"{exc}") from None
+            raise RlafError(f"labeller {self.name}{_text(where)} raised "
+                            f"{type(exc).__name__}: {exc}") from None
+        if isinstance(out, set | frozenset) and out <= self.props:  # the usual case, fast
+            self.seen |= out
+            return frozenset(out)
+        self._refuse(out, _text(where))
+
+    def _refuse(self, out: Any, where: str) -> NoReturn:
+        """The error of a result that is not a set of the spec's propositions."""
         if not isinstance(out, set | frozenset):
             raise RlafError(f"labeller {self.name}{where} returned {out!r} (of type "
                             f"{type(out).__name__}); it must return a set of proposition "
@@ -246,8 +257,7 @@ class CheckedLabeller:
             raise RlafError(f"labeller {self.name}{where} returned {unknown[0]!r}, which the "
                             f"spec does not declare (it declares {', '.join(sorted(self.props))})"
                             f"{hint}")
-        self.seen |= out
-        return frozenset(out)
+        raise AssertionError("unreachable: a set of declared propositions is accepted")
 
     def unseen(self) -> list[str]:
         """The spec's propositions this labeller has never made true."""
@@ -372,7 +382,7 @@ class Task:
         inner = env.unwrapped
 
         def labeller(obs: Any, info: dict[str, Any]) -> frozenset[str]:
-            return checked(inner, obs, info, f" on observation {obs!r}")
+            return checked(inner, obs, info, lambda: f" on observation {obs!r}")
 
         return LabelCoverage(ProductWrapper(env, self.dfa, labeller, **kwargs), checked)
 

@@ -1,0 +1,177 @@
+"""The neural route of ``rlaf train`` (--agent dqn / td3), end to end as a user runs it.
+
+A user's env module is written into an empty folder (as docs/your-environment.md
+does): a corridor with a Box observation and two actions (DQN) and a point on a
+line with a Box action (TD3), each labelled ``goal`` at its end, with the spec
+``F goal``. Their optima are known in closed form.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from rlaf_learn.agents.q_learning import QConfig
+from rlaf_learn.cli import main
+from rlaf_learn.experiments.config import TrainConfig, resolve
+from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
+
+TOYS = '''
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class Corridor(gym.Env):
+    """Cells 0..5 seen as x / 5 in a Box; actions left, right; goal at 5; start at 0."""
+
+    observation_space = spaces.Box(0.0, 1.0, (1,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = 0
+        return np.array([self.x / 5], np.float32), {}
+
+    def step(self, action):
+        self.x = min(5, max(0, self.x + (1 if int(action) == 1 else -1)))
+        return np.array([self.x / 5], np.float32), 0.0, False, False, {}
+
+
+class Line(gym.Env):
+    """A point on [-1, 1] starting at 0.9, moving up to 0.2 a step; goal within 0.1 of 0."""
+
+    observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = 0.9
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action):
+        self.x = float(np.clip(self.x + 0.2 * float(np.clip(action[0], -1, 1)), -1, 1))
+        return np.array([self.x], np.float32), 0.0, False, False, {}
+
+
+def corridor_goal(env, obs, info):
+    return {"goal"} if env.x == 5 else set()
+
+
+def line_goal(env, obs, info):
+    return {"goal"} if abs(env.x) <= 0.1 else set()
+'''
+
+CORRIDOR = ["--env", "toys:Corridor", "--labeller", "toys:corridor_goal", "--spec",
+            "goal.ltl", "--max-episode-steps", "20"]
+LINE = ["--env", "toys:Line", "--labeller", "toys:line_goal", "--spec", "goal.ltl",
+        "--max-episode-steps", "20"]
+
+#: Episodes of at most 20 steps (the toys are not registered with a step limit).
+STEPS_20 = QConfig(max_episode_steps=20)
+
+
+@pytest.fixture
+def folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    (tmp_path / "toys.py").write_text(textwrap.dedent(TOYS))
+    (tmp_path / "goal.ltl").write_text("task reach\nprops goal\nformula F goal\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "toys", raising=False)
+    return tmp_path
+
+
+def _summary(run: Path) -> dict[str, object]:
+    return json.loads((run / "summary.json").read_text())
+
+
+def test_auto_picks_dqn_and_crm_learns_the_corridor(folder: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["train", *CORRIDOR, "--method", "crm", "--steps", "2500",
+                 "--dqn-learning-starts", "500", "--dqn-epsilon-decay-steps", "1000",
+                 "--out", "run"]) == 0
+    err = capsys.readouterr().err
+    assert "agent: dqn (--agent auto: toys:Corridor has a Box observation and Discrete " \
+           "actions)" in err
+    s = _summary(folder / "run")
+    assert s["agent"] == "dqn" and s["counterfactual"] is True
+    assert s["success_rate"] == 1.0 and s["mean_length"] == 5.0  # the optimum: 5 moves
+    for name in ("config.json", "metrics.csv", "eval.csv", "learning_curve.png"):
+        assert (folder / "run" / name).is_file()
+    with open(folder / "run" / "eval.csv") as f:
+        rows = list(csv.DictReader(f))
+    # The fair clock: a point every 640 env steps, taken at the end of the episode past it.
+    assert [int(r["env_steps"]) // 640 for r in rows[:3]] == [1, 2, 3]
+
+
+def test_td3_learns_the_line(folder: Path) -> None:
+    config = resolve(TrainConfig(env="toys:Line", labeller="toys:line_goal", spec="goal.ltl",
+                                 method="known", steps=3000, agent_type="td3",
+                                 agent=STEPS_20))
+    assert config.td3.max_episode_steps == 20 == config.agent.max_episode_steps
+    s = train(config, folder / "run")
+    # From 0.9 the goal (|x| <= 0.1) is 4 full-speed steps away.
+    assert s["success_rate"] == 1.0 and s["mean_length"] <= 5.0, s
+
+
+def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path) -> None:
+    config = TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal", spec="goal.ltl",
+                         method="rm", steps=2600, agent_type="dqn", agent=STEPS_20,
+                         checkpoint_seconds=1e9)
+    train(config, folder / "whole")
+    calls = []
+
+    def stop() -> bool:
+        calls.append(1)
+        return len(calls) == 2
+
+    with pytest.raises(TrainingInterrupted):
+        train(config, folder / "part", should_stop=stop)
+    assert not (folder / "part" / "summary.json").exists()
+    resume(folder / "part")
+    for name in ("metrics.csv", "eval.csv"):
+        whole = (folder / "whole" / name).read_text()
+        part = (folder / "part" / name).read_text()
+        if name == "eval.csv":  # wall times differ
+            whole, part = ([row.split(",")[:1] + row.split(",")[2:] for row in t.splitlines()]
+                           for t in (whole, part))
+        assert whole == part, name
+    a, b = _summary(folder / "whole"), _summary(folder / "part")
+    timed = {k for k in a if k.endswith("_s") or k == "steps_per_s"}
+    assert {k: v for k, v in a.items() if k not in timed} == \
+        {k: v for k, v in b.items() if k not in timed}
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--method", "dynamic"], "--method dynamic runs on the tabular route only (it needs the "
+                              "product's tables); with --agent dqn choose one of known, "
+                              "shaping, rm, crm, lpopl, online"),
+    (["--method", "crm", "--agent", "td3"], "--agent td3 needs bounded Box actions; "
+                                            "toys:Corridor has Discrete(2): use --agent dqn"),
+    (["--method", "crm", "--dqn-batch-size", "0"], "batch_size=0 (--dqn-batch-size) must be"),
+])
+def test_neural_route_errors_are_one_line(folder: Path, capsys: pytest.CaptureFixture[str],
+                                          argv: list[str], message: str) -> None:
+    assert main(["train", *CORRIDOR, *argv, "--out", "run"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not (folder / "run" / "config.json").exists()
+
+
+def test_a_bad_width_list_is_an_argparse_error(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--env", "rlaf/IronSword-v0", "--dqn-hidden", "64,x", "--out", "r"])
+    assert exc.value.code == 2
+    assert "argument --dqn-hidden: invalid comma-separated integers value: '64,x'" in \
+        capsys.readouterr().err
+
+
+def test_line_td3_is_picked_for_box_actions(folder: Path) -> None:
+    config = resolve(TrainConfig(env="toys:Line", labeller="toys:line_goal", spec="goal.ltl",
+                                 method="crm", agent=STEPS_20))
+    assert config.agent_type == "td3" and config.steps == 100_000
