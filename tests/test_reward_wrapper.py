@@ -13,6 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import rlaf_learn  # noqa: F401  (registers the environments)
 from rlaf_learn.tasks.product import ProductWrapper
 from rlaf_learn.tasks.reward_wrapper import ProductRewardWrapper
+from rlaf_spec.errors import RlafError
 
 ENV = "rlaf/BuildingBridgeContinuous-v0"
 
@@ -75,3 +76,50 @@ def test_stable_baselines3_td3_trains_on_it() -> None:
     expected = [shaped(o, int(a), u, o2, int(b), frozenset())
                 for o, a, u, o2, b in zip(obs, q, act, nxt, q2, strict=True)]
     assert np.allclose(buf.rewards[:300, 0], expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("mode", ["dict", "flat"])
+def test_step_reward_is_the_neural_routes_reward_of_the_step(mode: str) -> None:
+    from rlaf_learn.agents.replay import Transitions, encode_letter
+    from rlaf_learn.methods import get_method, step_reward
+    from rlaf_learn.methods.online import OnlineSettings
+
+    product = ProductWrapper(gym.make(ENV), observation=mode)
+    env = ProductRewardWrapper(product, step_reward("online", product))
+    settings = OnlineSettings(distance="euclidean")
+    fn = get_method("online").neural_reward(product.dfa, product.unwrapped, settings, 0.99)
+    assert fn is not None
+    obs, info = env.reset(seed=0)
+    q = info["dfa_state"]
+    for a in ([-1.0, -1.0], [0.0, -1.0], [1.0, 1.0]):
+        obs2, r, *_, info = env.step(np.array(a, np.float32))
+        x, x2 = (obs["env"], obs2["env"]) if mode == "dict" else (obs[:2], obs2[:2])
+        t = Transitions({"": x[None]}, np.array([q]), np.array([a]), {"": x2[None]},
+                        np.array([info["dfa_state"]]),
+                        np.array([encode_letter(product.dfa, info["labels"])]),
+                        np.array([False]), np.array([False]), np.array([np.nan]))
+        assert r == pytest.approx(float(fn(t)[0]))
+        obs, q = obs2, info["dfa_state"]
+    # Moving towards the nearest first subgoal (wood, up and left) beats moving away.
+    first, _ = env.reset(seed=0)
+    towards = env.step(np.array([-1.0, -1.0], np.float32))[1]
+    env.reset(seed=0)
+    away = env.step(np.array([1.0, 1.0], np.float32))[1]
+    assert towards > away
+    with pytest.raises(RlafError, match="runs on the tabular route only"):
+        step_reward("static", product)
+
+
+def test_sb3_sac_trains_on_the_online_potential() -> None:
+    try:
+        from stable_baselines3 import SAC
+    except ImportError as exc:
+        pytest.skip(f"stable-baselines3 is not installed (the sb3 extra): {exc}")
+    from rlaf_learn.methods import step_reward
+
+    product = ProductWrapper(gym.make(ENV), observation="dict")
+    env = ProductRewardWrapper(product, step_reward("online", product))
+    model = SAC("MultiInputPolicy", env, learning_starts=100, batch_size=32, buffer_size=1_000,
+                policy_kwargs={"net_arch": [32, 32]}, seed=0, device="cpu", verbose=0)
+    model.learn(300)
+    assert model.num_timesteps == 300 and model._n_updates > 0

@@ -14,6 +14,7 @@ of its cells (``radius < 0.5``, so at most one holds at a time), and
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from gymnasium import spaces
 from rlaf_learn.envs.base import LabelledEnv
 from rlaf_learn.envs.grid import grid_model
 from rlaf_learn.envs.layouts import Layout, draw_disc, draw_layout, draw_text, parse_layout
+from rlaf_spec.errors import RlafError
 
 __all__ = ["ContinuousGridWorld", "velocity_plan"]
 
@@ -77,6 +79,7 @@ class ContinuousGridWorld(LabelledEnv):
         }
         self._centres = [(x, y, p) for p, xy in self.objects.items() for x, y in xy.tolist()]
         self._free_cells = grid_model(self.layout).valid_states
+        self._cell_distances: Mapping[str, np.ndarray] | None = None
         r0, c0 = self.layout.start
         self.start = np.array([c0 + 0.5, r0 + 0.5])
         self.pos = self.start.copy()
@@ -116,12 +119,29 @@ class ContinuousGridWorld(LabelledEnv):
         """The positions ``(B, 2)`` in cells of a batch of observations ``(B, ...)``."""
         return np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)[:, :2]
 
-    def obs_distances(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        """For a batch of observations, the straight-line distance in env steps at full
-        speed to the nearest disc of each proposition (0 inside): :meth:`distance` read off
-        observations, for rewards of replayed transitions (the neural route's potential)."""
+    def obs_distances(self, obs: np.ndarray, kind: str = "graph") -> dict[str, np.ndarray]:
+        """For a batch of observations, the distance in env steps at full speed to the
+        nearest place where each proposition holds, read off the observations (for rewards
+        of replayed transitions: the neural route's potential).
+
+        ``graph``: the shortest path on the layout's grid, around obstacles, from the
+        cell of the position to a cell of the proposition; ``euclidean``: the straight
+        line to the nearest disc (0 inside; :meth:`distance`), through obstacles;
+        ``none``: 0.
+        """
         xy = self.obs_positions(obs)
         out = {}
+        if kind == "none":
+            return {p: np.zeros(len(xy)) for p in self.objects}
+        if kind == "graph":
+            w, h = self.layout.width, self.layout.height
+            col = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, w - 1)
+            row = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, h - 1)
+            cells = self._grid_distances()
+            return {p: d[row * w + col] / self.speed for p, d in cells.items()}
+        if kind != "euclidean":
+            raise RlafError(f"unknown distance {kind!r} for {type(self).__name__}; choose "
+                            "graph, euclidean or none")
         for p, centres in self.objects.items():
             if not len(centres):
                 out[p] = np.full(len(xy), np.inf)
@@ -131,17 +151,29 @@ class ContinuousGridWorld(LabelledEnv):
             out[p] = np.maximum(d - self.radius, 0.0) / self.speed
         return out
 
-    def subgoal_gap(self) -> float:
+    def _grid_distances(self) -> Mapping[str, np.ndarray]:
+        """Shortest paths in cell moves on the layout's grid, per proposition and cell."""
+        if self._cell_distances is None:
+            self._cell_distances = grid_model(self.layout).distances
+        return self._cell_distances
+
+    def subgoal_gap(self, kind: str = "graph") -> float:
         """The typical distance between subgoals, in env steps at full speed: from each
-        disc of one proposition to the nearest disc of another, averaged over the discs
-        and the ordered pairs of propositions (at least one step)."""
+        place where one proposition holds to the nearest place of another (``kind`` as in
+        :meth:`obs_distances`), averaged over the places and the ordered pairs of
+        propositions (at least one step)."""
         gaps = []
         for p, a in self.objects.items():
-            for p2, b in self.objects.items():
-                if p2 != p and len(a) and len(b):
-                    d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
-                    gaps.append(float(np.maximum(d.min(axis=1) - self.radius, 0.0).mean()))
-        return max(1.0, float(np.mean(gaps)) / self.speed) if gaps else 1.0
+            if not len(a):
+                continue
+            d = self.obs_distances(self._centre_obs(a), kind)
+            gaps += [float(d[p2].mean()) for p2 in self.objects
+                     if p2 != p and np.isfinite(d[p2]).all()]
+        return max(1.0, float(np.mean(gaps))) if gaps else 1.0
+
+    def _centre_obs(self, xy: np.ndarray) -> np.ndarray:
+        """Observations whose positions are ``xy`` (for :meth:`obs_distances`)."""
+        return np.asarray(xy, dtype=np.float64)
 
     def _obs(self) -> np.ndarray:
         return self.pos.astype(np.float32)

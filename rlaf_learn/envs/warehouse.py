@@ -75,6 +75,10 @@ class WarehouseRobotics(ContinuousGridWorld):
         o = np.asarray(obs, dtype=np.float64).reshape(len(obs), -1)
         return o[:, :2] * np.array([self.layout.width, self.layout.height])
 
+    def _centre_obs(self, xy: np.ndarray) -> np.ndarray:
+        return np.asarray(xy, dtype=np.float64) / np.array([self.layout.width,
+                                                            self.layout.height])
+
     def _obs(self) -> np.ndarray:
         x, y = float(self.pos[0]), float(self.pos[1])
         near_object = min(math.hypot(cx - x, cy - y) for cx, cy, _ in self._centres) \

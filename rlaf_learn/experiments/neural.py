@@ -88,9 +88,6 @@ class NeuralRun:
     def env_steps(self) -> int:
         return self.agent_steps
 
-    def min_steps(self) -> int:
-        return 1
-
     def start(self) -> None:
         cls = DQN if self.config.agent_type == "dqn" else TD3
         self.agent = cls(self.product, self.agent_config, self.reward_fn,  # type: ignore[arg-type]

@@ -1,10 +1,13 @@
-"""The experiment runner of discrete tasks: one loop for every method, a run folder per run.
+"""The experiment runner: one loop for every method and both routes, a run folder per run.
 
 :func:`train` builds the product MDP of an env and its spec, asks the method
-(:mod:`rlaf_learn.methods`) for its reward, runs vectorised Q-learning
-(:mod:`rlaf_learn.agents.q_learning`) in chunks, evaluates the greedy policy now and
-then, lets the method re-fit its reward between rounds, and writes the run
-folder (DESIGN 6):
+(:mod:`rlaf_learn.methods`) for its reward, trains the agent in chunks,
+evaluates the greedy policy at the fair clock's points, lets the method re-fit
+its reward between rounds, and writes the run folder (DESIGN 6). The agent is
+vectorised tabular Q-learning (:mod:`rlaf_learn.agents.q_learning`) on the
+tabular route, or DQN / TD3 on the neural route (:mod:`rlaf_learn.experiments.neural`,
+``--agent``); both routes' runs have one interface, which :func:`_loop` drives.
+The run folder:
 
 - ``config.json``: the :class:`TrainConfig`, with every default filled in,
 - ``metrics.csv``: one row per finished training episode

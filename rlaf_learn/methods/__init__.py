@@ -10,7 +10,14 @@ all, in that order.
 """
 
 from rlaf_learn.methods import baselines, online, rlaf, transfer
-from rlaf_learn.methods.base import METHODS, Method, NoSettings, get_method, register_method
+from rlaf_learn.methods.base import (
+    METHODS,
+    Method,
+    NoSettings,
+    get_method,
+    register_method,
+    step_reward,
+)
 
 __all__ = ["METHODS", "Method", "NoSettings", "baselines", "get_method", "online",
-           "register_method", "rlaf", "transfer"]
+           "register_method", "rlaf", "step_reward", "transfer"]

@@ -30,8 +30,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from rlaf_learn.agents.observations import obs_parts
 from rlaf_learn.agents.q_learning import Observer, QLearner, RewardTable
-from rlaf_learn.agents.replay import RewardFn, letter_reward
+from rlaf_learn.agents.replay import RewardFn, Transitions, encode_letter, letter_reward
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
 from rlaf_spec.errors import RlafError
@@ -39,7 +40,7 @@ from rlaf_spec.errors import RlafError
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["METHODS", "Method", "NoSettings", "get_method", "register_method"]
+__all__ = ["METHODS", "Method", "NoSettings", "get_method", "register_method", "step_reward"]
 
 
 @dataclass(frozen=True)
@@ -169,3 +170,43 @@ def get_method(name: str) -> type[Method]:
         hint = f"did you mean {close[0]!r}? " if close else ""
         raise RlafError(f"unknown method {name!r}; {hint}choose one of "
                         + ", ".join(METHODS)) from None
+
+
+def step_reward(method: str, product: Any, settings: Any = None, gamma: float = 0.99
+                ) -> Callable[[Any, int, Any, Any, int, frozenset[str]], float]:
+    """A method's neural-route reward as a function of one step of ``product``, for
+    :class:`~rlaf_learn.tasks.reward_wrapper.ProductRewardWrapper` (any gymnasium agent,
+    e.g. stable-baselines3, then trains on it).
+
+    ``product`` is a :class:`~rlaf_learn.tasks.product.ProductWrapper` with
+    ``observation="dict"``, or ``"flat"`` over a ``Box`` env observation;
+    ``settings``: the method's (its defaults if ``None``).
+    """
+    kind = get_method(method)
+    dfa = product.dfa
+    fn = kind.neural_reward(dfa, product.unwrapped, settings or kind.Settings(), gamma)
+    if fn is None:
+        raise RlafError(f"--method {method} runs on the tabular route only; for a gymnasium "
+                        "agent choose one of " + ", ".join(m for m, k in METHODS.items()
+                                                           if k.neural))
+    mode = product.observation_mode
+    if mode == "dict":
+        parts = obs_parts(product.observation_space["env"])
+
+        def env_part(obs: Any) -> dict[str, np.ndarray]:
+            return {k: v[None] for k, v in parts.split(obs["env"]).items()}
+    elif mode == "flat":
+        def env_part(obs: Any) -> dict[str, np.ndarray]:
+            return {"": np.asarray(obs, dtype=np.float32)[None, :-dfa.states]}
+    else:
+        raise RlafError(f"step_reward needs a ProductWrapper with observation 'dict' or "
+                        f"'flat', not {mode!r}")
+
+    def reward(obs: Any, q: int, action: Any, obs2: Any, q2: int,
+               letter: frozenset[str]) -> float:
+        t = Transitions(env_part(obs), np.array([q]), np.asarray(action)[None], env_part(obs2),
+                        np.array([q2]), np.array([encode_letter(dfa, letter)]),
+                        np.array([False]), np.array([False]), np.array([np.nan]))
+        return float(fn(t)[0])
+
+    return reward

@@ -247,11 +247,13 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
     read off observations.
 
     ``phi(s, q)`` is minus the discounted cost of the steps predicted to acceptance: the
-    env's distance (``env.obs_distances``, in steps) from ``s`` to the nearest next
-    subgoal of ``q``, then ``env.subgoal_gap()`` per further DFA level; 0 in done
-    states. An env without ``obs_distances`` (or ``distance="none"``) gives the levels
-    alone. The potential is not refitted on this route: on the tabular route refits added
-    nothing measurable to the prior (docs/results.md, the ablation of ``online``).
+    env's distance of ``settings.distance`` (``env.obs_distances``, in steps; the
+    continuous grids give ``graph``, shortest paths around obstacles, and ``euclidean``)
+    from ``s`` to the nearest next subgoal of ``q``, then ``env.subgoal_gap()`` per
+    further DFA level; 0 in done states. An env without ``obs_distances`` (or
+    ``distance="none"``) gives the levels alone. The potential is not refitted on this
+    route: on the tabular route refits added nothing measurable to the prior
+    (docs/results.md, the ablation of ``online``).
     """
     c, g = settings.step_cost, gamma
     n_q = dfa.states
@@ -264,13 +266,14 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
     to_go = np.array([max(dist[q] - 1.0, 0.0) if np.isfinite(dist[q]) else 0.0
                       for q in range(n_q)])
     goals = [sorted(next_subgoals(dfa, q)) if not done[q] else [] for q in range(n_q)]
-    measure = getattr(env, "obs_distances", None) if settings.distance != "none" else None
-    gap = float(env.subgoal_gap()) if hasattr(env, "subgoal_gap") else 1.0
+    kind = settings.distance or "graph"
+    measure = getattr(env, "obs_distances", None) if kind != "none" else None
+    gap = float(env.subgoal_gap(kind)) if hasattr(env, "subgoal_gap") else 1.0
 
     def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
         steps = gap * to_go[q]
         if measure is not None:
-            d = measure(obs.get("", obs))
+            d = measure(obs.get("", obs), kind)
             near = np.zeros(q.size)
             for k in np.unique(q).tolist():
                 at = q == k
