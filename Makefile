@@ -23,12 +23,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e ".[dev]"
 	@touch $(STAMP)
 
-# Ray (`rlaf compare --backend ray`) and stable-baselines3 (the SB3 interop of
-# tasks/reward_wrapper.py) are optional extras; the tests run both, so
-# `make test` installs them (stable-baselines3 accepts the pinned torch).
+# Ray (`rlaf compare --backend ray`), stable-baselines3 (the SB3 interop of
+# tasks/reward_wrapper.py) and MiniGrid (the third-party env of the docs' neural route)
+# are optional extras; the tests run them all, so `make test` installs them
+# (stable-baselines3 accepts the pinned torch).
 RAYSTAMP := $(VENV)/.extras-installed
 $(RAYSTAMP): $(STAMP)
-	$(BIN)/pip install -q -e ".[dev,ray,sb3]"
+	$(BIN)/pip install -q -e ".[dev,ray,sb3,minigrid]"
 	@touch $(RAYSTAMP)
 
 # The reference compiler (ltlf2dfa 2.0.0 + MONA) lives in its own venv and is

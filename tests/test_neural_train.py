@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from rlaf_learn.agents.observations import DroppedPartsWarning
 from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.cli import main
 from rlaf_learn.experiments.config import TrainConfig, resolve
@@ -175,3 +176,55 @@ def test_line_td3_is_picked_for_box_actions(folder: Path) -> None:
     config = resolve(TrainConfig(env="toys:Line", labeller="toys:line_goal", spec="goal.ltl",
                                  method="crm", agent=STEPS_20))
     assert config.agent_type == "td3" and config.steps == 100_000
+
+
+MINIGRID = Path(__file__).resolve().parents[1] / "docs" / "examples" / "minigrid"
+
+
+@pytest.fixture
+def minigrid_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The worked example's files (docs/examples/minigrid) in an empty folder."""
+    try:
+        import minigrid  # noqa: F401
+    except ImportError as exc:
+        pytest.skip(f"minigrid is not installed (the minigrid extra; make test installs it): "
+                    f"{exc}")
+    for name in ("minigrid_labels.py", "doorkey.ltl", "goal.ltl"):
+        (tmp_path / name).write_text((MINIGRID / name).read_text())
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.delitem(sys.modules, "minigrid_labels", raising=False)
+    return tmp_path
+
+
+def test_the_minigrid_labeller_names_key_door_and_goal(minigrid_folder: Path) -> None:
+    import gymnasium as gym
+    import minigrid_labels  # type: ignore[import-not-found]
+
+    env = gym.make("MiniGrid-DoorKey-5x5-v0")
+    env.reset(seed=0)
+    u = env.unwrapped
+    assert minigrid_labels.doorkey(u, None, {}) == set()
+    cells = {c.type: c for c in u.grid.grid if c is not None}
+    u.carrying = cells["key"]
+    assert minigrid_labels.doorkey(u, None, {}) == {"key"}
+    cells["door"].is_open = True
+    assert minigrid_labels.doorkey(u, None, {}) == {"key", "door"}
+    u.agent_pos = next((i % u.width, i // u.width) for i, c in enumerate(u.grid.grid)
+                       if c is not None and c.type == "goal")
+    assert minigrid_labels.doorkey(u, None, {}) == {"key", "door", "goal"}
+
+
+def test_minigrid_trains_on_the_neural_route_without_its_text_mission(
+        minigrid_folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["train", "--env", "minigrid:MiniGrid-DoorKey-5x5-v0", "--labeller",
+            "minigrid_labels:doorkey", "--spec", "doorkey.ltl", "--max-episode-steps", "50",
+            "--method", "crm", "--steps", "700", "--dqn-learning-starts", "200",
+            "--dqn-batch-size", "32", "--final-eval-episodes", "5", "--out", "run"]
+    with pytest.warns(DroppedPartsWarning, match=r"dropped .*: mission \(MissionSpace\)"):
+        assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "agent: dqn (--agent auto: minigrid:MiniGrid-DoorKey-5x5-v0 has a Dict " \
+           "observation and Discrete actions)" in err
+    s = _summary(minigrid_folder / "run")
+    assert s["agent"] == "dqn" and s["episodes"] >= 14 and s["updates"] > 0

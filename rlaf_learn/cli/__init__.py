@@ -18,9 +18,13 @@ import importlib
 import logging
 import os
 import sys
+import warnings
 from collections.abc import Sequence
-from typing import NoReturn
+from pathlib import Path
+from typing import NoReturn, TextIO
 
+import rlaf_learn
+import rlaf_spec
 from rlaf_spec.errors import RlafError, SpecError
 
 #: Modules that contribute sub-commands, in the order `rlaf --help` lists them.
@@ -51,8 +55,24 @@ class _StderrHandler(logging.Handler):
         print(f"rlaf: {record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
 
 
+_default_showwarning = warnings.showwarning
+_PACKAGES = tuple(str(Path(m.__file__).parent) for m in (rlaf_learn, rlaf_spec)
+                  if m.__file__ is not None)
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str,
+                  lineno: int, file: TextIO | None = None, line: str | None = None) -> None:
+    """rlaf's own warnings (e.g. dropped observation parts) as ``rlaf: warning:`` lines,
+    like its log warnings; everyone else's as Python shows them."""
+    if filename.startswith(_PACKAGES):
+        print(f"rlaf: warning: {message}", file=file or sys.stderr)
+    else:
+        _default_showwarning(message, category, filename, lineno, file, line)
+
+
 def _configure_logging() -> None:
     # The library logs and never prints (house style); the CLI shows its warnings.
+    warnings.showwarning = _show_warning
     root = logging.getLogger("rlaf_learn")
     if not any(isinstance(h, _StderrHandler) for h in root.handlers):
         root.addHandler(_StderrHandler(logging.WARNING))
