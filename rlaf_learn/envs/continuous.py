@@ -134,11 +134,21 @@ class ContinuousGridWorld(LabelledEnv):
         if kind == "none":
             return {p: np.zeros(len(xy)) for p in self.objects}
         if kind == "graph":
+            # Through the cell of the position or one of its eight neighbours: the straight
+            # line to that cell's centre, then the grid's shortest path from there, to the
+            # edge of the target disc. Continuous in the position (a cell-wise distance is
+            # flat inside a cell, and TD3's actor then finds no slope to follow).
             w, h = self.layout.width, self.layout.height
-            col = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, w - 1)
-            row = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, h - 1)
-            cells = self._grid_distances()
-            return {p: d[row * w + col] / self.speed for p, d in cells.items()}
+            col = np.floor(xy[:, 0]).astype(np.int64)
+            row = np.floor(xy[:, 1]).astype(np.int64)
+            dc, dr = np.meshgrid([-1, 0, 1], [-1, 0, 1])
+            cc = np.clip(col[:, None] + dc.ravel()[None], 0, w - 1)  # (B, 9)
+            rr = np.clip(row[:, None] + dr.ravel()[None], 0, h - 1)
+            line = np.hypot(xy[:, 0, None] - (cc + 0.5), xy[:, 1, None] - (rr + 0.5))
+            for p, d in self._grid_distances().items():
+                via = (d[rr * w + cc] + line).min(axis=1)
+                out[p] = np.maximum(via - self.radius, 0.0) / self.speed
+            return out
         if kind != "euclidean":
             raise RlafError(f"unknown distance {kind!r} for {type(self).__name__}; choose "
                             "graph, euclidean or none")
