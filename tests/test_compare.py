@@ -91,10 +91,15 @@ def test_grid_varies_env_method_seed_and_takes_settings_from_the_base() -> None:
     assert Job.from_json(json.loads(json.dumps(jobs[1].to_json()))) == jobs[1]
     assert [j.key for j in grid(base())] == ["rlaf_IronSword-v0/known/seed0"]
     bad: dict[str, Any]
-    for bad in ({"methods": []}, {"seeds": 0}, {"envs": ["rlaf/IronSwordContinuous-v0"]},
+    # A tabular-only method on a continuous env (no table; the neural route lacks it).
+    for bad in ({"methods": []}, {"seeds": 0},
+                {"envs": ["rlaf/IronSwordContinuous-v0"], "methods": ["static"]},
                 {"methods": ["nope"]}, {"settings": {"rm": None}}, {"seeds": [1, 1]}):
         with pytest.raises(RlafError):
             grid(base(), **bad)
+    # The automaton baselines run there, on TD3.
+    (job,) = grid(base(), envs=["rlaf/IronSwordContinuous-v0"], methods=["crm"], seeds=1)
+    assert resolve(job.config).agent_type == "td3"
 
 
 def test_the_key_of_a_job_is_its_resolved_config() -> None:

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import pytest
 
-from rlaf_learn.agents.observations import DroppedPartsWarning
 from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.cli import main
 from rlaf_learn.experiments.config import TrainConfig, resolve
@@ -221,9 +220,11 @@ def test_minigrid_trains_on_the_neural_route_without_its_text_mission(
             "minigrid_labels:doorkey", "--spec", "doorkey.ltl", "--max-episode-steps", "50",
             "--method", "crm", "--steps", "700", "--dqn-learning-starts", "200",
             "--dqn-batch-size", "32", "--final-eval-episodes", "5", "--out", "run"]
-    with pytest.warns(DroppedPartsWarning, match=r"dropped .*: mission \(MissionSpace\)"):
-        assert main(argv) == 0
+    assert main(argv) == 0
     err = capsys.readouterr().err
+    # The text mission is dropped with one warning, in the CLI's own words.
+    assert err.count("rlaf: warning: observation parts dropped (no fixed-size encoding): "
+                     "mission (MissionSpace)") == 1, err
     assert "agent: dqn (--agent auto: minigrid:MiniGrid-DoorKey-5x5-v0 has a Dict " \
            "observation and Discrete actions)" in err
     s = _summary(minigrid_folder / "run")

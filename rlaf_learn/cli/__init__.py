@@ -55,7 +55,9 @@ class _StderrHandler(logging.Handler):
         print(f"rlaf: {record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
 
 
-_default_showwarning = warnings.showwarning
+#: The standard library's own warning printer (what is installed unless someone, e.g.
+#: a test recording warnings, has put another in its place).
+_default_showwarning = getattr(warnings, "_showwarning_orig", warnings.showwarning)
 _PACKAGES = tuple(str(Path(m.__file__).parent) for m in (rlaf_learn, rlaf_spec)
                   if m.__file__ is not None)
 
@@ -72,7 +74,8 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 
 def _configure_logging() -> None:
     # The library logs and never prints (house style); the CLI shows its warnings.
-    warnings.showwarning = _show_warning
+    if warnings.showwarning is _default_showwarning:  # never replace a recorder
+        warnings.showwarning = _show_warning
     root = logging.getLogger("rlaf_learn")
     if not any(isinstance(h, _StderrHandler) for h in root.handlers):
         root.addHandler(_StderrHandler(logging.WARNING))
