@@ -14,7 +14,7 @@ The agent acts in whole episodes (its ``run`` returns only between them, so
 that a checkpoint is exact), so an evaluation point is taken at the end of the
 first episode at or past it, and the budget may be passed by part of one
 episode. The optimal length of a continuous task is not known: its criterion
-is the greedy success rate alone.
+is the greedy success rate alone (a grid trained by DQN has its optimum).
 """
 
 from __future__ import annotations
@@ -30,11 +30,14 @@ from rlaf_learn.agents.dqn import DQN
 from rlaf_learn.agents.off_policy import OffPolicyAgent
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.td3 import TD3
+from rlaf_learn.envs.registry import entry
 from rlaf_learn.experiments.checkpoint import Checkpoint, restore_rng, rng_state, save_checkpoint
 from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.episode_log import EpisodeLog
 from rlaf_learn.methods import get_method
-from rlaf_learn.tasks.task import neural_product
+from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.tasks.solve import optimal_steps
+from rlaf_learn.tasks.task import is_user_env, neural_product
 from rlaf_spec.errors import RlafError
 
 __all__ = ["NeuralRun"]
@@ -61,7 +64,11 @@ class NeuralRun:
         if fn is None:  # resolve() has checked; a method registered since has not
             raise RlafError(f"--method {config.method} has no reward for the neural route")
         self.reward_fn = fn
-        self.optimal: int | None = None  # not known without a model
+        # The optimum is known where the env has a model (a grid trained by DQN); the
+        # criterion of a continuous task is the success rate alone.
+        self.optimal: int | None = None
+        if not is_user_env(config.env) and entry(config.env).discrete:
+            self.optimal = optimal_steps(TabularProduct.from_env(config.env, config.spec))
         self.rng = np.random.default_rng([config.seed, 0])
         self.eval_rng = np.random.default_rng([config.seed, 1])
         self.log = EpisodeLog()
