@@ -196,7 +196,7 @@ class TrainConfig:
 
 
 def neural_methods() -> list[str]:
-    """The methods that run on the neural route (those with an automaton reward)."""
+    """The methods that run on the neural route (:attr:`Method.neural`), by name."""
     return [m for m, kind in METHODS.items() if kind.neural]
 
 
@@ -234,10 +234,6 @@ def _spaces(config: TrainConfig) -> tuple[gym.Space[Any], gym.Space[Any]]:
         env.close()
 
 
-def _space_name(space: gym.Space[Any]) -> str:
-    return type(space).__name__ if not isinstance(space, spaces.Discrete) else "Discrete"
-
-
 def _agent_type(config: TrainConfig, e: EnvEntry) -> tuple[AgentType, str]:
     """The route ``--agent`` names, ``auto`` decided and checked against the env; and why."""
     kind = config.agent_type
@@ -251,7 +247,8 @@ def _agent_type(config: TrainConfig, e: EnvEntry) -> tuple[AgentType, str]:
     if kind == "auto" and isinstance(obs, spaces.Discrete):
         # a user's env with a Discrete observation is enumerated
         return "tabular", f"{config.env} has a Discrete observation"
-    why = f"{config.env} has a {_space_name(obs)} observation and {_space_name(act)} actions"
+    why = (f"{config.env} has a {type(obs).__name__} observation and {type(act).__name__} "
+           "actions")
     if kind == "auto":
         kind = "dqn" if isinstance(act, spaces.Discrete) else "td3"
     assert kind in ("dqn", "td3")
