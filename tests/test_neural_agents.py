@@ -388,3 +388,21 @@ def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path)
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert straight.rng.random() == resumed.rng.random()
+
+
+@pytest.mark.parametrize("kind", ["dqn", "td3"])
+def test_evaluating_in_several_copies_is_evaluating_one_episode_after_another(kind: str) -> None:
+    make, cls, config = ((grid_product, DQN, DQNConfig(max_episode_steps=12, learning_starts=50,
+                                                       batch_size=16, hidden=(16,)))
+                         if kind == "dqn" else
+                         (line_product, TD3, TD3Config(max_episode_steps=12, learning_starts=50,
+                                                       batch_size=16, hidden=(16,))))
+    product = make()
+    agent = cls(product, config, sparse(F_GOAL), np.random.default_rng(0))  # type: ignore[arg-type]
+    agent.run(product, 300)  # half-trained: some episodes succeed, some time out
+    one = agent.evaluate(make(), 17, np.random.default_rng(5))
+    side_by_side = agent.evaluate([make() for _ in range(4)], 17, np.random.default_rng(5))
+    for a, b in ((one.success, side_by_side.success), (one.length, side_by_side.length),
+                 (one.true_return, side_by_side.true_return)):
+        assert np.array_equal(a, b)
+    assert len(set(one.length.tolist())) > 1  # episodes of different lengths interleave

@@ -99,6 +99,10 @@ class DQN(OffPolicyAgent):
         with torch.no_grad():
             return self.q_net(*self._inputs(obs, q)).numpy()
 
+    def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
+        values = self.q_values(obs, q)
+        return (self._action_start + greedy_actions(values, np.zeros(values.shape))).tolist()
+
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon():
             return self._random_action()

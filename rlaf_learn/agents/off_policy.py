@@ -25,8 +25,10 @@ matters only for counterfactual replay from another DFA state.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -194,25 +196,50 @@ class OffPolicyAgent:
         live = self.automaton.live
         return {"random_start": True, "dfa_state": int(live[self.rng.integers(live.size)])}
 
-    def evaluate(self, product: ProductWrapper, n_episodes: int, rng: np.random.Generator
-                 ) -> EvalResult:
-        """Greedy episodes from the start state (resets seeded from ``rng``, not the agent's)."""
-        success, length, ret = [], [], []
-        for _ in range(n_episodes):
-            obs, info = product.reset(seed=int(rng.integers(2**31)))
-            n, total, accepted = 0, 0.0, bool(info["accepted"])
-            ended = accepted or bool(info["rejected"])
-            while not ended:
-                obs, _, terminated, truncated, info = product.step(self.act(obs))
-                n += 1
-                total += float(info["known_reward"])
-                accepted = bool(info["accepted"])
-                ended = terminated or truncated or n >= self.max_episode_steps
-            success.append(accepted)
-            length.append(n)
-            ret.append(total)
-        return EvalResult(np.array(success, bool), np.array(length, np.int64),
-                          np.array(ret, np.float64))
+    def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
+        """The greedy actions of a batch of observation parts and DFA states."""
+        raise NotImplementedError
+
+    def evaluate(self, product: ProductWrapper | Sequence[ProductWrapper], n_episodes: int,
+                 rng: np.random.Generator) -> EvalResult:
+        """Greedy episodes from the start state (resets seeded from ``rng``, not the agent's).
+
+        Given several copies of the product, episodes run side by side, one network call
+        a step for all of them; the results are those of one copy, episode by episode
+        (each episode has its own reset seed, drawn in order).
+        """
+        envs = [product] if isinstance(product, gym.Env) else list(product)
+        seeds = [int(rng.integers(2**31)) for _ in range(n_episodes)]
+        success = np.zeros(n_episodes, bool)
+        length = np.zeros(n_episodes, np.int64)
+        ret = np.zeros(n_episodes, np.float64)
+        running: dict[int, tuple[int, Any]] = {}  # env index -> (episode, observation)
+        nxt = 0
+        while running or nxt < n_episodes:
+            for e in range(len(envs)):
+                while e not in running and nxt < n_episodes:
+                    obs, info = envs[e].reset(seed=seeds[nxt])
+                    success[nxt] = bool(info["accepted"])
+                    if not (info["accepted"] or info["rejected"]):
+                        running[e] = (nxt, obs)
+                    nxt += 1
+            if not running:
+                break
+            order = sorted(running)
+            split = [self.parts.split(running[e][1]["env"]) for e in order]
+            batch = {k: np.stack([o[k] for o in split]) for k in split[0]}
+            q = np.array([int(running[e][1]["dfa"]) for e in order], np.int64)
+            for e, a in zip(order, self._greedy_batch(batch, q), strict=True):
+                i = running[e][0]
+                obs, _, terminated, truncated, info = envs[e].step(a)
+                length[i] += 1
+                ret[i] += float(info["known_reward"])
+                success[i] = bool(info["accepted"])
+                if terminated or truncated or length[i] >= self.max_episode_steps:
+                    del running[e]
+                else:
+                    running[e] = (i, obs)
+        return EvalResult(success, length, ret)
 
     # -- checkpoints -------------------------------------------------------------
     def state(self) -> dict[str, Any]:

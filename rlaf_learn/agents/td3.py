@@ -140,6 +140,11 @@ class TD3(OffPolicyAgent):
             u = self.actor(*self._inputs(obs, q)).numpy()
         return self._mid + self._half * u
 
+    def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
+        with torch.no_grad():
+            u = self.actor(*self._inputs(obs, q)).numpy()
+        return [self._to_env(row) for row in u]
+
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> np.ndarray:
         with torch.no_grad():
             u = self.actor(*self._input_one(obs, q)).numpy()[0]

@@ -40,7 +40,10 @@ from rlaf_learn.tasks.solve import optimal_steps
 from rlaf_learn.tasks.task import is_user_env, neural_product
 from rlaf_spec.errors import RlafError
 
-__all__ = ["NeuralRun"]
+__all__ = ["EVAL_COPIES", "NeuralRun"]
+
+#: Copies of the product the greedy evaluations run in side by side.
+EVAL_COPIES = 10
 
 
 class NeuralRun:
@@ -58,7 +61,9 @@ class NeuralRun:
             agent_config = replace(agent_config, counterfactual=True)
         self.agent_config = agent_config
         self.product = self._product()
-        self.eval_product = self._product()
+        # Evaluation episodes run side by side in copies of the product (one network call
+        # a step for all); the results are those of one copy run episode by episode.
+        self.eval_products = [self._product() for _ in range(EVAL_COPIES)]
         fn = kind.neural_reward(self.product.dfa, self.product.unwrapped,
                                 config.method_settings, agent_config.gamma)
         if fn is None:  # resolve() has checked; a method registered since has not
@@ -118,7 +123,7 @@ class NeuralRun:
 
     def _greedy(self, n: int, rng: np.random.Generator) -> EvalResult:
         assert self.agent is not None
-        return self.agent.evaluate(self.eval_product, n, rng)
+        return self.agent.evaluate(self.eval_products, n, rng)
 
     def evaluate(self, round_end: bool) -> dict[str, float]:
         t0 = time.perf_counter()
