@@ -122,6 +122,12 @@ class TD3Config(OffPolicyConfig):
     """Settings of :class:`TD3` (beside those of every neural agent); the defaults are the
     paper's (Fujimoto et al. 2018, table 3), but for the smaller networks."""
 
+    coverage_starts: bool = True
+    """Start each training episode at a random point and a random live DFA state (the
+    random_start reset option of the rlaf envs; other envs ignore it); evaluation starts
+    at the start state. On by default for TD3: online on BuildingBridgeContinuous-v0
+    (seed 0) reached 100% greedy success by 50,000 env steps with it, and none in 38,500
+    without, where the actor's action had collapsed to 0 away from the first subgoal."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor (lr is the critics')."""
     tau: float = 0.005

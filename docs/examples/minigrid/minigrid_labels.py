@@ -31,3 +31,12 @@ def doorkey(env: Any, obs: Any, info: dict[str, Any]) -> set[str]:
     if any(c is not None and c.type == "door" and c.is_open for c in env.grid.grid):
         out.add("door")
     return out
+
+
+def lava_goal(env: Any, obs: Any, info: dict[str, Any]) -> set[str]:
+    """``lava``: the agent stands in lava (which ends a MiniGrid episode); ``goal``: as above."""
+    out = goal(env, obs, info)
+    cell = _cell(env)
+    if cell is not None and cell.type == "lava":
+        out.add("lava")
+    return out
