@@ -162,6 +162,9 @@ class _Compiler:
         self.seq_nodes: list[tuple[tuple[Formula, ...], int]] = []  # (items, length)
         self.seq_node_id: dict[Formula, int] = {}
         self.init_cache: dict[Formula, int] = {}
+        self.all_forms: dict[AllOf, Formula | None] = {}
+        self.remap_memo: dict[tuple[object, ...], dict[int, int]] = {}
+        self.remap_size = 0
         self.move_cache: dict[int, int] = {}
         self.var_pat: dict[int, int] = {}  # obligation variable -> matcher state
         self.pattern_obligation: dict[int, int] = {}  # matcher state -> its obligation's BDD
@@ -217,6 +220,13 @@ class _Compiler:
                 if pending:
                     stack += pending
                     continue
+            elif isinstance(g, AllOf) and (conj := self.all_form(g)) is not None:
+                if conj not in cache:
+                    stack.append(conj)
+                    continue
+                stack.pop()
+                cache[g] = cache[conj]
+                continue
             elif not isinstance(g, Seq | AllOf | Repeat | _Pattern):
                 pending = [c for c in g.children() if c not in cache]
                 if pending:
@@ -296,6 +306,38 @@ class _Compiler:
             self.var_pat[self.m.top(u)] = s
             self.pattern_obligation[s] = u
         return u
+
+    def all_form(self, f: AllOf) -> Formula | None:
+        """``all(p1, ..., pn)`` used as a formula, as the conjunction it equals (memoised).
+
+        A pattern used as a formula holds iff it completes somewhere, and
+        ``all`` completes iff each item does (DESIGN 2.2), so in formula
+        position ``all(p1, ..., pn) == P1 & ... & Pn`` with ``Pi = F pi`` for
+        an event and the item itself for a nested pattern.  Each conjunct is
+        then an obligation of its own, and a state a conjunction of them:
+        the construction costs what ``F p1 & ... & F pn`` costs, with no
+        matcher state per set of pending items.  (Inside ``seq`` the
+        completion time matters and the matcher does the work.)  None when
+        an item is neither an event nor a pattern, or ``all`` has no items:
+        :meth:`init` then reports the mistake.
+        """
+        cache = self.all_forms
+        if f in cache:
+            return cache[f]
+        parts: list[Formula] = []
+        for item in f.items:
+            if isinstance(item, Seq | AllOf | Repeat):
+                parts.append(item)
+            elif is_propositional(item):
+                parts.append(Eventually(item))
+            else:
+                parts = []
+                break
+        conj: Formula | None = None
+        for part in reversed(parts):
+            conj = part if conj is None else And(part, conj)
+        cache[f] = conj
+        return conj
 
     def init(self, f: Formula) -> int:
         """The matcher state of pattern ``f`` just started (every item checked)."""
@@ -389,14 +431,15 @@ class _Compiler:
                 done = self.pattern_var(self.intern(("seq", node, k + 1, nxt)))
             else:
                 done = TRUE
-            return self._remap(self.move_cache[cur], done,
+            return self._remap(self.move_cache[cur], ("seq", node, k), done,
                                lambda t: self.pattern_var(self.intern(("seq", node, k, t))))
         parts = key[1]
         assert isinstance(parts, tuple)
         split = self.all_split[s]
         if len(split) == 1:
             (i,) = [i for i, p in enumerate(parts) if p != _DONE]
-            return self._remap(self.move_cache[split[0]], TRUE, lambda t: self.pattern_var(
+            return self._remap(self.move_cache[split[0]], ("all", len(parts), i), TRUE,
+                               lambda t: self.pattern_var(
                 self.intern(("all", (*parts[:i], t, *parts[i + 1:])))))
         return self._pair(self.move_cache[split[0]], self.move_cache[split[1]])
 
@@ -431,10 +474,23 @@ class _Compiler:
         self.all_split[s] = hit
         return hit
 
-    def _remap(self, u: int, done: int, wait: object) -> int:
-        """The move ``u`` with leaf TRUE -> ``done`` and leaf "state t" -> ``wait(t)``."""
+    def _remap(self, u: int, context: tuple[object, ...], done: int, wait: object) -> int:
+        """The move ``u`` with leaf TRUE -> ``done`` and leaf "state t" -> ``wait(t)``.
+
+        ``wait`` and ``done`` depend on ``context`` only (the ``seq`` node and
+        the index of its running item, or the place of the one pending item
+        of an ``all``), so the remapped nodes are memoised per context,
+        across states: the states of ``seq(all(p1, ..., pn), q)`` share the
+        nodes of their inner moves, and each node is remapped once.
+        """
         m, n_props, var_pat = self.m, self.n_props, self.var_pat
-        memo: dict[int, int] = {FALSE: FALSE, TRUE: done}
+        memo = self.remap_memo.get(context)
+        if memo is None:
+            if self.remap_size > self.budget:
+                self.remap_memo.clear()  # caches only: bound their memory
+                self.remap_size = 0
+            memo = self.remap_memo[context] = {FALSE: FALSE, TRUE: done}
+        before = len(memo)
         stack = [u]
         while stack:
             n = stack[-1]
@@ -453,6 +509,7 @@ class _Compiler:
                 continue
             stack.pop()
             memo[n] = m.mk(v, memo[lo], memo[hi])
+        self.remap_size += len(memo) - before
         return memo[u]
 
     def _pair(self, u: int, v: int) -> int:
@@ -539,6 +596,9 @@ class _Compiler:
                         self.obligation(_STRONG, f)
                     case Always() | Release() | WeakUntil():
                         self.obligation(_WEAK, f)
+                    case AllOf() if (conj := self.all_form(f)) is not None:
+                        below.append(conj)
+                        continue
                     case Seq() | AllOf() | Repeat():
                         continue  # items are events or patterns: no obligations of their own
                 below += f.children()
@@ -576,6 +636,11 @@ class _Compiler:
                     vals = [op(vals[i], vals[i + 1]) if i + 1 < len(vals) else vals[i]
                             for i in range(0, len(vals), 2)]
                 done[g] = vals[0]
+            elif isinstance(g, AllOf) and (conj := self.all_form(g)) is not None:
+                if conj not in done:
+                    stack.append(conj)
+                    continue
+                done[g] = done[conj]
             elif isinstance(g, Seq | AllOf | Repeat):
                 done[g] = self.pattern_var(self.init(g))
             else:

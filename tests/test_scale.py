@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import json
+import random
 import subprocess
 import sys
 import textwrap
@@ -59,6 +60,29 @@ def test_all_of_14_items() -> None:
 
 def test_all_equals_conjunction_of_eventualities() -> None:
     assert compile(f"all({names(8)})") == compile(" & ".join(f"F p{i}" for i in range(1, 9)))
+
+
+@pytest.mark.parametrize("items", [names(8), "a, seq(b, c), all(d, e), repeat(2, f | g)",
+                                   "seq(a, all(b, c)), all(d, seq(e, f)), g & !h"])
+def test_all_as_a_formula_equals_the_matcher(items: str) -> None:
+    # `all` in formula position is compiled as a conjunction of its items;
+    # `seq(x) == x` keeps the matcher for the same pattern.
+    assert compile(f"all({items})") == compile(f"seq(all({items}))")
+
+
+def test_all_inside_seq_at_scale() -> None:
+    # Every set of pending items, then `z`, then done: 2^10 + 1 states, with
+    # the moves of the inner `all` remapped once per node, not per state.
+    text = f"seq(all({names(10)}), z)"
+    dfa = compile(text)
+    assert dfa.states == 2 ** 10 + 1
+    f = parse(text)
+    rng = random.Random(9)
+    props = [f"p{i}" for i in range(1, 11)] + ["z"]
+    for _ in range(300):
+        trace = [frozenset(p for p in props if rng.random() < 0.3)
+                 for _ in range(rng.randint(1, 8))]
+        assert dfa.accepts(trace) == holds(f, trace), trace
 
 
 @pytest.mark.parametrize("text,states", [
