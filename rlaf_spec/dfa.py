@@ -246,7 +246,8 @@ class _GuardTable:
         self._texts: dict[int, dict[int, list[str]]] = {}
         self._cover_texts: dict[int, list[str]] = {}
         self._factored: dict[int, list[Cube]] = {}
-        self._cut_chain: dict[int, list[int]] = {}
+        self._factors: dict[int, tuple[int, ...]] = {TRUE: ()}
+        self._factor_cover: dict[int, list[Cube]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
 
@@ -440,91 +441,77 @@ class _GuardTable:
     def cover(self, g: int) -> list[Cube]:
         """An irredundant prime cover of the BDD ``g`` (no don't-cares).
 
-        ``g`` is cut into factors over disjoint, consecutive variable ranges
-        where every path crosses one node (``g = A & B``, as in "the
-        mutual-exclusion part of the letter, and the rest"); the cover is the
-        product of the factors' covers, each memoised, so a factor shared
-        by many edges is covered once.
+        ``g`` is split into its factors over disjoint sets of propositions
+        (:meth:`factors`, ``g = A & B & ...``, as in "no hazard, and grant 1
+        or no request 1, and ..."); over disjoint variables the product of
+        irredundant prime covers is one, so the cover is the product of the
+        factors' covers, each memoised: a factor shared by many edges is
+        covered once, and a guard with ``k`` two-way factors costs its
+        ``2^k`` cubes, not a cover search over its whole diagram.
         """
         hit = self._factored.get(g)
         if hit is not None:
             return hit
-        m = self.m
-        var, lo, hi = m._var, m._lo, m._hi
-        cuts = self._cuts(g)
+        m, memo = self.m, self._factor_cover
         cover: list[Cube] = [()]
-        for u, b in zip([g, *cuts], [*cuts, None], strict=True):
-            if b is not None and lo[u] == b and hi[u] == FALSE:
-                part: list[Cube] = [((var[u], False),)]  # a literal: no BDD work
-            elif b is not None and hi[u] == b and lo[u] == FALSE:
-                part = [((var[u], True),)]
-            else:
-                f = self._above(u, b) if b is not None else u
-                part = m.isop(f, f)
-            cover = [c + d for c in cover for d in part]
+        for f in self.factors(g):
+            part = memo.get(f)
+            if part is None:
+                part = memo[f] = m.isop(f, f)
+            cover = part if cover == [()] else [c + d for c in cover for d in part]
         self._factored[g] = cover
         return cover
 
-    def _cuts(self, u: int) -> list[int]:
-        """The nodes (top to bottom) that every path of ``u`` to TRUE crosses, each with
-        every node above it on earlier variables: where ``u`` factors (memoised)."""
-        memo = self._cut_chain
-        path: list[int] = []
-        x: int | None = u
-        tail: list[int] = []
-        while x is not None:
-            hit = memo.get(x)
-            if hit is not None:
-                tail = hit
-                break
-            path.append(x)
-            x = self._first_cut(x)
-        # memo[path[i]] = the cuts below path[i] = path[i+1:] + tail.
-        chain = path[1:] + tail
-        for i, node in enumerate(path):
-            memo[node] = chain[i:]
-        return memo[u]
+    def factors(self, g: int) -> tuple[int, ...]:
+        """The finest split of ``g`` into factors over disjoint supports (memoised per node).
 
-    def _first_cut(self, u: int) -> int | None:
-        """The highest node below ``u`` that every path to TRUE crosses (None: no cut)."""
-        if u <= TRUE:
-            return None
-        var, low, high = self.m._var, self.m._lo, self.m._hi
-        frontier = {u}
-        while True:
-            level = min(var[n] for n in frontier)
-            for n in [n for n in frontier if var[n] == level]:
-                frontier.discard(n)
-                a, b = low[n], high[n]
-                if a != FALSE:
-                    frontier.add(a)
-                if b != FALSE:
-                    frontier.add(b)
-            if TRUE in frontier or not frontier:
-                return None
-            if len(frontier) == 1:
-                return next(iter(frontier))
-
-    def _above(self, u: int, b: int) -> int:
-        """``u`` with the node ``b`` replaced by TRUE (the factor above the cut)."""
+        Disjoint-support decompositions are unique, and a factor over the
+        block ``X`` is ``g`` with the other variables quantified away, so a
+        factor of both cofactors of ``g`` on its top variable ``x`` is the
+        same BDD node in both: those common factors are factors of ``g``, and
+        what is left, ``x ? (the rest of g1) : (the rest of g0)``, is one
+        factor (it cannot split further, or the split would be common too).
+        A cofactor ``false`` makes ``x`` a literal factor of its own.  One
+        pass over the nodes, children first, on an explicit stack.
+        """
+        memo = self._factors
+        hit = memo.get(g)
+        if hit is not None:
+            return hit
         m = self.m
-        var, low, high, mk = m._var, m._lo, m._hi, m.mk
-        memo = {b: TRUE, FALSE: FALSE, TRUE: TRUE}
-        stack = [u]
+        var, low, high, mk, and_ = m._var, m._lo, m._hi, m.mk, m.and_
+        stack = [g]
         while stack:
             n = stack[-1]
             if n in memo:
                 stack.pop()
                 continue
-            lo, hi = low[n], high[n]
-            if lo not in memo:
-                stack.append(lo)
-            elif hi not in memo:
-                stack.append(hi)
-            else:
-                stack.pop()
-                memo[n] = mk(var[n], memo[lo], memo[hi])
-        return memo[u]
+            f0, f1 = low[n], high[n]
+            pending = [c for c in (f0, f1) if c > TRUE and c not in memo]
+            if pending:
+                stack += pending
+                continue
+            stack.pop()
+            x = var[n]
+            if f0 == FALSE or f1 == FALSE:
+                literal = mk(x, FALSE, TRUE) if f0 == FALSE else mk(x, TRUE, FALSE)
+                memo[n] = (literal, *memo[f1 if f0 == FALSE else f0])
+                continue
+            d0, d1 = memo[f0], memo[f1]
+            common = set(d0).intersection(d1)
+            if not common:
+                memo[n] = (n,)
+                continue
+            a0, a1 = TRUE, TRUE
+            for f in reversed(d0):  # bottom-up: each conjunction meets disjoint supports
+                if f not in common:
+                    a0 = and_(f, a0)
+            for f in reversed(d1):
+                if f not in common:
+                    a1 = and_(f, a1)
+            # x is above every variable of a0 and a1.
+            memo[n] = (mk(x, a0, a1), *[f for f in d0 if f in common])
+        return memo[g]
 
     def text(self, q: int, dst: int) -> str:
         key = (q, dst)

@@ -234,3 +234,44 @@ def test_fuzz_agrees_with_the_semantics(f, trace) -> None:
     except SpecError:  # a limit, or a pattern item that is no event (e.g. `!seq(a, a)`)
         return
     assert dfa.accepts(trace) == holds(f, trace), (str(f)[:200], trace)
+
+
+# -- guards: irredundant prime covers, also where factors interleave ------------------
+
+def _cubes(guard: str) -> list[dict[str, bool]]:
+    if guard == "true":
+        return [{}]
+    return [{lit.lstrip("!"): not lit.startswith("!") for lit in term.split(" & ")}
+            for term in guard.split(" | ")]
+
+
+@pytest.mark.parametrize("text", [
+    # grant i or no request i, no hazard: factors {g_i, r_i} interleave with {h}
+    "G(r1 -> F g1) & G(r2 -> F g2) & G(r3 -> F g3) & G !h",
+    "G(X a1 -> b1) & G(X a2 -> b2) & G(X a3 -> b3) & G(!(X a1 & X a2)) & G(!(X a2 & X a3))",
+    "G(a -> X (b | c)) & F(c & d) & G !(a & d)",
+    "all(seq(a, b), seq(c, d)) & G(e -> !a)",
+])
+def test_every_guard_is_an_irredundant_prime_cover(text: str) -> None:
+    import itertools
+
+    dfa = compile(text)
+    props = dfa.props
+    letters = [frozenset(p for p, v in zip(props, bits, strict=True) if v)
+               for bits in itertools.product((False, True), repeat=len(props))]
+
+    def inside(cube: dict[str, bool], letter: frozenset[str]) -> bool:
+        return all((p in letter) == v for p, v in cube.items())
+
+    for t in dfa.transitions():
+        on = {a for a in letters if dfa.step(t.src, a) == t.dst}
+        cubes = _cubes(t.guard)
+        covered = [{a for a in letters if inside(c, a)} for c in cubes]
+        assert set().union(*covered) == on, t  # the guard is exactly the edge's letters
+        for i, (c, letters_of_c) in enumerate(zip(cubes, covered, strict=True)):
+            assert letters_of_c <= on
+            for p in c:  # prime: no literal can go
+                wider = {k: v for k, v in c.items() if k != p}
+                assert not {a for a in letters if inside(wider, a)} <= on, (t, c, p)
+            others = set().union(*(covered[:i] + covered[i + 1:]))
+            assert not letters_of_c <= others, (t, c)  # irredundant: no cube can go
