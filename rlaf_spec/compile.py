@@ -614,9 +614,9 @@ class _Compiler:
         and the two are one state before minimisation.
         """
         m = self.m
-        # Progress the whole formula first: its obligations are then numbered
-        # (ordered in the BDDs) as the formula's structure has them.
-        self.prog(formula)
+        # (The formula's own obligations are numbered already, and each one's
+        # progression is computed when a state first needs it: the top-level
+        # conjunction itself is never progressed.)
         done: dict[Formula, int] = {}
         stack = [formula]
         while stack:
@@ -710,9 +710,15 @@ class _Compiler:
             return memo[top]
 
         full: dict[int, int] = {}
+        fresh = builder.fresh
 
         def all_letters(t: int) -> int:
-            """``letters(t)`` when every letter is in the alphabet (no exclusive groups)."""
+            """``letters(t)`` when every letter is in the alphabet (no exclusive groups).
+
+            The diagram is the BDD's letter part itself: distinct BDD nodes are
+            distinct functions, and so are their diagrams (states are numbered
+            one to one), so nodes are appended without a hash-consing look-up.
+            """
             stack = [t]
             while stack:
                 u = stack[-1]
@@ -733,8 +739,8 @@ class _Compiler:
                         stack.append(u0)
                     continue
                 stack.pop()
-                full[u] = make(v, r0, r1)
-                if len(builder) > self.budget:
+                full[u] = r = fresh(v, r0, r1)
+                if r > self.budget:
                     m._full()
             return full[t]
 

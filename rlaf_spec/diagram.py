@@ -64,6 +64,15 @@ class DiagramBuilder:
             self._unique[key] = ref
         return ref
 
+    def fresh(self, var: int, lo: int, hi: int) -> int:
+        """Append a node the caller knows to be new and reduced (no look-up, not shared).
+
+        For a caller that translates an already reduced, shared diagram one
+        to one: its nodes are distinct functions, so no two translations meet.
+        """
+        self._nodes.append((var, lo, hi))
+        return len(self._nodes) - 1
+
     def __len__(self) -> int:
         return len(self._nodes)
 
