@@ -30,6 +30,7 @@ True
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Collection, Iterable, Iterator, Sequence
@@ -248,6 +249,8 @@ class _GuardTable:
         self._factored: dict[int, list[Cube]] = {}
         self._factors: dict[int, tuple[int, ...]] = {TRUE: ()}
         self._factor_cover: dict[int, list[Cube]] = {}
+        self._factor_texts: dict[int, list[str]] = {}
+        self._g_texts: dict[int, list[str]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
 
@@ -362,8 +365,8 @@ class _GuardTable:
             d = self._via(n, t)
             var, lo, _ = nodes[n]
             if t in both[n]:
-                cover = self.cover(self.reach(n)[t] if d < 0 else self._path(n, d))
-                whole: list[Any] = self._texts_of(cover) if texts else cover
+                g = self.reach(n)[t] if d < 0 else self._path(n, d, t)
+                whole: list[Any] = self.cover_texts(g) if texts else self.cover(g)
                 below = whole if d < 0 else [_join(a, b) for a in whole for b in below]
             elif texts:
                 lit = neg[var] if d == lo else pos[var]
@@ -403,9 +406,11 @@ class _GuardTable:
                 y = dom[y][t]
         return -1
 
-    def _path(self, u: int, d: int) -> int:
+    def _path(self, u: int, d: int, t: int) -> int:
         """The BDD of the letters that lead from diagram node ``u`` to node ``d``.
 
+        ``t`` is a target below ``d``: a node that cannot reach ``t`` cannot
+        reach ``d`` either, so the walk skips it (known from :meth:`targets`).
         Memoised per pair of nodes, so the paths to one ``d`` from every
         node above it are built once.
         """
@@ -413,7 +418,7 @@ class _GuardTable:
         hit = memo.get((u, d))
         if hit is not None:
             return hit
-        nodes, mk = self.dfa.nodes, self.m.mk
+        nodes, mk, dom = self.dfa.nodes, self.m.mk, self._dom
         level = nodes[d][0]
         stack = [u]
         while stack:
@@ -423,8 +428,8 @@ class _GuardTable:
                 continue
             if n == d:
                 memo[(n, d)] = TRUE
-            elif n < 0 or nodes[n][0] >= level:
-                memo[(n, d)] = FALSE  # a leaf, or a node at or below d's level that is not d
+            elif n < 0 or nodes[n][0] >= level or t not in dom[n]:
+                memo[(n, d)] = FALSE  # a leaf, at or below d's level and not d, or off t's paths
             else:
                 var, lo, hi = nodes[n]
                 r0, r1 = memo.get((lo, d)), memo.get((hi, d))
@@ -461,6 +466,26 @@ class _GuardTable:
             cover = part if cover == [()] else [c + d for c in cover for d in part]
         self._factored[g] = cover
         return cover
+
+    def cover_texts(self, g: int) -> list[str]:
+        """The cube texts of :meth:`cover` (memoised): each cube the factors' cube texts
+        joined, factor by factor, without building or sorting the cubes themselves."""
+        hit = self._g_texts.get(g)
+        if hit is not None:
+            return hit
+        memo = self._factor_texts
+        parts = []
+        for f in self.factors(g):
+            part = memo.get(f)
+            if part is None:
+                cover = self._factor_cover.get(f)
+                if cover is None:
+                    cover = self._factor_cover[f] = self.m.isop(f, f)
+                part = memo[f] = self._texts_of(cover)
+            parts.append(part)
+        hit = parts[0] if len(parts) == 1 else [" & ".join(p) for p in itertools.product(*parts)]
+        self._g_texts[g] = hit
+        return hit
 
     def factors(self, g: int) -> tuple[int, ...]:
         """The finest split of ``g`` into factors over disjoint supports (memoised per node).
