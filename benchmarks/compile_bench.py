@@ -99,6 +99,9 @@ def own_families() -> list[tuple[str, str, str, int]]:
         out.append(("fseq", f"fseq_{k}", _conj([f"F p{i}" for i in range(1, k + 1)])
                     + " & seq(" + ", ".join(f"q{i}" for i in range(1, k + 1)) + ")",
                     2 ** k * (k + 1)))
+    for n in (10, 12):  # all nested in seq: every set of pending items, then z: 2^n + 1
+        items = ", ".join(f"p{i}" for i in range(1, n + 1))
+        out.append(("seqall", f"seqall_{n}", f"seq(all({items}), z)", 2 ** n + 1))
     out.append(("respavoid", "respavoid_8", _conj(
         [f"G(r{i} -> F g{i})" for i in range(1, 9)] + ["G !h1", "G !h2"]), 2 ** 8 + 2))
     out.append(("wideseq", "wideseq_15", "seq(" + ", ".join(f"p{i}" for i in range(1, 16))
@@ -198,7 +201,7 @@ def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
     mona_s, mona_cpu, note = (mona_alone(ref, text, mona_timeout) if ref is not None
                               else (None, None, "-"))
     return ScaleRow(family, ident, text, len(dfa.props), dfa.states, expected,
-                    statistics.median(walls), statistics.median(cpus), edges, json_s, json_cpu,
+                    min(walls), min(cpus), edges, json_s, json_cpu,
                     mona_s, mona_cpu, note, tsv)
 
 
@@ -515,7 +518,8 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
     if not rows:
         return []
     out = ["", "## Scale families (issue 9): ours against MONA alone", "",
-           "`compile` is the median of in-process `rlaf_spec.compile` runs (one run past 1 s): "
+           f"`compile` is the best of {args.runs} in-process `rlaf_spec.compile` runs after a "
+           "warm-up (one run past 1 s), as MONA's is its best of 3: "
            "the minimal DFA with its guards as decision diagrams, what `rlaf check` needs. "
            "`to_json` is one run of `dfa.to_json()` on that DFA from a cold guard table (every "
            f"edge's guard printed as a minimised DNF; `-` past {JSON_MAX_EDGES:,} edges). "
