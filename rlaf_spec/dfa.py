@@ -258,7 +258,7 @@ class _GuardTable:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
         if u < 0:
             return {} if u == INVALID else {u: TRUE}
-        memo, nodes, mk = self._reach, self.dfa.nodes, self.m.mk
+        memo, nodes, mk, unique = self._reach, self.dfa.nodes, self.m.mk, self.m._unique
         stack = [u]
         while stack:
             n = stack[-1]
@@ -273,10 +273,13 @@ class _GuardTable:
             stack.pop()
             low = memo[lo] if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
             high = memo[hi] if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
-            out = {t: mk(var, g, high.get(t, FALSE)) for t, g in low.items()}
-            for t, g in high.items():
+            # mk(var, g, h), with the unique table's hit (the usual case) inlined;
+            # (g == h: no such entry, and mk returns g.)
+            out = {t: unique.get((var, g, h)) or mk(var, g, h)
+                   for t, g in low.items() for h in (high.get(t, FALSE),)}
+            for t, h in high.items():
                 if t not in low:
-                    out[t] = mk(var, FALSE, g)
+                    out[t] = unique.get((var, FALSE, h)) or mk(var, FALSE, h)
             memo[n] = out
         return memo[u]
 
