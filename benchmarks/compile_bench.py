@@ -336,7 +336,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small members of each family only")
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds per ltlf2dfa run")
-    ap.add_argument("--runs", type=int, default=5, help="timed runs of our compiler (median)")
+    ap.add_argument("--runs", type=int, default=5,
+                    help="timed runs of our compiler (median; the best in the scale section)")
     ap.add_argument("--no-reference", action="store_true", help="time our compiler only")
     ap.add_argument("--markdown", type=Path, help="also write the report to this file")
     ap.add_argument("--mona-timeout", type=float, default=30.0,
