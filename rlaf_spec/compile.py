@@ -26,7 +26,12 @@ to exactly one next state.  ``all(p1, ..., pn)`` has one matcher state per
 set of pending items, and a state's move is the product of two moves: those
 of the states with half of its pending items each (split by the first
 proposition each item reads), memoised on pairs of diagram nodes, so that
-states sharing a half share its work.
+states sharing a half share its work.  Where ``all`` is used as a formula
+rather than inside ``seq``, only "each item completes somewhere" matters, and
+it is compiled as the conjunction of its items (``F p`` for an event), one
+obligation each, with no matcher state per set of pending items.  The moves of
+``seq`` states and of one-item ``all`` states rename the leaves of an inner
+move; the renamed nodes are memoised per ``seq`` position across states.
 
 States are numbered, and their diagrams built, in the order minimisation
 numbers them (breadth-first, low branch first), and the initial state is
