@@ -140,7 +140,7 @@ def _dnf(m: BDD, text: str, var: Mapping[str, int]) -> int | None:
         return FALSE
     if not _DNF.match(text):
         return None
-    out = FALSE
+    cubes: list[int] = []
     for term in text.split(" | "):
         lits: dict[int, bool] = {}
         for lit in term.split(" & "):
@@ -156,8 +156,13 @@ def _dnf(m: BDD, text: str, var: Mapping[str, int]) -> int | None:
             cube = TRUE
             for v in sorted(lits, reverse=True):
                 cube = m.mk(v, FALSE, cube) if lits[v] else m.mk(v, cube, FALSE)
-            out = m.or_(out, cube)
-    return out
+            cubes.append(cube)
+    # A balanced tree of disjunctions: each one meets operands of similar size,
+    # where adding the cubes one by one would rebuild the growing sum each time.
+    while len(cubes) > 1:
+        cubes = [m.or_(cubes[i], cubes[i + 1]) if i + 1 < len(cubes) else cubes[i]
+                 for i in range(0, len(cubes), 2)]
+    return cubes[0] if cubes else FALSE
 
 
 def literals(props: Sequence[str]) -> tuple[Sequence[str], Sequence[str]]:
