@@ -59,8 +59,9 @@ except ImportError as exc:  # an optional extra
 def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, ProductWrapper]:
     product = ProductWrapper(gym.make(args.env), observation="dict")
     known = known_reward_function(product.dfa)
+    # Episodes from the start state, as stable-baselines3 runs them.
     config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
-                       buffer_size=args.steps + 2000)
+                       buffer_size=args.steps + 2000, coverage_starts=False)
     agent = TD3(product, config, letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
                 np.random.default_rng(args.seed))
     return agent, product
@@ -146,7 +147,8 @@ def probe(args: argparse.Namespace) -> list[str]:
     known = known_reward_function(product.dfa)
     for hidden in ((128, 128), (256, 256)):
         agent = TD3(product, TD3Config(hidden=hidden, batch_size=args.batch,
-                                       learning_starts=10**9, buffer_size=5000),
+                                       learning_starts=10**9, buffer_size=5000,
+                                       coverage_starts=False),
                     letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
                     np.random.default_rng(args.seed))
         agent.run(product, 2000)  # random actions only: a filled buffer

@@ -313,7 +313,7 @@ def test_settings_are_checked() -> None:
 def test_td3_reaches_the_goal_on_the_line_in_near_optimal_steps() -> None:
     product = line_product()
     config = TD3Config(max_episode_steps=30, learning_starts=500, batch_size=64,
-                       hidden=(64, 64))
+                       hidden=(64, 64), coverage_starts=False)  # the paper's TD3
     # Seed 1 of 0-3; three of those four reach this bar in 3000 steps (see
     # TD3Config.pre_activation_weight), so this is not a lucky seed out of many.
     agent = TD3(product, config, sparse(F_GOAL), np.random.default_rng(1))
