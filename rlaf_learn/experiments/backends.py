@@ -1,7 +1,8 @@
 """Where the jobs of a comparison run: a local pool of fresh processes, or Ray tasks.
 
 A job runs :func:`execute`: :func:`rlaf_learn.experiments.train.train` in
-the worker's own process, into a scratch folder whose files come back as
+the worker's own process (a teacher job then distils its transition values,
+:func:`~rlaf_learn.experiments.teacher.distil_run`), into a scratch folder whose files come back as
 bytes in a :class:`JobOutcome`, so a Ray worker on another machine needs no
 shared filesystem. :mod:`~rlaf_learn.experiments.compare` installs them.
 
@@ -44,6 +45,7 @@ from pathlib import Path
 from typing import Any, Literal, cast, get_args
 
 from rlaf_learn.experiments.grid import Job
+from rlaf_learn.experiments.teacher import distil_run
 from rlaf_learn.experiments.train import train
 from rlaf_spec.errors import RlafError
 
@@ -170,6 +172,8 @@ def execute(job: Job, scratch_root: Path | None = None) -> JobOutcome:
     try:
         with _captured_log(buf):
             train(job.config, run)
+            if job.distil:  # before the checkpoint with the teacher's Q-table is dropped
+                distil_run(run, job.seed)
         files = _read_tree(run)
     except RlafError as exc:
         error = str(exc)

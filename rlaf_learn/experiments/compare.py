@@ -7,6 +7,11 @@ folder yet on a backend (:mod:`~rlaf_learn.experiments.backends`), installs
 each run's files into its job folder as it ends, and writes the report
 (:mod:`~rlaf_learn.experiments.report`).
 
+A grid with transfer methods first trains the teachers its students need
+and has not got yet (teacher jobs, :func:`~rlaf_learn.experiments.grid.teacher_job`,
+into ``out/teachers/``), then the students, each with its teacher's table;
+a student whose teacher failed fails without running.
+
 Installing writes ``summary.json`` last and atomically, so "finished" is
 simply "``summary.json`` is there and parses", whatever the backend. A
 finished job is reused only when its stored config is the job's; a grid that
@@ -27,7 +32,7 @@ import logging
 import os
 import shutil
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -46,14 +51,16 @@ from rlaf_learn.experiments.grid import (
     JOB_FILE,
     SCRATCH_DIR,
     SUMMARY_FILE,
+    TEACHERS_DIR,
     Job,
-    config_key,
     failure_file,
     first_difference,
     is_finished,
     job_dir,
+    job_key,
     resolved_json,
     stored_config,
+    teacher_job,
 )
 from rlaf_learn.experiments.report import write_report
 from rlaf_learn.experiments.run_files import (
@@ -63,6 +70,7 @@ from rlaf_learn.experiments.run_files import (
     write_json,
     write_text,
 )
+from rlaf_learn.experiments.teacher import TABLE_FILE
 from rlaf_learn.experiments.version import code_version
 from rlaf_spec.errors import RlafError
 
@@ -94,8 +102,11 @@ def install(out: str | os.PathLike[str], outcome: JobOutcome, code: str | None =
     target.mkdir(parents=True)
     files = dict(outcome.files)
     summary = files.pop(SUMMARY_FILE)
-    files[JOB_FILE] = json.dumps({"config": resolved_json(outcome.job.config),
-                                  "code": code or "unknown"}, indent=2).encode()
+    job = outcome.job
+    record = {"config": resolved_json(job.config),
+              **({"teacher": resolved_json(job.teacher)} if job.teacher is not None else {}),
+              **({"distil": True} if job.distil else {}), "code": code or "unknown"}
+    files[JOB_FILE] = json.dumps(record, indent=2).encode()
     files[LOG_FILE] = outcome.log.encode()
     for name, data in files.items():
         p = target / name
@@ -116,7 +127,7 @@ def stale_jobs(out: str | os.PathLike[str], jobs: Sequence[Job]
         if not is_finished(folder):
             continue
         stored = stored_config(folder)
-        diff = first_difference(config_key(j.config), stored or {})
+        diff = first_difference(job_key(j), stored or {})
         if diff is not None:
             stale.append((j, diff))
     return stale
@@ -181,12 +192,13 @@ def _run(jobs: Sequence[Job], out: Path, backend: Backend, workers: int | None,
          address: str | None, on_result: Callable[[JobResult], None] | None,
          execute_fn: ExecuteFn, overwrite: bool) -> list[JobResult]:
     todo = pending_jobs(out, jobs, overwrite)
-    for j in todo:  # a stale run that is rerun must not outlive a failed rerun
-        if is_finished(job_dir(out, j)):
-            shutil.rmtree(job_dir(out, j))
+    teachers = list({teacher_job(j).key: teacher_job(j) for j in todo if j.teacher}.values())
+    teacher_todo = pending_jobs(out / TEACHERS_DIR, teachers, overwrite)
+    for root, js in ((out, todo), (out / TEACHERS_DIR, teacher_todo)):
+        for j in js:  # a stale run that is rerun must not outlive a failed rerun
+            if is_finished(job_dir(root, j)):
+                shutil.rmtree(job_dir(root, j))
     write_json(out / GRID_FILE, {"jobs": [j.key for j in jobs]})
-    scratch = out / SCRATCH_DIR
-    sweep_scratch(scratch)
     waiting = {j.key for j in todo}
     results = [JobResult(j, "skipped") for j in jobs if j.key not in waiting]
     for r in results:
@@ -194,25 +206,53 @@ def _run(jobs: Sequence[Job], out: Path, backend: Backend, workers: int | None,
             on_result(r)
     if not todo:
         return results
-    outcomes: Iterator[JobOutcome] = (run_ray(todo, address, workers, execute_fn)
-                                      if backend == "ray" else
-                                      run_local(todo, workers, execute_fn, scratch))
     code = code_version()
+
+    def run(js: list[Job], root: Path) -> Iterator[JobResult]:
+        outcomes: Iterator[JobOutcome] = (run_ray(js, address, workers, execute_fn)
+                                          if backend == "ray" else
+                                          run_local(js, workers, execute_fn, out / SCRATCH_DIR))
+        try:
+            for outcome in outcomes:
+                install(root, outcome, code)
+                r = JobResult(outcome.job, "done" if outcome.ok else "failed",
+                              outcome.error.strip().splitlines()[0] if outcome.error else "",
+                              outcome.wall_s)
+                if r.status == "failed":
+                    log.info("job %s failed: %s", r.job.key, r.error)
+                if on_result:
+                    on_result(r)
+                yield r
+        finally:
+            close = getattr(outcomes, "close", None)
+            if close:
+                close()
+
+    sweep_scratch(out / SCRATCH_DIR)
     try:
-        for outcome in outcomes:
-            install(out, outcome, code)
-            r = JobResult(outcome.job, "done" if outcome.ok else "failed",
-                          outcome.error.strip().splitlines()[0] if outcome.error else "",
-                          outcome.wall_s)
-            if r.status == "failed":
-                log.info("job %s failed: %s", r.job.key, r.error)
-            results.append(r)
-            if on_result:
-                on_result(r)
+        # Teacher jobs report to on_result too (their job's ``distil`` says which they are),
+        # but are not among the results: they are not jobs of the grid.
+        failed = {r.job.key: r.error for r in run(teacher_todo, out / TEACHERS_DIR)
+                  if r.status == "failed"}
+        students = []
+        for j in todo:
+            if j.teacher is None:
+                students.append(j)
+                continue
+            t = teacher_job(j)
+            if t.key in failed:
+                error = f"its teacher {TEACHERS_DIR}/{t.key} failed: {failed[t.key]}"
+                install(out, JobOutcome(j, False, error=error), code)
+                results.append(JobResult(j, "failed", error))
+                if on_result:
+                    on_result(results[-1])
+                continue
+            table = (job_dir(out / TEACHERS_DIR, t) / TABLE_FILE).resolve()
+            settings = replace(j.config.method_settings, transition_values=str(table))
+            students.append(replace(j, config=replace(j.config, settings=settings)))
+        results += run(students, out)
     finally:
-        close = getattr(outcomes, "close", None)
-        if close:
-            close()
+        scratch = out / SCRATCH_DIR
         sweep_scratch(scratch)
         if scratch.is_dir() and not any(scratch.iterdir()):
             scratch.rmdir()

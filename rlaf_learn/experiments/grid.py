@@ -10,9 +10,16 @@ job, ``OUT/grid.json`` (the grid of the last call) and ``OUT/.scratch/``,
 where running jobs write before their files are installed.
 
 A job is *finished* when its ``summary.json`` parses; a finished job belongs
-to a grid only when its stored config is the job's (:func:`config_key`,
+to a grid only when its stored config is the job's (:func:`job_key`,
 :func:`first_difference`), so a rerun with another budget or other settings
 cannot reuse old results silently.
+
+A transfer method's job (a student) carries its teacher's config
+(:func:`~rlaf_learn.experiments.teacher.teacher_config`). The comparison
+trains each teacher once, as a *teacher job* (``distil``: the run's transition
+values are distilled into its folder), in ``OUT/teachers/<env-slug>/<method>/seed<k>/``,
+and every student of that teacher env, method and seed uses its table. The
+teacher is part of the student's key; where its table lies is not.
 
 >>> from rlaf_learn.experiments.config import TrainConfig
 >>> jobs = grid(TrainConfig("rlaf/IronSword-v0", steps=100), methods=["known", "crm"], seeds=2)
@@ -32,13 +39,14 @@ from typing import Any
 
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.run_files import read_json
+from rlaf_learn.experiments.teacher import teacher_config
 from rlaf_learn.methods import get_method
 from rlaf_spec.errors import RlafError
 
 __all__ = [
-    "FAILED_DIR", "GRID_FILE", "JOB_FILE", "SCRATCH_DIR", "SUMMARY_FILE", "Job", "config_key",
-    "env_slug", "failure_file", "finished_folders", "first_difference", "grid", "is_finished",
-    "job_dir", "resolved_json", "stored_config",
+    "FAILED_DIR", "GRID_FILE", "JOB_FILE", "SCRATCH_DIR", "SUMMARY_FILE", "TEACHERS_DIR", "Job",
+    "config_key", "env_slug", "failure_file", "finished_folders", "first_difference", "grid",
+    "is_finished", "job_dir", "job_key", "resolved_json", "stored_config", "teacher_job",
 ]
 
 JOB_FILE = "job.json"
@@ -47,6 +55,8 @@ GRID_FILE = "grid.json"
 FAILED_DIR = "failed"
 #: Where running jobs write; whatever a killed job leaves here is removed by the next run.
 SCRATCH_DIR = ".scratch"
+#: Where a comparison keeps its teachers' runs (a comparison folder of its own).
+TEACHERS_DIR = "teachers"
 
 #: Settings of a TrainConfig that do not change what a run computes: not part of its key.
 NOT_KEYED = ("checkpoint_seconds",)
@@ -66,6 +76,10 @@ class Job:
     """One training run of a comparison: its whole config."""
 
     config: TrainConfig
+    teacher: TrainConfig | None = None
+    """A student's teacher: the run whose distilled transition values its method uses."""
+    distil: bool = False
+    """A teacher job: after training, distil the run's transition values into its folder."""
 
     @property
     def env(self) -> str:
@@ -90,29 +104,52 @@ class Job:
         return self.key.replace("/", "__")
 
     def to_json(self) -> dict[str, Any]:
-        """The job as a JSON object: ``{"config": config.to_json()}``."""
-        return {"config": self.config.to_json()}
+        """The job as a JSON object: ``{"config": config.to_json()}``, with ``"teacher"``
+        (its config) for a student and ``"distil": true`` for a teacher job."""
+        data: dict[str, Any] = {"config": self.config.to_json()}
+        if self.teacher is not None:
+            data["teacher"] = self.teacher.to_json()
+        if self.distil:
+            data["distil"] = True
+        return data
 
     @classmethod
     def from_json(cls, data: Any, where: str = "job") -> Job:
         """Inverse of :meth:`to_json` (other keys, such as ``code``, are ignored)."""
         if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
             raise RlafError(f"{where}: expected a JSON object with a \"config\" object")
-        return cls(TrainConfig.from_json(data["config"], f"{where}.config"))
+        teacher = data.get("teacher")
+        if teacher is not None and not isinstance(teacher, dict):
+            raise RlafError(f"{where}.teacher: expected a JSON object, got {teacher!r}")
+        return cls(TrainConfig.from_json(data["config"], f"{where}.config"),
+                   None if teacher is None else
+                   TrainConfig.from_json(teacher, f"{where}.teacher"),
+                   data.get("distil") is True)
+
+
+def teacher_job(job: Job) -> Job:
+    """The teacher job of the student ``job``: its teacher's run, distilled."""
+    if job.teacher is None:
+        raise ValueError(f"{job.key} has no teacher")
+    return Job(job.teacher, distil=True)
 
 
 def grid(base: TrainConfig, envs: Sequence[str] | None = None,
          methods: Sequence[str] | None = None, seeds: int | Sequence[int] | None = None,
-         settings: Mapping[str, Any] | None = None) -> list[Job]:
+         settings: Mapping[str, Any] | None = None, *, teacher_method: str | None = None,
+         teacher_steps: int | None = None) -> list[Job]:
     """Every (env, method, seed) job of ``base``, env-major, then method, then seed.
 
     ``envs``, ``methods`` and ``seeds`` default to the base's own; an int
     ``seeds`` means seeds ``0..K-1``. A method's settings come from
     ``settings[method]`` when given, else from ``base`` when it is that
     method's, else they are the method's defaults. Everything else (budget,
-    agent, evaluation, spec) is the base's, the same for every job. Every
-    config is checked here (:func:`~rlaf_learn.experiments.train.resolve`),
-    so a grid that cannot run fails before any job has run.
+    agent, evaluation, spec) is the base's, the same for every job. A
+    transfer method's job without a ``transition_values`` table of its own
+    gets a teacher: :func:`~rlaf_learn.experiments.teacher.teacher_config`
+    with ``teacher_method`` and ``teacher_steps``. Every config is checked
+    here (:func:`~rlaf_learn.experiments.train.resolve`), so a grid that
+    cannot run fails before any job has run.
     """
     env_list = [base.env] if envs is None else list(envs)
     method_list = [base.method] if methods is None else list(methods)
@@ -131,10 +168,20 @@ def grid(base: TrainConfig, envs: Sequence[str] | None = None,
             own = (settings or {}).get(m, base.settings if base.method == m else None)
             row = [Job(replace(base, env=e, method=m, seed=s, settings=own)) for s in seed_list]
             resolve(row[0].config)  # a continuous env or a bad setting fails before any job
+            if _needs_teacher(row[0].config):
+                row = [replace(j, teacher=teacher_config(j.config, teacher_method,
+                                                         teacher_steps)) for j in row]
+                assert row[0].teacher is not None
+                resolve(row[0].teacher)
             jobs += row
     if len({j.key for j in jobs}) != len(jobs):
         raise RlafError("the grid lists a job twice (same env, method and seed)")
     return jobs
+
+
+def _needs_teacher(config: TrainConfig) -> bool:
+    return bool(getattr(get_method(config.method), "transfer", False)) and \
+        config.method_settings.transition_values is None
 
 
 def job_dir(out: str | os.PathLike[str], job: Job) -> Path:
@@ -173,12 +220,30 @@ def config_key(config: TrainConfig) -> dict[str, Any]:
     return data
 
 
+def _with_teacher(key: dict[str, Any], teacher: dict[str, Any] | None) -> dict[str, Any]:
+    """A student's key: its teacher's instead of where the teacher's table lies."""
+    if teacher is None:
+        return key
+    settings = key.get("settings")
+    if isinstance(settings, dict):
+        key["settings"] = {k: v for k, v in settings.items() if k != "transition_values"}
+    return {**key, "teacher": {k: v for k, v in teacher.items() if k not in NOT_KEYED}}
+
+
+def job_key(job: Job) -> dict[str, Any]:
+    """What identifies a job's results: :func:`config_key` of its config, and for a student
+    that of its teacher (the table's path left out: the teacher says what is in it)."""
+    return _with_teacher(config_key(job.config),
+                         None if job.teacher is None else config_key(job.teacher))
+
+
 def stored_config(path: str | os.PathLike[str]) -> dict[str, Any] | None:
-    """The key of the run in folder ``path``: its ``job.json`` config, else its
-    ``config.json`` (folders of older versions), minus :data:`NOT_KEYED`; ``None`` if neither
-    is readable."""
+    """The key of the run in folder ``path`` (as :func:`job_key`): its ``job.json`` config
+    and teacher, else its ``config.json`` (folders of older versions), minus
+    :data:`NOT_KEYED`; ``None`` if neither is readable."""
     path = Path(path)
     data: Any = None
+    teacher: Any = None
     for name, pick in ((JOB_FILE, lambda d: d.get("config")), ("config.json", lambda d: d)):
         try:
             raw = read_json(path / name)
@@ -186,12 +251,13 @@ def stored_config(path: str | os.PathLike[str]) -> dict[str, Any] | None:
             continue
         if isinstance(raw, dict) and isinstance(pick(raw), dict):
             data = dict(pick(raw))
+            teacher = raw.get("teacher") if name == JOB_FILE else None
             break
     if data is None:
         return None
     for k in NOT_KEYED:
         data.pop(k, None)
-    return data
+    return _with_teacher(data, teacher if isinstance(teacher, dict) else None)
 
 
 def _flat(data: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:

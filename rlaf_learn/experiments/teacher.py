@@ -5,7 +5,10 @@ Shared by ``rlaf transfer`` (:mod:`rlaf_learn.experiments.transfer`) and
 :func:`train_teacher` trains one into a run folder with :func:`rlaf_learn.train`,
 :func:`load_teacher` reads the Q-table of a finished one from its checkpoint,
 and :func:`distil_teacher` turns it into the transition-value table of
-:mod:`rlaf_learn.feedback.transition_values`.
+:mod:`rlaf_learn.feedback.transition_values` (:func:`distil_run` writes it into
+the run folder, as a comparison's teacher jobs do). :func:`teacher_config` is
+the default teacher of a student run: its env's small grid
+(:func:`teacher_env`), trained by :data:`DEFAULT_TEACHER_METHOD`.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from rlaf_learn.envs.registry import ENVS, entry
 from rlaf_learn.experiments.checkpoint import load_checkpoint
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.run_folder import CONFIG_FILE, SUMMARY_FILE, read_config
@@ -27,7 +31,19 @@ from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec.errors import RlafError
 
-__all__ = ["DistilSettings", "Teacher", "distil_teacher", "load_teacher", "train_teacher"]
+__all__ = ["DEFAULT_TEACHER_METHOD", "TABLE_FILE", "DistilSettings", "Teacher", "distil_run",
+           "distil_teacher", "load_teacher", "teacher_config", "teacher_env", "train_teacher"]
+
+#: The file of a distilled table in a transfer folder or a comparison's teacher run.
+TABLE_FILE = "transition_values.json"
+
+#: How a teacher is trained unless told otherwise. An RLAF teacher, because its learned
+#: reward is anchored with its maximum at acceptance, so its Q-values rise towards the goal
+#: and its transition values rank progress (docs/transfer.md, "Which teacher": a ``crm``
+#: teacher's fall, r = -0.73 with the true return); ``static``, because its reward is
+#: learned once from coverage data, so its values are those of a fixed reward, in the units
+#: the ``-plan`` target uses, and it solves every small grid on every seed.
+DEFAULT_TEACHER_METHOD = "static"
 
 
 @dataclass(frozen=True)
@@ -58,6 +74,39 @@ class Teacher:
     run_dir: Path
 
 
+def teacher_env(student_env: str) -> str:
+    """The small grid whose teacher a student env learns from: the same task on the grid
+    the student's layout enlarges.
+
+    >>> teacher_env("rlaf/IronSwordStudent-v0")
+    'rlaf/IronSword-v0'
+    """
+    e = entry(student_env)
+    layout = str(e.kwargs.get("layout", ""))
+    if layout.endswith("_student"):
+        small = layout.removesuffix("_student")
+        for t in ENVS.values():
+            if t.entry_point == e.entry_point and t.kwargs.get("layout") == small:
+                return t.id
+    students = ", ".join(i for i, x in ENVS.items()
+                         if str(x.kwargs.get("layout", "")).endswith("_student"))
+    raise RlafError(f"{student_env} is not a student env, so it has no teacher env; the "
+                    f"transfer methods train on the students: {students}")
+
+
+def teacher_config(student: TrainConfig, method: str | None = None,
+                   steps: int | None = None) -> TrainConfig:
+    """The default teacher of the student run ``student``: :func:`teacher_env` of its env,
+    its spec and seed, ``method`` (default :data:`DEFAULT_TEACHER_METHOD`) with its default
+    settings, ``steps`` env steps (default: the teacher env's budget)."""
+    env = teacher_env(student.env)
+    try:
+        return TrainConfig(env=env, method=method or DEFAULT_TEACHER_METHOD, spec=student.spec,
+                           seed=student.seed, steps=steps)
+    except RlafError as exc:
+        raise RlafError(f"the teacher (--teacher-method): {exc}") from None
+
+
 def load_teacher(run_dir: str | os.PathLike[str]) -> Teacher:
     """The teacher of the finished run in ``run_dir`` (an ``rlaf train --out`` folder)."""
     out = Path(run_dir)
@@ -86,6 +135,14 @@ def train_teacher(config: TrainConfig, out: str | os.PathLike[str],
     if not (done.is_file() and read_config(Path(out), "") == resolve(config)):
         train(config, out, progress, should_stop)
     return load_teacher(out)
+
+
+def distil_run(run_dir: str | os.PathLike[str], seed: int,
+               settings: DistilSettings | None = None) -> Path:
+    """Distil the finished run in ``run_dir`` into ``run_dir/transition_values.json``."""
+    path = Path(run_dir) / TABLE_FILE
+    distil_teacher(load_teacher(run_dir), settings or DistilSettings(), seed).save(path)
+    return path
 
 
 def distil_teacher(teacher: Teacher, settings: DistilSettings, seed: int) -> TransitionValues:

@@ -28,6 +28,7 @@ from typing import Any
 from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.run_files import make_folder
 from rlaf_learn.experiments.teacher import (
+    TABLE_FILE,
     DistilSettings,
     Teacher,
     distil_teacher,
@@ -42,7 +43,6 @@ from rlaf_spec.errors import RlafError
 
 __all__ = ["TABLE_FILE", "transfer"]
 
-TABLE_FILE = "transition_values.json"
 TEACHER_DIR, STUDENT_DIR = "teacher", "student"
 
 
