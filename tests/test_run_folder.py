@@ -61,7 +61,7 @@ def _interrupt_after(monkeypatch: pytest.MonkeyPatch, n: int) -> None:
         calls[0] += 1
         return calls[0] == n
 
-    monkeypatch.setattr(cli_train._StopFlag, "__call__", stop)
+    monkeypatch.setattr(cli_train.StopFlag, "__call__", stop)
 
 
 @pytest.fixture(scope="module")

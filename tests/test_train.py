@@ -71,7 +71,7 @@ def test_resume_after_interrupt_equals_uninterrupted(
         calls[0] += 1
         return calls[0] == 4
 
-    monkeypatch.setattr(cli_train._StopFlag, "__call__", stop_on_fourth)
+    monkeypatch.setattr(cli_train.StopFlag, "__call__", stop_on_fourth)
     assert main(["train", *TINY_DYNAMIC, "--out", str(cut)]) == 130
     assert f"rlaf train --resume {cut}" in capsys.readouterr().err
     assert not (cut / "summary.json").exists()

@@ -292,7 +292,7 @@ def test_a_pref_plan_transfer_resumes_exactly(tmp_path: Path, teacher_run: Path,
         calls[0] += 1
         return calls[0] == 3
 
-    monkeypatch.setattr(cli_train._StopFlag, "__call__", stop_on_third)
+    monkeypatch.setattr(cli_train.StopFlag, "__call__", stop_on_third)
     assert main([*argv, "--out", str(cut)]) == 130
     assert "run the same `rlaf transfer` command" in capsys.readouterr().err
     monkeypatch.undo()

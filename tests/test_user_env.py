@@ -321,7 +321,7 @@ def test_config_reruns_and_resume_equals_uninterrupted(
         return calls[0] == 3
 
     with monkeypatch.context() as patch:
-        patch.setattr(cli_train._StopFlag, "__call__", stop_on_third)
+        patch.setattr(cli_train.StopFlag, "__call__", stop_on_third)
         assert main(["train", *args, "--out", "cut"]) == 130
     assert not (folder / "cut" / "summary.json").exists()
     monkeypatch.delitem(sys.modules, "my_labels")  # a fresh process would import it again

@@ -25,9 +25,10 @@ from typing import Any, Literal, get_args, get_origin
 from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.experiments.config import EvalConfig, TrainConfig
 from rlaf_learn.methods import METHODS
-from rlaf_learn.settings import SettingError, field_docs, flag_name
+from rlaf_learn.settings import SettingError, field_docs, flag_name, from_json
 
-__all__ = ["Option", "add_options", "config_from_args", "given_values", "train_options"]
+__all__ = ["Option", "add_options", "config_from_args", "given_values", "settings_from_args",
+           "settings_options", "train_options"]
 
 #: Fields of TrainConfig that are not flags of their own (positional choices, or nested).
 _NOT_FLAGS = ("env", "method", "settings")
@@ -198,3 +199,17 @@ def config_from_args(values: dict[Option, Any], env: str | None, method: str | N
             raise SettingError(f"{o.flag} {value}: must be a finite number")
     data = _nest(values, data)
     return TrainConfig.from_json(data, where)
+
+
+def settings_options(cls: type, group: str) -> list[Option]:
+    """The flags of a command's own settings dataclass ``cls`` (``rlaf transfer``'s
+    distillation, ``rlaf validate-scoring``'s study), under the help heading ``group``."""
+    return list(_walk(cls, (), "", group))
+
+
+_S = typing.TypeVar("_S")
+
+
+def settings_from_args(cls: type[_S], values: dict[Option, Any]) -> _S:
+    """The settings ``cls`` with the ``values`` given for its :func:`settings_options`."""
+    return from_json(cls, _nest(values, {}), "command line")

@@ -24,7 +24,7 @@ from rlaf_learn.cli.progress import train_progress
 from rlaf_learn.methods import METHODS
 from rlaf_spec.errors import RlafError
 
-__all__ = ["register"]
+__all__ = ["EXIT_INTERRUPTED", "StopFlag", "register", "stop_on_signals"]
 
 EXIT_INTERRUPTED = 130
 
@@ -56,8 +56,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=_train)
 
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; the runner checkpoints at the next chunk boundary."""
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the runner checkpoints at the next chunk boundary (also the
+    stop flag of ``rlaf transfer``)."""
 
     def __init__(self) -> None:
         self.signal: str | None = None
@@ -67,7 +68,9 @@ class _StopFlag:
 
 
 @contextmanager
-def _signals(flag: _StopFlag) -> Iterator[None]:
+def stop_on_signals(flag: StopFlag) -> Iterator[None]:
+    """While in the block, SIGINT/SIGTERM set ``flag``; a second one stops at once."""
+
     def handler(signum: int, frame: FrameType | None) -> None:
         if flag.signal is not None:  # a second Ctrl-C: stop now
             raise KeyboardInterrupt
@@ -85,7 +88,7 @@ def _train(args: argparse.Namespace) -> int:
     from rlaf_learn.experiments.run_files import read_json
     from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
 
-    flag = _StopFlag()
+    flag = StopFlag()
     values = given_values(args, train_options())
     if args.resume:
         if values or args.env or args.method or args.config or args.out or args.overwrite:
@@ -111,7 +114,7 @@ def _train(args: argparse.Namespace) -> int:
         desc, out = f"{config.method} {config.env.removeprefix('rlaf/')}", args.out
     show, close = train_progress(desc)
     try:
-        with _signals(flag):
+        with stop_on_signals(flag):
             summary = (resume(out, show, flag) if args.resume
                        else train(config, out, show, flag, overwrite=args.overwrite))
     except TrainingInterrupted as exc:

@@ -20,28 +20,30 @@ from collections.abc import Callable
 from rlaf_learn.agents.q_learning import MAX_STEPS
 from rlaf_learn.cli.options import (
     Option,
-    _nest,
-    _walk,
     add_options,
     config_from_args,
     given_values,
+    settings_from_args,
+    settings_options,
     train_options,
 )
 from rlaf_learn.cli.progress import train_progress
-from rlaf_learn.cli.train import EXIT_INTERRUPTED, _signals, _StopFlag
-from rlaf_learn.experiments.config import TrainConfig
-from rlaf_learn.experiments.teacher import DistilSettings
+from rlaf_learn.cli.train import EXIT_INTERRUPTED, StopFlag, stop_on_signals
+from rlaf_learn.experiments.teacher import (
+    DEFAULT_TEACHER_METHOD,
+    DistilSettings,
+    teacher_config,
+)
 from rlaf_learn.experiments.train import Progress, TrainingInterrupted
 from rlaf_learn.experiments.transfer import transfer
 from rlaf_learn.methods.transfer import TRANSFER_METHODS
-from rlaf_learn.settings import from_json
 from rlaf_spec.errors import RlafError
 
 __all__ = ["register"]
 
 
 def _distil_options() -> list[Option]:
-    return list(_walk(DistilSettings, (), "", "distillation"))
+    return settings_options(DistilSettings, "distillation")
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -61,7 +63,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--teacher-run", metavar="DIR",
                    help="a finished `rlaf train --out` folder to use as the teacher")
     p.add_argument("--teacher-method", metavar="METHOD", default=None,
-                   help="method the teacher is trained with (default: static)")
+                   help="method the teacher is trained with (default: "
+                        f"{DEFAULT_TEACHER_METHOD})")
     p.add_argument("--teacher-steps", metavar="N", type=int, default=None,
                    help="env-step budget of the teacher (default: its env's)")
     add_options(p, _distil_options())
@@ -101,25 +104,20 @@ def _transfer(args: argparse.Namespace) -> int:
         raise RlafError("--teacher-method and --teacher-steps train a teacher; with "
                         "--teacher-run the given teacher is used: drop one of them")
     student = config_from_args(given_values(args, train_options()), args.student, args.method)
-    distil = from_json(DistilSettings, _nest(given_values(args, _distil_options()), {}),
-                       "command line")
+    distil = settings_from_args(DistilSettings, given_values(args, _distil_options()))
     teacher = None
     if not args.teacher_run:
         if args.teacher_steps is not None and not 1 <= args.teacher_steps <= MAX_STEPS:
             raise RlafError(f"--teacher-steps {args.teacher_steps} must be in [1, {MAX_STEPS}]")
-        try:
-            teacher = TrainConfig(env=args.teacher, method=args.teacher_method or "static",
-                                  spec=student.spec, seed=student.seed,
-                                  steps=args.teacher_steps)
-        except RlafError as exc:
-            raise RlafError(f"the teacher (--teacher-method): {exc}") from None
+        teacher = teacher_config(student, args.teacher_method, args.teacher_steps,
+                                 args.teacher)
     elif args.teacher:
         raise RlafError("give --teacher ENV_ID (to train a teacher) or --teacher-run DIR, "
                         "not both")
-    flag = _StopFlag()
+    flag = StopFlag()
     show, close = _progress()
     try:
-        with _signals(flag):
+        with stop_on_signals(flag):
             summary = transfer(student, args.out, teacher=teacher, teacher_run=args.teacher_run,
                                distil=distil, progress=show, should_stop=flag)
     except TrainingInterrupted as exc:

@@ -16,10 +16,15 @@ import shlex
 import sys
 from collections.abc import Callable
 
-from rlaf_learn.cli.options import Option, _nest, _walk, add_options, given_values
+from rlaf_learn.cli.options import (
+    Option,
+    add_options,
+    given_values,
+    settings_from_args,
+    settings_options,
+)
 from rlaf_learn.cli.progress import train_progress
 from rlaf_learn.experiments.validate_scoring import ValidationSettings, validate_scoring
-from rlaf_learn.settings import from_json
 from rlaf_spec.errors import RlafError
 
 __all__ = ["register"]
@@ -28,7 +33,7 @@ STAGES = ("teacher", "distil", "trajectories", "futures", "report")
 
 
 def _options() -> list[Option]:
-    return list(_walk(ValidationSettings, (), "", "study"))
+    return settings_options(ValidationSettings, "study")
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -85,7 +90,7 @@ def _validate(args: argparse.Namespace) -> int:
         raise RlafError(f"{args.env} is continuous; the validation study needs a discrete env "
                         "(its teacher is tabular)")
     values = given_values(args, _options())
-    settings = from_json(ValidationSettings, _nest(values, {}), "command line")
+    settings = settings_from_args(ValidationSettings, values)
     if args.teacher_run and any(o.path[0] in ("teacher_method", "teacher_steps")
                                 for o in values):
         raise RlafError("--teacher-method and --teacher-steps train a teacher; with "

@@ -94,12 +94,13 @@ def teacher_env(student_env: str) -> str:
                     f"transfer methods train on the students: {students}")
 
 
-def teacher_config(student: TrainConfig, method: str | None = None,
-                   steps: int | None = None) -> TrainConfig:
-    """The default teacher of the student run ``student``: :func:`teacher_env` of its env,
-    its spec and seed, ``method`` (default :data:`DEFAULT_TEACHER_METHOD`) with its default
-    settings, ``steps`` env steps (default: the teacher env's budget)."""
-    env = teacher_env(student.env)
+def teacher_config(student: TrainConfig, method: str | None = None, steps: int | None = None,
+                   env: str | None = None) -> TrainConfig:
+    """The teacher of the student run ``student``: on ``env`` (default: :func:`teacher_env`
+    of the student's), with its spec and seed, ``method`` (default
+    :data:`DEFAULT_TEACHER_METHOD`) at its default settings, ``steps`` env steps (default:
+    the teacher env's budget)."""
+    env = env or teacher_env(student.env)
     try:
         return TrainConfig(env=env, method=method or DEFAULT_TEACHER_METHOD, spec=student.spec,
                            seed=student.seed, steps=steps)

@@ -52,80 +52,69 @@ __all__ = ["DynamicPrefPlanSettings", "DynamicPrefSettings", "OnlinePrefPlanSett
 
 @dataclass(frozen=True)
 class PrefFields:
-    """What every transfer method adds to its RLAF method's settings."""
+    """What every transfer method adds to its RLAF method's settings.
+
+    The first base of each transfer method's settings class, so that its
+    ``__post_init__`` runs the RLAF method's checks (next in the MRO) and then
+    :meth:`check_transfer`, the one place the six classes check their own fields.
+    """
 
     transition_values: str | None = None
     """The teacher's distilled transition values (a JSON file of `rlaf transfer`); required."""
     w_q: float = 1.0
     """Weight of the transition-value term of the combined score (values mapped to [0, 1])."""
 
-    def _check_pref(self) -> None:
+    def __post_init__(self) -> None:
+        # The RLAF settings come after this mixin in the MRO (its own base, object, has no
+        # __post_init__: hence the ignore).
+        super().__post_init__()  # type: ignore[misc]
+        self.check_transfer()
+
+    def check_transfer(self) -> None:
+        """Check the fields the transfer adds (each ``-plan`` class adds its own)."""
         require_fields(self, {"w_q": (0.0 <= self.w_q <= 1e6, "must be in [0, 1e6]")})
 
 
 @dataclass(frozen=True)
-class PlanFields:
+class PlanFields(PrefFields):
     """What the ``-plan`` methods add: the annealing of the TD target."""
 
     rho: float = 0.99
     """beta = rho ** n(q, L(s')) weighs the teacher's value in the TD target; 0: no teacher."""
 
-    def _check_plan(self) -> None:
+    def check_transfer(self) -> None:
+        super().check_transfer()
         require_fields(self, {"rho": (0.0 <= self.rho < 1.0, "must be in [0, 1)")})
 
 
 @dataclass(frozen=True)
-class StaticPrefSettings(StaticSettings, PrefFields):
+class StaticPrefSettings(PrefFields, StaticSettings):
     """Settings of ``static-pref``."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_pref()
-
 
 @dataclass(frozen=True)
-class DynamicPrefSettings(DynamicSettings, PrefFields):
+class DynamicPrefSettings(PrefFields, DynamicSettings):
     """Settings of ``dynamic-pref``."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_pref()
-
 
 @dataclass(frozen=True)
-class OnlinePrefSettings(OnlineSettings, PrefFields):
+class OnlinePrefSettings(PrefFields, OnlineSettings):
     """Settings of ``online-pref``."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_pref()
-
 
 @dataclass(frozen=True)
-class StaticPrefPlanSettings(StaticPrefSettings, PlanFields):
+class StaticPrefPlanSettings(PlanFields, StaticPrefSettings):
     """Settings of ``static-pref-plan``."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_plan()
-
 
 @dataclass(frozen=True)
-class DynamicPrefPlanSettings(DynamicPrefSettings, PlanFields):
+class DynamicPrefPlanSettings(PlanFields, DynamicPrefSettings):
     """Settings of ``dynamic-pref-plan``."""
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_plan()
-
 
 @dataclass(frozen=True)
-class OnlinePrefPlanSettings(OnlinePrefSettings, PlanFields):
+class OnlinePrefPlanSettings(PlanFields, OnlinePrefSettings):
     """Settings of ``online-pref-plan``."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        self._check_plan()
 
 
 def teacher_values(product: TabularProduct, settings: Any, method: str
