@@ -84,12 +84,15 @@ def test_compare_trains_the_teacher_once_and_the_student_with_its_table(
     assert json.loads((student / "job.json").read_text())["teacher"]["steps"] == 100_000
     assert "`online-pref`" in (out / "report.md").read_text()
 
-    # The student is what `rlaf train` computes with that table.
-    alone = tmp_path / "alone"
-    assert main(["train", "--env", DQS, "--method", "online-pref", "--transition-values",
-                 str(table), "--steps", "20000", "--envs", "16", "--eval-every", "2048",
-                 "--out", str(alone)]) == 0
-    assert (alone / "metrics.csv").read_bytes() == (student / "metrics.csv").read_bytes()
+    # The student is what `rlaf train` computes with that table, from its own config.json
+    # and from the flags.
+    for i, argv in enumerate((["--config", str(student / "config.json")],
+                              ["--env", DQS, "--method", "online-pref", "--transition-values",
+                               str(table), "--steps", "20000", "--envs", "16", "--eval-every",
+                               "2048"])):
+        alone = tmp_path / f"alone{i}"
+        assert main(["train", *argv, "--out", str(alone)]) == 0
+        assert (alone / "metrics.csv").read_bytes() == (student / "metrics.csv").read_bytes()
 
     # The teacher and its table are those `rlaf transfer` trains and distils.
     tx = tmp_path / "tx"
