@@ -1,6 +1,7 @@
 """Transfer grids in ``rlaf compare``: students get a teacher, each teacher is trained once
 into the comparison folder and distilled there, and the student runs exactly what
-``rlaf train`` runs with that table; plus the shared checks of the transfer settings."""
+``rlaf train`` runs with that table; the transfer study's pair tests; the shared checks
+of the transfer settings."""
 
 from __future__ import annotations
 
@@ -12,9 +13,13 @@ import numpy as np
 import pytest
 
 from rlaf_learn.cli import main
+from rlaf_learn.cli.transfer_report import main as transfer_report_main
 from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.grid import Job, grid, job_key, teacher_job
+from rlaf_learn.experiments.report import HEADLINE, Row
+from rlaf_learn.experiments.stats import holm, interval, mann_whitney_u
 from rlaf_learn.experiments.teacher import teacher_env
+from rlaf_learn.experiments.transfer_report import transfer_markdown, transfer_tests
 from rlaf_learn.feedback.transition_values import TransitionValues
 from rlaf_learn.methods import METHODS
 from rlaf_learn.methods.online import OnlineSettings
@@ -160,3 +165,35 @@ def test_every_transfer_settings_class_runs_its_methods_checks_and_its_own(metho
             cls(rho=1.0)
     else:
         assert "rho" not in {f.name for f in dataclasses.fields(cls)}
+
+
+def _row(env: str, method: str, steps: list[float]) -> Row:
+    return Row(env, method, tuple(range(len(steps))), 10**6, 0, 0, 10,
+               {HEADLINE: interval(steps)}, len(steps), {HEADLINE: tuple(steps)})
+
+
+def test_transfer_tests_pair_each_method_with_its_own_and_correct_within_the_env() -> None:
+    fast, slow, same = [1.0, 2, 3, 4, 5, 6], [11.0, 12, 13, 14, 15, 16], [1.5, 2.5, 3.5, 4, 5, 6]
+    rows = [_row("a", "static", fast), _row("a", "static-pref-plan", same),
+            _row("a", "online", fast), _row("a", "online-pref", slow),
+            _row("a", "online-pref-plan", fast), _row("b", "dynamic", slow),
+            _row("b", "dynamic-pref-plan", fast), _row("b", "crm", fast)]
+    tests = transfer_tests(rows)
+    assert [(t.env, t.method, t.base) for t in tests] == [
+        ("a", "static-pref-plan", "static"), ("a", "online-pref-plan", "online"),
+        ("a", "online-pref", "online"), ("b", "dynamic-pref-plan", "dynamic")]
+    raw = [mann_whitney_u(same, fast)[1], mann_whitney_u(fast, fast)[1],
+           mann_whitney_u(slow, fast)[1]]
+    assert [t.p for t in tests[:3]] == raw and [t.p_holm for t in tests[:3]] == holm(raw)
+    assert [t.verdict for t in tests] == ["n.s.", "n.s.", "more", "fewer"]
+    assert tests[2].ratio == pytest.approx(13.5 / 3.5)
+    text = "\n".join(transfer_markdown(rows))
+    assert "| `dynamic` | 1/1 | 0/1 | - | - |" in text
+    assert "| `online` | 0/1 | 0/1 | 0/1 | 1/1 |" in text
+
+
+def test_transfer_report_without_runs_is_one_line(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    assert transfer_report_main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "holds no finished runs of a transfer method" in err and err.count("\n") == 1
