@@ -25,7 +25,7 @@ from rlaf_learn.experiments.config import choose_agent
 from rlaf_learn.methods import METHODS
 from rlaf_spec.errors import RlafError
 
-__all__ = ["register"]
+__all__ = ["EXIT_INTERRUPTED", "StopFlag", "register", "stop_on_signals"]
 
 EXIT_INTERRUPTED = 130
 
@@ -59,8 +59,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.set_defaults(func=_train)
 
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; the runner checkpoints at the next chunk boundary."""
+class StopFlag:
+    """Set by SIGINT/SIGTERM; the runner checkpoints at the next chunk boundary (also the
+    stop flag of ``rlaf transfer``)."""
 
     def __init__(self) -> None:
         self.signal: str | None = None
@@ -70,7 +71,9 @@ class _StopFlag:
 
 
 @contextmanager
-def _signals(flag: _StopFlag) -> Iterator[None]:
+def stop_on_signals(flag: StopFlag) -> Iterator[None]:
+    """While in the block, SIGINT/SIGTERM set ``flag``; a second one stops at once."""
+
     def handler(signum: int, frame: FrameType | None) -> None:
         if flag.signal is not None:  # a second Ctrl-C: stop now
             raise KeyboardInterrupt
@@ -88,7 +91,7 @@ def _train(args: argparse.Namespace) -> int:
     from rlaf_learn.experiments.run_files import read_json
     from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
 
-    flag = _StopFlag()
+    flag = StopFlag()
     values = given_values(args, train_options())
     if args.resume:
         if values or args.env or args.method or args.config or args.out or args.overwrite:
@@ -116,7 +119,7 @@ def _train(args: argparse.Namespace) -> int:
         out = args.out
     show, close = train_progress(desc)
     try:
-        with _signals(flag):
+        with stop_on_signals(flag):
             summary = (resume(out, show, flag) if args.resume
                        else train(config, out, show, flag, overwrite=args.overwrite))
     except TrainingInterrupted as exc:
