@@ -65,7 +65,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                     "`rlaf train` setting is a flag, the same for every job; a method's "
                     "setting applies to the methods that have it. See docs/experiments.md.")
     p.add_argument("--env", metavar="ENV_ID[,ENV_ID...]",
-                   help="discrete env ids, comma-separated (default: that of --config)")
+                   help="env ids, comma-separated (default: that of --config)")
     p.add_argument("--methods", default="all", metavar="LIST|all",
                    help="comma-separated methods (" + ", ".join(METHODS) + "), or all: "
                         "those that need no teacher (default: all)")
