@@ -229,3 +229,28 @@ def test_minigrid_trains_on_the_neural_route_without_its_text_mission(
            "observation and Discrete actions)" in err
     s = _summary(minigrid_folder / "run")
     assert s["agent"] == "dqn" and s["episodes"] >= 14 and s["updates"] > 0
+
+
+def test_a_dqn_teacher_on_a_grid_distils_like_a_tabular_one(tmp_path: Path) -> None:
+    from rlaf_learn.agents.dqn import DQNConfig
+    from rlaf_learn.experiments.checkpoint import load_checkpoint
+    from rlaf_learn.experiments.teacher import DistilSettings, distil_teacher, load_teacher
+    from rlaf_learn.experiments.train import make_run
+
+    config = TrainConfig(env="rlaf/IronSword-v0", method="crm", steps=1500, agent_type="dqn",
+                         dqn=DQNConfig(hidden=(16,), batch_size=16, learning_starts=200))
+    train(config, tmp_path / "teacher")
+    teacher = load_teacher(tmp_path / "teacher")
+    p = teacher.product
+    assert teacher.q.shape == (p.n_env_states * p.n_dfa_states, p.n_actions)
+    # The table is the network: at the start product state its greedy action is the agent's.
+    run = make_run(resolve(config))
+    run.load(load_checkpoint(tmp_path / "teacher"))
+    product = run.eval_products[0]
+    obs, _ = product.reset(seed=0)
+    s0, q0 = p.initial
+    assert int(obs["env"]) == s0 and int(obs["dfa"]) == q0
+    row = teacher.q[s0 * p.n_dfa_states + q0]
+    assert run.agent is not None and run.agent.act(obs) == int(row.argmax())
+    tv = distil_teacher(teacher, DistilSettings(experience_rollouts=20, experience_levels=2), 0)
+    assert tv.to_json()["source"]["method"] == "crm"

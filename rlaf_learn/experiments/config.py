@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from rlaf_learn.agents.neural_config import DQNConfig, TD3Config
@@ -23,8 +24,9 @@ from rlaf_learn.settings import SettingError, from_json, require_fields, to_json
 from rlaf_learn.tasks.task import get_task, is_user_env, portable_fields
 from rlaf_spec.errors import RlafError
 
-__all__ = ["AGENTS", "BUDGETS", "DEFAULT_BUDGET", "NEURAL_BUDGET", "EvalConfig", "MAX_SEED",
-           "TrainConfig", "choose_agent", "neural_methods", "resolve"]
+__all__ = ["AGENTS", "BUDGETS", "DEFAULT_BUDGET", "NEURAL_BUDGET", "SOLVED", "SOLVED_LENGTH",
+           "EvalConfig", "MAX_SEED", "TrainConfig", "choose_agent", "neural_methods", "resolve",
+           "solved"]
 
 #: The values of ``--agent``.
 AGENTS = ("auto", "tabular", "dqn", "td3")
@@ -89,6 +91,25 @@ BUDGETS: dict[str, int] = {
     **{f"rlaf/{name}Student-v0": 3_000_000
        for name in ("IronSword", "DungeonQuest", "BlindCraftsman", "BuildingBridge")},
 }
+
+#: Greedy success a run must reach to count as solved (for "env steps to 95% success") ...
+SOLVED = 0.95
+#: ... with greedy episodes no longer than this times the optimum, where it is known.
+SOLVED_LENGTH = 1.1
+
+
+def solved(success: np.ndarray, length: np.ndarray, optimal: float | None) -> np.ndarray:
+    """Which evaluations meet the criterion of DESIGN 5.2: success >= 95% at <= 1.1x the
+    optimal length (success alone where the optimum, or the lengths, are not known).
+
+    >>> solved(np.array([1.0, 1.0, 0.9]), np.array([12.0, 10.5, 10.0]), 10).tolist()
+    [False, True, False]
+    """
+    ok = np.asarray(success) >= SOLVED
+    if optimal and np.size(length) == np.size(success):
+        ok &= np.asarray(length) <= SOLVED_LENGTH * float(optimal)
+    return ok
+
 
 #: The budget of a run on the neural route (DQN, TD3), whose env steps cost a gradient
 #: update each: about 10 minutes of TD3 at the default network size on this 2-core machine

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from rlaf_learn.envs.registry import ENVS
+from rlaf_learn.experiments.config import SOLVED, SOLVED_LENGTH, solved
 from rlaf_learn.experiments.grid import JOB_FILE, SUMMARY_FILE, Job, finished_folders, job_dir
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import optimal_plan
@@ -34,25 +35,6 @@ __all__ = ["GRID_POINTS", "METRICS", "RATES", "SOLVED", "SOLVED_LENGTH", "Curves
 
 #: Points of the common env-step grid every curve is put on.
 GRID_POINTS = 100
-
-#: Greedy success a run must reach to count as solved (for "env steps to 95% success") ...
-SOLVED = 0.95
-#: ... with greedy episodes no longer than this times the optimum, where it is known.
-SOLVED_LENGTH = 1.1
-
-
-def solved(success: np.ndarray, length: np.ndarray, optimal: float | None) -> np.ndarray:
-    """Which evaluations meet the criterion of DESIGN 5.2: success >= 95% at <= 1.1x the
-    optimal length (success alone where the optimum, or the lengths, are not known).
-
-    >>> solved(np.array([1.0, 1.0, 0.9]), np.array([12.0, 10.5, 10.0]), 10).tolist()
-    [False, True, False]
-    """
-    ok = np.asarray(success) >= SOLVED
-    if optimal and np.size(length) == np.size(success):
-        ok &= np.asarray(length) <= SOLVED_LENGTH * float(optimal)
-    return ok
-
 
 @dataclass(frozen=True)
 class Run:

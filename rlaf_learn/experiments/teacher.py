@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 
 from rlaf_learn.envs.registry import ENVS, entry
-from rlaf_learn.experiments.checkpoint import load_checkpoint
+from rlaf_learn.experiments.checkpoint import Checkpoint, load_checkpoint
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.run_folder import CONFIG_FILE, SUMMARY_FILE, read_config
-from rlaf_learn.experiments.train import Progress, train
+from rlaf_learn.experiments.train import Progress, make_run, train
 from rlaf_learn.feedback.transition_values import TransitionValues, distil, teacher_experience
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
@@ -66,7 +66,8 @@ class DistilSettings:
 
 @dataclass(frozen=True, eq=False)
 class Teacher:
-    """A trained tabular teacher: its run's config, product and final Q-table ``(S*Q, A)``."""
+    """A trained teacher on a grid: its run's config, product and final Q-table ``(S*Q, A)``
+    (a DQN teacher's Q-network read out at every product state)."""
 
     config: TrainConfig
     product: TabularProduct
@@ -119,13 +120,33 @@ def load_teacher(run_dir: str | os.PathLike[str]) -> Teacher:
         raise RlafError(f"teacher run {out} has not finished (no summary.json); finish it with "
                         f"`rlaf train --resume {out}`, or {fix}")
     config = read_config(out, fix)
+    if config.agent_type == "td3":
+        raise RlafError(f"teacher run {out} is a TD3 run: its actions are continuous and the "
+                        f"students are grids; {fix} on a grid (tabular or --agent dqn)")
     product = TabularProduct.from_env(config.env, config.spec)
-    q = load_checkpoint(out).arrays.get("learner.q")
+    ck = load_checkpoint(out)
+    q = (_network_q_table(config, product, ck) if config.agent_type == "dqn"
+         else ck.arrays.get("learner.q"))
     want = (product.n_env_states * product.n_dfa_states, product.n_actions)
     if q is None or q.shape != want or not np.isfinite(q).all():
         raise RlafError(f"teacher run {out}: its checkpoint holds no finite Q-table of shape "
                         f"{want}; {fix}")
     return Teacher(config, product, np.asarray(q, dtype=np.float64), out)
+
+
+def _network_q_table(config: TrainConfig, product: TabularProduct, ck: Checkpoint
+                     ) -> np.ndarray:
+    """A DQN teacher's Q-network read out at every product state of its grid, as the
+    ``(S*Q, A)`` table a tabular teacher has (the grid's observation is its state)."""
+    run = make_run(config)
+    run.load(ck)
+    agent = getattr(run, "agent", None)
+    if agent is None or not hasattr(agent, "q_values"):
+        raise ValueError(f"a {config.agent_type} run has no Q-network")
+    n_s, n_q = product.n_env_states, product.n_dfa_states
+    s = np.repeat(np.arange(n_s, dtype=np.int64), n_q)
+    q = np.tile(np.arange(n_q, dtype=np.int64), n_s)
+    return np.asarray(agent.q_values({"": s}, q), dtype=np.float64)
 
 
 def train_teacher(config: TrainConfig, out: str | os.PathLike[str],

@@ -55,7 +55,7 @@ from rlaf_learn.experiments.checkpoint import (
     save_checkpoint,
 )
 from rlaf_learn.experiments.config import BUDGETS, EvalConfig, TrainConfig, resolve
-from rlaf_learn.experiments.curves import solved as solved_points
+from rlaf_learn.experiments.config import solved as solved_points
 from rlaf_learn.experiments.episode_log import EpisodeLog
 from rlaf_learn.experiments.learning_curve import plot_learning_curve
 from rlaf_learn.experiments.run_files import lock_folder, make_folder, write_csv, write_json
