@@ -86,7 +86,7 @@ def test_step_reward_is_the_neural_routes_reward_of_the_step(mode: str) -> None:
 
     product = ProductWrapper(gym.make(ENV), observation=mode)
     env = ProductRewardWrapper(product, step_reward("online", product))
-    settings = OnlineSettings(distance="euclidean")
+    settings = OnlineSettings()  # the defaults step_reward uses: the graph distance
     fn = get_method("online").neural_reward(product.dfa, product.unwrapped, settings, 0.99)
     assert fn is not None
     obs, info = env.reset(seed=0)
