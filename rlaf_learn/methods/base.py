@@ -186,7 +186,7 @@ def step_reward(method: str, product: Any, settings: Any = None, gamma: float = 
     dfa = product.dfa
     fn = kind.neural_reward(dfa, product.unwrapped, settings or kind.Settings(), gamma)
     if fn is None:
-        raise RlafError(f"--method {method} runs on the tabular route only; for a gymnasium "
+        raise RlafError(f"method {method!r} runs on the tabular route only; for a gymnasium "
                         "agent choose one of " + ", ".join(m for m, k in METHODS.items()
                                                            if k.neural))
     mode = product.observation_mode
