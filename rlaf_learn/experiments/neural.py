@@ -21,19 +21,19 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from rlaf_learn.agents.dqn import DQN
 from rlaf_learn.agents.off_policy import OffPolicyAgent
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.td3 import TD3
 from rlaf_learn.envs.registry import entry
-from rlaf_learn.experiments.checkpoint import Checkpoint, restore_rng, rng_state, save_checkpoint
+from rlaf_learn.experiments.checkpoint import Checkpoint
 from rlaf_learn.experiments.config import TrainConfig
-from rlaf_learn.experiments.episode_log import EpisodeLog
+from rlaf_learn.experiments.run_state import RunState
 from rlaf_learn.methods import get_method
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import optimal_steps
@@ -46,15 +46,12 @@ __all__ = ["EVAL_COPIES", "NeuralRun"]
 EVAL_COPIES = 10
 
 
-class NeuralRun:
-    """The mutable state of one run on the neural route, checkpointable as a whole.
-
-    It has the interface of the tabular route's run (:mod:`rlaf_learn.experiments.train`):
-    ``start``, ``train_chunk``, ``evaluate``, ``final_evaluation``, ``save``, ``load``.
-    """
+class NeuralRun(RunState):
+    """The neural route's run: the product as a gymnasium env, the method's reward of
+    replayed transitions, the DQN or TD3 agent (the shared state in :class:`RunState`)."""
 
     def __init__(self, config: TrainConfig) -> None:
-        self.config = config
+        super().__init__(config)
         kind = get_method(config.method)
         agent_config = config.dqn if config.agent_type == "dqn" else config.td3
         if kind.counterfactual and not agent_config.counterfactual:
@@ -71,21 +68,10 @@ class NeuralRun:
         self.reward_fn = fn
         # The optimum is known where the env has a model (a grid trained by DQN); the
         # criterion of a continuous task is the success rate alone.
-        self.optimal: int | None = None
         if not is_user_env(config.env) and entry(config.env).discrete:
             self.optimal = optimal_steps(TabularProduct.from_env(config.env, config.spec))
-        self.rng = np.random.default_rng([config.seed, 0])
-        self.eval_rng = np.random.default_rng([config.seed, 1])
-        self.log = EpisodeLog()
-        self.evals: list[dict[str, float]] = []
         self.agent: OffPolicyAgent | None = None
-        self.wall = 0.0
         self.agent_seconds = 0.0
-        self.eval_seconds = 0.0
-        self.done = False
-        self.rounds = 0
-        #: Env steps spent on reward data: none, the rewards are the automaton's.
-        self.data_steps = 0
 
     def _product(self) -> Any:
         c = self.config
@@ -97,22 +83,13 @@ class NeuralRun:
         return self.agent.env_steps if self.agent else 0
 
     @property
-    def env_steps(self) -> int:
-        return self.agent_steps
+    def data_steps(self) -> int:
+        return 0  # the rewards are computed, not learned from data of their own
 
     def start(self) -> None:
         cls = DQN if self.config.agent_type == "dqn" else TD3
         self.agent = cls(self.product, self.agent_config, self.reward_fn,  # type: ignore[arg-type]
                          self.rng)
-
-    def round_end(self) -> int | None:
-        return None
-
-    def finished(self) -> bool:
-        return False
-
-    def update(self) -> None:
-        """No rounds: the reward never changes."""
 
     def train_chunk(self, chunk: int) -> EpisodeBatch:
         assert self.agent is not None
@@ -125,20 +102,6 @@ class NeuralRun:
         assert self.agent is not None
         return self.agent.evaluate(self.eval_products, n, rng)
 
-    def evaluate(self, round_end: bool) -> dict[str, float]:
-        t0 = time.perf_counter()
-        ev = self._greedy(self.config.evaluation.eval_episodes, self.eval_rng)
-        self.eval_seconds += time.perf_counter() - t0
-        row = {"env_steps": self.env_steps, "wall_s": round(self.wall, 3),
-               "success_rate": ev.success_rate, "mean_length": ev.mean_length,
-               "mean_true_return": ev.mean_true_return, "round_end": int(round_end)}
-        self.evals.append(row)
-        return row
-
-    def final_evaluation(self) -> EvalResult:
-        return self._greedy(self.config.evaluation.final_eval_episodes,
-                            np.random.default_rng([self.config.seed, 2]))
-
     def info(self) -> dict[str, Any]:
         assert self.agent is not None
         return {"agent": self.config.agent_type, "n_envs": 1,
@@ -147,26 +110,17 @@ class NeuralRun:
                 "reward_env_steps": 0, "reward_model_s": 0.0}
 
     # ---- checkpoints
-    def save(self, out_dir: Path) -> None:
+    def _save_agent(self) -> tuple[dict[str, Any], dict[str, np.ndarray],
+                                   dict[str, torch.Tensor]]:
         assert self.agent is not None
         arrays = {f"agent.{k}": v for k, v in self.agent.arrays().items()}
-        arrays.update({f"log.{k}": v for k, v in self.log.arrays().items()})
-        state = {"rng": rng_state(self.rng), "eval_rng": rng_state(self.eval_rng),
-                 "evals": self.evals, "wall": self.wall, "agent_seconds": self.agent_seconds,
-                 "eval_seconds": self.eval_seconds, "done": self.done,
-                 "agent": self.agent.state()}
-        save_checkpoint(out_dir, state, arrays, self.agent.tensors())
+        state = {"agent_seconds": self.agent_seconds, "agent": self.agent.state()}
+        return state, arrays, self.agent.tensors()
 
-    def load(self, ck: Checkpoint) -> None:
+    def _load_agent(self, ck: Checkpoint) -> None:
         a, s = ck.arrays, ck.state
-        self.rng = restore_rng(s["rng"])
         self.start()  # networks and buffer of the right shapes, then their saved values
         assert self.agent is not None  # its generator is self.rng: load restores both
         self.agent.load(s["agent"], {k[6:]: v for k, v in a.items() if k.startswith("agent.")},
                         dict(ck.tensors))
-        self.log = EpisodeLog.from_arrays({k[4:]: v for k, v in a.items()
-                                           if k.startswith("log.")})
-        self.eval_rng = restore_rng(s["eval_rng"])
-        self.evals = list(s["evals"])
-        self.wall, self.agent_seconds = float(s["wall"]), float(s["agent_seconds"])
-        self.eval_seconds, self.done = float(s["eval_seconds"]), bool(s["done"])
+        self.agent_seconds = float(s["agent_seconds"])

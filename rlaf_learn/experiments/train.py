@@ -25,9 +25,10 @@ holds the same run resumes it (or, finished, leaves it), and refuses another
 run, a damaged one or files it did not write unless ``overwrite``, which
 deletes rlaf's own files and nothing else (docs/training.md has the table).
 
-This is the only place that seeds: one ``numpy`` generator from
-``config.seed`` for training, one for evaluation, so evaluating more or less
-often never changes what the agent learns.
+A run seeds in one place (:class:`~rlaf_learn.experiments.run_state.RunState`, which
+both routes' runs extend): one ``numpy`` generator from ``config.seed`` for
+training, one for evaluation, so evaluating more or less often never changes
+what the agent learns.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Union
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,13 +51,9 @@ from rlaf_learn.experiments.checkpoint import (
     damaged,
     has_checkpoint,
     load_checkpoint,
-    restore_rng,
-    rng_state,
-    save_checkpoint,
 )
 from rlaf_learn.experiments.config import BUDGETS, EvalConfig, TrainConfig, resolve
 from rlaf_learn.experiments.config import solved as solved_points
-from rlaf_learn.experiments.episode_log import EpisodeLog
 from rlaf_learn.experiments.learning_curve import plot_learning_curve
 from rlaf_learn.experiments.run_files import lock_folder, make_folder, write_csv, write_json
 from rlaf_learn.experiments.run_folder import (
@@ -71,6 +68,7 @@ from rlaf_learn.experiments.run_folder import (
     refuse_foreign,
     sweep,
 )
+from rlaf_learn.experiments.run_state import RunState
 from rlaf_learn.methods import Method, get_method
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_learn.tasks.solve import check_labels, optimal_steps
@@ -109,7 +107,7 @@ class Progress:
 
 
 if TYPE_CHECKING:
-    from rlaf_learn.experiments.neural import NeuralRun
+    import torch
 
 
 class TrainingInterrupted(Exception):
@@ -118,10 +116,6 @@ class TrainingInterrupted(Exception):
     def __init__(self, out_dir: Path, env_steps: int) -> None:
         super().__init__(f"interrupted at {env_steps} env steps; checkpoint in {out_dir}")
         self.out_dir, self.env_steps = out_dir, env_steps
-
-
-#: A run on either route (they share one interface).
-AnyRun = Union["_Run", "NeuralRun"]
 
 
 def _check_learner(learner: QLearner) -> None:
@@ -138,11 +132,11 @@ def _check_learner(learner: QLearner) -> None:
         raise ValueError("the learner's arrays hold values Q-learning never reaches")
 
 
-class _Run:
-    """The mutable state of one run, checkpointable as a whole."""
+class _Run(RunState):
+    """The tabular route's run: the product's tables, the method, the Q-learner."""
 
     def __init__(self, config: TrainConfig) -> None:
-        self.config = config
+        super().__init__(config)
         self.product = tabular_product(config.env, config.spec, config.labeller,
                                        config.distance_function, config.state_key,
                                        config.env_kwargs, config.agent.max_episode_steps)
@@ -168,29 +162,16 @@ class _Run:
         if kind.counterfactual and not agent.counterfactual:
             agent = replace(agent, counterfactual=True)
         self.q_config = agent
-        self.rng = np.random.default_rng([config.seed, 0])
-        self.eval_rng = np.random.default_rng([config.seed, 1])
-        self.log = EpisodeLog()
-        self.evals: list[dict[str, float]] = []
         self.learner: QLearner | None = None
-        self.wall = 0.0
         self.q_seconds = 0.0
-        self.eval_seconds = 0.0
-        self.done = False
 
     @property
     def agent_steps(self) -> int:
-        """Env steps of the agent."""
         return self.learner.env_steps if self.learner else 0
 
     @property
     def data_steps(self) -> int:
-        """Env steps of the method's own data collection."""
         return self.method.env_steps
-
-    @property
-    def env_steps(self) -> int:
-        return self.agent_steps + self.data_steps
 
     @property
     def rounds(self) -> int:
@@ -202,21 +183,18 @@ class _Run:
         self.learner.q[:] = self.method.q_init
 
     def round_end(self) -> int | None:
-        """The agent steps at which the method next updates its reward (None: never)."""
         return self.method.round_end(self.agent_steps)
 
     def finished(self) -> bool:
         return self.method.finished(self.evals)
 
     def update(self) -> None:
-        """The end of a round: the method may give the agent a new reward table."""
         assert self.learner is not None
         table = self.method.update(self.learner, self.rng)
         if table is not None:
             self.learner.set_table(table)
 
     def train_chunk(self, chunk: int) -> EpisodeBatch:
-        """``chunk`` more agent steps; the episodes that finished."""
         learner = self.learner
         assert learner is not None
         t1 = time.perf_counter()
@@ -232,12 +210,7 @@ class _Run:
         assert self.learner is not None and self.learner.max_episode_steps is not None
         return evaluate(self.product, self.learner.q, n, self.learner.max_episode_steps, rng)
 
-    def final_evaluation(self) -> EvalResult:
-        return self._greedy(self.config.evaluation.final_eval_episodes,
-                            np.random.default_rng([self.config.seed, 2]))
-
     def info(self) -> dict[str, Any]:
-        """What the summary says of the agent and the method."""
         assert self.learner is not None
         return {"agent": "tabular", "n_envs": self.config.agent.n_envs,
                 "counterfactual": self.learner.config.counterfactual,
@@ -245,31 +218,18 @@ class _Run:
                 "reward_env_steps": self.method.env_steps,
                 "reward_model_s": round(self.method.reward_seconds, 3), **self.method.info()}
 
-    def evaluate(self, round_end: bool) -> dict[str, float]:
-        t0 = time.perf_counter()
-        ev = self._greedy(self.config.evaluation.eval_episodes, self.eval_rng)
-        self.eval_seconds += time.perf_counter() - t0
-        row = {"env_steps": self.env_steps, "wall_s": round(self.wall, 3),
-               "success_rate": ev.success_rate, "mean_length": ev.mean_length,
-               "mean_true_return": ev.mean_true_return, "round_end": int(round_end)}
-        self.evals.append(row)
-        return row
-
     # ---- checkpoints
-    def save(self, out_dir: Path) -> None:
+    def _save_agent(self) -> tuple[dict[str, Any], dict[str, np.ndarray],
+                                   dict[str, torch.Tensor]]:
         assert self.learner is not None
         m_js, m_arrays, m_tensors = self.method.state()
         arrays = {f"learner.{k}": v for k, v in self.learner.arrays().items()}
-        arrays.update({f"log.{k}": v for k, v in self.log.arrays().items()})
         arrays["table.reward"] = self.learner.table.reward
         arrays["table.terminal_value"] = self.learner.table.terminal_value
         arrays.update({f"method.{k}": v for k, v in m_arrays.items()})
-        state = {"rng": rng_state(self.rng), "eval_rng": rng_state(self.eval_rng),
-                 "evals": self.evals, "wall": self.wall, "q_seconds": self.q_seconds,
-                 "eval_seconds": self.eval_seconds, "done": self.done, "method": m_js}
-        save_checkpoint(out_dir, state, arrays, m_tensors)
+        return {"q_seconds": self.q_seconds, "method": m_js}, arrays, m_tensors
 
-    def load(self, ck: Checkpoint) -> None:
+    def _load_agent(self, ck: Checkpoint) -> None:
         a, s = ck.arrays, ck.state
         self.method.load_state(s["method"], {k[7:]: v for k, v in a.items()
                                              if k.startswith("method.")}, dict(ck.tensors))
@@ -278,17 +238,10 @@ class _Run:
         self.learner = QLearner(self.product, self.q_config, table)
         self.learner.load_arrays({k[8:]: v for k, v in a.items() if k.startswith("learner.")})
         _check_learner(self.learner)
-        log_arrays = {k[4:]: v for k, v in a.items() if k.startswith("log.")}
-        if len({np.shape(v) for v in log_arrays.values()}) > 1:
-            raise ValueError("the episode log's columns differ in length")
-        self.log = EpisodeLog.from_arrays(log_arrays)
-        self.rng, self.eval_rng = restore_rng(s["rng"]), restore_rng(s["eval_rng"])
-        self.evals = list(s["evals"])
-        self.wall, self.q_seconds = float(s["wall"]), float(s["q_seconds"])
-        self.eval_seconds, self.done = float(s["eval_seconds"]), bool(s["done"])
+        self.q_seconds = float(s["q_seconds"])
 
 
-def make_run(config: TrainConfig) -> AnyRun:
+def make_run(config: TrainConfig) -> RunState:
     """The run of a resolved config, on the route its ``agent_type`` names."""
     if config.agent_type == "tabular":
         return _Run(config)
@@ -330,7 +283,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
         return _first(run, out, progress, should_stop, t0)
 
 
-def _first(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
+def _first(run: RunState, out: Path, progress: Callable[[Progress], None] | None,
            should_stop: Callable[[], bool] | None, t0: float) -> dict[str, Any]:
     """Start ``run`` from nothing, its config.json already written."""
     try:
@@ -347,7 +300,7 @@ def _first(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
         raise
 
 
-def _continue(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
+def _continue(run: RunState, out: Path, progress: Callable[[Progress], None] | None,
               should_stop: Callable[[], bool] | None, t0: float,
               rerun: bool = False) -> dict[str, Any]:
     """Continue ``run`` from the checkpoint in ``out`` (from the start when it has none).
@@ -396,7 +349,7 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
         return _continue(run, out, progress, should_stop, t0)
 
 
-def _loop(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
+def _loop(run: RunState, out: Path, progress: Callable[[Progress], None] | None,
           should_stop: Callable[[], bool] | None) -> dict[str, Any]:
     c = run.config
     assert c.steps is not None
@@ -445,7 +398,7 @@ def _loop(run: AnyRun, out: Path, progress: Callable[[Progress], None] | None,
     return _finish(run, out, t_mark)
 
 
-def _finish(run: AnyRun, out: Path, t_mark: float) -> dict[str, Any]:
+def _finish(run: RunState, out: Path, t_mark: float) -> dict[str, Any]:
     c = run.config
     ev = run.final_evaluation()
     run.wall += time.perf_counter() - t_mark
