@@ -158,84 +158,81 @@ class _Plan(Method):
         self.prior.count[:] = count
 
 
+class _Pref(Method):
+    """What the ``-pref`` methods add to their method (a mixin, first in the bases): the
+    teacher's transition values, and the weights of the combined score."""
+
+    transfer: ClassVar[bool] = True
+    #: The teacher's values mapped onto [0, 1] (``static``'s and ``dynamic``'s own field,
+    #: ``None`` there without a teacher).
+    q_dfa: np.ndarray | None
+
+    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
+                 seed: int) -> None:
+        super().__init__(product, settings, gamma=gamma, seed=seed)
+        self.q_dfa_raw, self.q_dfa = teacher_values(product, settings, self.name)
+        self.weights = replace(settings.weights, w_q=settings.w_q)
+
+
 @register_method
-class StaticPref(StaticMethod):
+class StaticPref(_Pref, StaticMethod):
     """``static`` with the combined score."""
 
     name = "static-pref"
     summary = "static, preferences by the combined score with a teacher's transition values"
     Settings: ClassVar[type[Any]] = StaticPrefSettings
-    transfer: ClassVar[bool] = True
-
-    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
-                 seed: int) -> None:
-        super().__init__(product, settings, gamma=gamma, seed=seed)
-        self.q_dfa_raw, self.q_dfa = teacher_values(product, settings, self.name)
-        self.weights = replace(settings.weights, w_q=settings.w_q)
 
 
 @register_method
-class DynamicPref(DynamicMethod):
+class DynamicPref(_Pref, DynamicMethod):
     """``dynamic`` with the combined score."""
 
     name = "dynamic-pref"
     summary = "dynamic, preferences by the combined score with a teacher's transition values"
     Settings: ClassVar[type[Any]] = DynamicPrefSettings
-    transfer: ClassVar[bool] = True
-
-    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
-                 seed: int) -> None:
-        super().__init__(product, settings, gamma=gamma, seed=seed)
-        self.q_dfa_raw, self.q_dfa = teacher_values(product, settings, self.name)
-        self.weights = replace(settings.weights, w_q=settings.w_q)
 
 
 @register_method
-class OnlinePref(OnlineMethod):
+class OnlinePref(_Pref, OnlineMethod):
     """``online`` with the combined score on its relabelled windows."""
 
     name = "online-pref"
     summary = "online, windows ranked by the combined score with a teacher's transition values"
     Settings: ClassVar[type[Any]] = OnlinePrefSettings
     settings: OnlinePrefSettings
-    transfer: ClassVar[bool] = True
-
-    def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
-                 seed: int) -> None:
-        super().__init__(product, settings, gamma=gamma, seed=seed)
-        self.q_dfa_raw, self.q_dfa = teacher_values(product, settings, self.name)
 
     def window_scores(self, states: np.ndarray, dfa: np.ndarray) -> np.ndarray:
         # A window is a segment whose actions the score does not read.
         p = self.product
         windows = Segments(states, dfa, np.zeros((states.shape[0], states.shape[1] - 1),
                                                  dtype=np.int64), p.label_ids[states])
-        return combined_scores(p, windows, self.q_dfa,
-                               replace(self.settings.weights, w_q=self.settings.w_q))
+        assert self.q_dfa is not None  # set by _Pref
+        return combined_scores(p, windows, self.q_dfa, self.weights)
+
+
+class _FittedPlan(_Plan):
+    """:class:`_Plan` for the methods whose tables come from reward fits (``_fit``)."""
+
+    def _fit(self, call: Callable[[], Any]) -> RewardTable:
+        return self.restore_table(super()._fit(call))  # type: ignore[misc]  # the RLAF method's
 
 
 @register_method
-class StaticPrefPlan(_Plan, StaticPref):
+class StaticPrefPlan(_FittedPlan, StaticPref):
     """``static-pref`` with the annealed TD target."""
 
     name = "static-pref-plan"
     summary = "static-pref, and the Q-learner's target annealed from the teacher's values"
     Settings: ClassVar[type[Any]] = StaticPrefPlanSettings
 
-    def _fit(self, call: Callable[[], Any]) -> RewardTable:
-        return self.restore_table(super()._fit(call))
-
 
 @register_method
-class DynamicPrefPlan(_Plan, DynamicPref):
+class DynamicPrefPlan(_FittedPlan, DynamicPref):
     """``dynamic-pref`` with the annealed TD target."""
 
     name = "dynamic-pref-plan"
     summary = "dynamic-pref, and the Q-learner's target annealed from the teacher's values"
     Settings: ClassVar[type[Any]] = DynamicPrefPlanSettings
-
-    def _fit(self, call: Callable[[], Any]) -> RewardTable:
-        return self.restore_table(super()._fit(call))
 
 
 @register_method
