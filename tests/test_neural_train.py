@@ -20,6 +20,9 @@ from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.cli import main
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
+from rlaf_learn.feedback.reward_config import PotentialConfig
+from rlaf_learn.methods.base import NoSettings
+from rlaf_learn.methods.rlaf import DynamicSettings, StaticSettings
 
 TOYS = '''
 import gymnasium as gym
@@ -109,6 +112,22 @@ def test_auto_picks_dqn_and_crm_learns_the_corridor(folder: Path,
     assert [int(r["env_steps"]) // 640 for r in rows[:3]] == [1, 2, 3]
 
 
+@pytest.mark.parametrize("method", ["static", "dynamic"])
+def test_the_learned_rewards_train_dqn_on_the_corridor(folder: Path, method: str) -> None:
+    """static and dynamic on the neural route: their potential (levels alone here: the
+    toy gives no distance) on a step cost; the agent reaches the optimum."""
+    settings = {"static": ["--segments", "50"], "dynamic": ["--round-steps", "800"]}[method]
+    settings += ["--potential-epochs", "20"]
+    assert main(["train", *CORRIDOR, "--method", method, *settings, "--steps", "3000",
+                 "--dqn-learning-starts", "500", "--dqn-epsilon-decay-steps", "1000",
+                 "--out", "run"]) == 0
+    s = _summary(folder / "run")
+    assert s["agent"] == "dqn" and s["reward_fits"] >= 1, s
+    assert s["success_rate"] == 1.0 and s["mean_length"] == 5.0, s
+    if method == "static":  # its coverage segments count on the clock
+        assert 0 < s["reward_env_steps"] <= 50 * 30 and s["env_steps"] >= 3000
+
+
 def test_td3_learns_the_line(folder: Path) -> None:
     config = resolve(TrainConfig(env="toys:Line", labeller="toys:line_goal", spec="goal.ltl",
                                  method="known", steps=3000, agent_type="td3",
@@ -119,10 +138,19 @@ def test_td3_learns_the_line(folder: Path) -> None:
     assert s["success_rate"] == 1.0 and s["mean_length"] <= 5.0, s
 
 
-def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path) -> None:
+#: Settings of the learned rewards small enough for a test: static's 20 coverage segments,
+#: dynamic's rounds of 600 agent steps (so the interrupt falls between fits).
+QUICK = PotentialConfig(epochs=10)
+LEARNED = {"rm": NoSettings(), "static": StaticSettings(n_segments=20, potential=QUICK),
+           "dynamic": DynamicSettings(round_steps=600, round_length=10, potential=QUICK)}
+
+
+@pytest.mark.parametrize("method", list(LEARNED))
+def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path,
+                                                                    method: str) -> None:
     config = TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal", spec="goal.ltl",
-                         method="rm", steps=2600, agent_type="dqn", agent=STEPS_20,
-                         checkpoint_seconds=1e9)
+                         method=method, steps=2600, agent_type="dqn", agent=STEPS_20,
+                         checkpoint_seconds=1e9, settings=LEARNED[method])
     train(config, folder / "whole")
     calls = []
 
@@ -142,15 +170,20 @@ def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path
                            for t in (whole, part))
         assert whole == part, name
     a, b = _summary(folder / "whole"), _summary(folder / "part")
+    if method == "dynamic":
+        assert a["reward_fits"] >= 2 and a["rounds"] == a["reward_fits"], a
     timed = {k for k in a if k.endswith("_s") or k == "steps_per_s"}
     assert {k: v for k, v in a.items() if k not in timed} == \
         {k: v for k, v in b.items() if k not in timed}
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--method", "dynamic"], "--method dynamic runs on the tabular route only (it needs the "
-                              "product's tables); with --agent dqn choose one of known, "
-                              "shaping, rm, crm, lpopl, online"),
+    (["--method", "static-pref"], "--method static-pref runs on the tabular route only (it "
+                                  "needs the product's tables); with --agent dqn choose one "
+                                  "of known, shaping, rm, crm, lpopl, static, dynamic, online"),
+    (["--method", "dynamic", "--collect", "rollouts"],
+     "--collect rollouts is the tabular route's; on the neural route dynamic learns from "
+     "the agent's own episodes (--collect own)"),
     (["--method", "crm", "--agent", "td3"], "--agent td3 needs bounded Box actions; "
                                             "toys:Corridor has Discrete(2): use --agent dqn"),
     (["--method", "crm", "--dqn-batch-size", "0"], "batch_size=0 (--dqn-batch-size) must be"),

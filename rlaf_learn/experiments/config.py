@@ -311,4 +311,5 @@ def resolve(config: TrainConfig) -> TrainConfig:
                         + ", ".join(neural_methods()))
     default = NEURAL_BUDGET if kind != "tabular" else BUDGETS.get(config.env, DEFAULT_BUDGET)
     return replace(config, steps=config.steps or default,
-                   settings=config.method_settings.resolve(config.env))
+                   settings=config.method_settings.resolve(config.env,
+                                                           neural=kind != "tabular"))

@@ -6,9 +6,11 @@ same fair evaluation clock, the same progress, checkpoint and resume as the
 tabular route, with an :class:`~rlaf_learn.agents.off_policy.OffPolicyAgent`
 in place of the Q-table. The method's reward
 (:meth:`~rlaf_learn.methods.base.Method.neural_reward`: an automaton reward
-``f(q, letter, q')``, or ``online``'s potential read off observations) is
-applied to every stored transition and, for ``crm`` and ``online``, to
-transitions replayed from every live DFA state.
+``f(q, letter, q')``, or ``online``'s potential read off observations; for
+``static`` and ``dynamic`` the potential they learn,
+:mod:`rlaf_learn.methods.neural_learned`, and every stored reward is relabelled
+after each fit) is applied to every stored transition and, for ``crm`` and
+``online``, to transitions replayed from every live DFA state.
 
 The agent acts in whole episodes (its ``run`` returns only between them, so
 that a checkpoint is exact), so an evaluation point is taken at the end of the
@@ -61,9 +63,15 @@ class NeuralRun(RunState):
         # Evaluation episodes run side by side in copies of the product (one network call
         # a step for all); the results are those of one copy run episode by episode.
         self.eval_products = [self._product() for _ in range(EVAL_COPIES)]
-        fn = kind.neural_reward(self.product.dfa, self.product.unwrapped,
-                                config.method_settings, agent_config.gamma)
-        if fn is None:  # resolve() has checked; a method registered since has not
+        # A learned reward (static, dynamic) or a fixed one (the others).
+        self.learner = kind.neural_learner(
+            self.product, config.method_settings, gamma=agent_config.gamma, seed=config.seed,
+            make_product=self._product, coverage_options=self._coverage_options)
+        fn = None if self.learner is not None else kind.neural_reward(
+            self.product.dfa, self.product.unwrapped, config.method_settings,
+            agent_config.gamma)
+        if fn is None and self.learner is None:  # resolve() has checked; a method
+            # registered since has not
             raise RlafError(f"--method {config.method} has no reward for the neural route")
         self.reward_fn = fn
         # The optimum is known where the env has a model (a grid trained by DQN); the
@@ -78,24 +86,55 @@ class NeuralRun(RunState):
         return neural_product(c.env, c.spec, c.labeller, c.distance_function, c.state_key,
                               c.env_kwargs, c.agent.max_episode_steps)
 
+    def _coverage_options(self, q: int) -> dict[str, Any]:
+        """Reset options of a coverage start in DFA state ``q`` (and, on a shipped env, at a
+        random point of it)."""
+        return {"dfa_state": q} if is_user_env(self.config.env) else {
+            "random_start": True, "dfa_state": q}
+
     @property
     def agent_steps(self) -> int:
         return self.agent.env_steps if self.agent else 0
 
     @property
     def data_steps(self) -> int:
-        return 0  # the rewards are computed, not learned from data of their own
+        # static's coverage segments; the fixed rewards are computed, not learned from data
+        return self.learner.env_steps if self.learner is not None else 0
+
+    @property
+    def rounds(self) -> int:
+        return int(getattr(self.learner, "rounds", 0))
 
     def start(self) -> None:
+        fn = self.learner.start(self.rng) if self.learner is not None else self.reward_fn
+        self._make_agent(fn)
+
+    def _make_agent(self, fn: Any) -> None:
         cls = DQN if self.config.agent_type == "dqn" else TD3
-        self.agent = cls(self.product, self.agent_config, self.reward_fn,  # type: ignore[arg-type]
+        self.agent = cls(self.product, self.agent_config, fn,  # type: ignore[arg-type]
                          self.rng)
+
+    def round_end(self) -> int | None:
+        return self.learner.round_end(self.agent_steps) if self.learner is not None else None
+
+    def finished(self) -> bool:
+        return self.learner is not None and self.learner.finished(self.evals)
+
+    def update(self) -> None:
+        assert self.agent is not None
+        if self.learner is None:
+            return
+        fn = self.learner.update(self.rng)
+        if fn is not None:  # every stored reward from the new model (and every replay)
+            self.agent.buffer.relabel(fn)
 
     def train_chunk(self, chunk: int) -> EpisodeBatch:
         assert self.agent is not None
         t0 = time.perf_counter()
         batch = self.agent.run(self.product, chunk)
         self.agent_seconds += time.perf_counter() - t0
+        if self.learner is not None:
+            self.learner.observe(self.agent.buffer, batch)
         return batch
 
     def _greedy(self, n: int, rng: np.random.Generator) -> EvalResult:
@@ -104,10 +143,13 @@ class NeuralRun(RunState):
 
     def info(self) -> dict[str, Any]:
         assert self.agent is not None
+        learned = self.learner.info() if self.learner is not None else {}
         return {"agent": self.config.agent_type, "n_envs": 1,
                 "counterfactual": self.agent_config.counterfactual,
                 "agent_s": round(self.agent_seconds, 3), "updates": self.agent.n_updates,
-                "reward_env_steps": 0, "reward_model_s": 0.0}
+                "reward_env_steps": self.data_steps,
+                "reward_model_s": round(self.learner.reward_seconds, 3)
+                if self.learner is not None else 0.0, **learned}
 
     # ---- checkpoints
     def _save_agent(self) -> tuple[dict[str, Any], dict[str, np.ndarray],
@@ -115,12 +157,26 @@ class NeuralRun(RunState):
         assert self.agent is not None
         arrays = {f"agent.{k}": v for k, v in self.agent.arrays().items()}
         state = {"agent_seconds": self.agent_seconds, "agent": self.agent.state()}
-        return state, arrays, self.agent.tensors()
+        tensors = self.agent.tensors()
+        if self.learner is not None:
+            js, m_arrays, m_tensors = self.learner.state()
+            state["method"] = js
+            arrays |= {f"method.{k}": v for k, v in m_arrays.items()}
+            tensors |= {f"method.{k}": v for k, v in m_tensors.items()}
+        return state, arrays, tensors
 
     def _load_agent(self, ck: Checkpoint) -> None:
         a, s = ck.arrays, ck.state
-        self.start()  # networks and buffer of the right shapes, then their saved values
+        fn = self.reward_fn
+        if self.learner is not None:
+            self.learner.load_state(s["method"], {k[7:]: v for k, v in a.items()
+                                                  if k.startswith("method.")},
+                                    {k[7:]: v for k, v in ck.tensors.items()
+                                     if k.startswith("method.")})
+            fn = self.learner.reward()
+        # Networks and buffer of the right shapes, then their saved values.
+        self._make_agent(fn)
         assert self.agent is not None  # its generator is self.rng: load restores both
         self.agent.load(s["agent"], {k[6:]: v for k, v in a.items() if k.startswith("agent.")},
-                        dict(ck.tensors))
+                        {k: v for k, v in ck.tensors.items() if not k.startswith("method.")})
         self.agent_seconds = float(s["agent_seconds"])

@@ -14,7 +14,7 @@ from typing import Literal
 from rlaf_learn.settings import require_fields
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Absorbing", "Loss", "RewardConfig", "RewardDivergedError"]
+__all__ = ["Absorbing", "Loss", "PotentialConfig", "RewardConfig", "RewardDivergedError"]
 
 Loss = Literal["hinge", "bt"]
 Absorbing = Literal["bounds", "learned"]
@@ -74,3 +74,31 @@ class RewardConfig:
 
 class RewardDivergedError(RlafError):
     """The reward model's loss or table became non-finite; a smaller ``lr`` is the usual fix."""
+
+
+@dataclass(frozen=True)
+class PotentialConfig:
+    """How the neural route's reward model, an MLP potential ``phi(s, q)``, is trained
+    (:mod:`rlaf_learn.feedback.potential_model`); the loss, its margin, the L2 penalty and
+    the hold-out come from :class:`RewardConfig`."""
+
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of the MLP over the observation features and the one-hot DFA
+    state. On IronSwordContinuous (500 coverage segments) the learned distance to the next
+    subgoal was off by 2.6 steps on average with 2x128 and 100 epochs, 3.0 with 2x64 and
+    150, 3.7 with 2x64 and 40."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    epochs: int = 100
+    """Passes over the preference pairs per fit."""
+    batch_size: int = 256
+    """Pairs per gradient step."""
+
+    def __post_init__(self) -> None:
+        require_fields(self, {
+            "hidden": (len(self.hidden) >= 1 and all(1 <= h <= 65_536 for h in self.hidden),
+                       "must be one or more widths in [1, 65536]"),
+            "lr": (math.isfinite(self.lr) and self.lr > 0, "must be a finite number > 0"),
+            "epochs": (0 <= self.epochs <= 100_000, "must be in [0, 100000]"),
+            "batch_size": (self.batch_size >= 1, "must be >= 1"),
+        })

@@ -63,7 +63,7 @@ from rlaf_learn.tasks.product import TabularProduct
 
 __all__ = [
     "RewardConfig", "RewardFit", "TableReward", "bt_loss", "export_table", "hinge_loss",
-    "learn_reward", "preference_accuracy", "segment_returns", "train_reward",
+    "learn_reward", "preference_accuracy", "segment_returns", "torch_threads", "train_reward",
 ]
 
 log = logging.getLogger(__name__)
@@ -170,7 +170,10 @@ def preference_accuracy(returns: np.ndarray, prefs: Preferences) -> float:
 
 
 @contextmanager
-def _threads(n: int | None) -> Iterator[None]:
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Torch's intra-op threads set to ``n`` inside the block (``None``: left as they are);
+    small tensors train fastest on one, and two spin against the other jobs of a 2-core
+    machine (a potential fit took 5x longer)."""
     if n is None:
         yield
         return
@@ -267,7 +270,7 @@ def train_reward(
     visited = np.zeros(n_sa, dtype=bool)
     visited[flat.ravel()] = True
 
-    with _threads(config.threads):
+    with torch_threads(config.threads):
         idx = torch.from_numpy(flat)
         disc = gamma ** torch.arange(segments.length, dtype=model.table.dtype)
         first, second = torch.from_numpy(train.first), torch.from_numpy(train.second)

@@ -52,11 +52,12 @@ import numpy as np
 
 from rlaf_learn.feedback.trajectories import Segments
 from rlaf_learn.tasks.product import TabularProduct
+from rlaf_spec import DFA
 from rlaf_spec.analysis import next_subgoals, progress_level
 
 __all__ = [
-    "ScoreTables", "ScoreWeights", "combined_scores", "endpoint_scores", "reindex_labels",
-    "resolved_weights",
+    "ScoreTables", "ScoreWeights", "combined_scores", "endpoint_scores", "level_table",
+    "reindex_labels", "resolved_weights",
     "score_tables", "subtask_scores", "transition_value_scores",
 ]
 
@@ -108,11 +109,10 @@ def score_tables(product: TabularProduct, distance: str = "graph") -> ScoreTable
     return tables
 
 
-def _build_tables(product: TabularProduct, distance: str) -> ScoreTables:
-    dfa, model = product.dfa, product.model
-    distances = model.distances_of(distance)
-    finite = [d[np.isfinite(d)] for d in distances.values()]
-    cap = float(max((f.max() for f in finite if f.size), default=0.0)) + 1.0
+def level_table(dfa: DFA) -> np.ndarray:
+    """``(Q,)``: the progress level of each DFA state, a rejecting sink's
+    ``lo - (hi - lo) - 1`` with ``lo``, ``hi`` the lowest and highest live levels (entering
+    one is worse than any live outcome)."""
     levels = np.array([progress_level(dfa, q) for q in range(dfa.states)], dtype=np.float64)
     live = np.isfinite(levels)
     if live.any():
@@ -120,6 +120,15 @@ def _build_tables(product: TabularProduct, distance: str) -> ScoreTables:
         levels[~live] = lo - (hi - lo) - 1.0
     else:
         levels[:] = 0.0
+    return levels
+
+
+def _build_tables(product: TabularProduct, distance: str) -> ScoreTables:
+    dfa, model = product.dfa, product.model
+    distances = model.distances_of(distance)
+    finite = [d[np.isfinite(d)] for d in distances.values()]
+    cap = float(max((f.max() for f in finite if f.size), default=0.0)) + 1.0
+    levels = level_table(dfa)
     dist = np.full((dfa.states, model.n_states), cap)
     for q in range(dfa.states):
         if product.accepting[q]:

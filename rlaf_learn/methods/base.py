@@ -14,7 +14,8 @@ through the same runner (:func:`rlaf_learn.experiments.train.train`); a method o
   beside the method, from which the CLI makes its flags,
 - whether it also runs on the neural route (DQN, TD3: :mod:`rlaf_learn.experiments.neural`),
   where there is no table (:meth:`Method.neural_reward`; a method whose reward is a
-  function of the DFA step alone gives it as :meth:`Method.automaton_reward`).
+  function of the DFA step alone gives it as :meth:`Method.automaton_reward`; one that
+  learns it from data, as :meth:`Method.neural_learner`).
 
 Methods are looked up by name in :data:`METHODS`; :func:`register_method`
 adds one without touching the runner or the CLI.
@@ -47,8 +48,9 @@ __all__ = ["METHODS", "Method", "NoSettings", "get_method", "register_method", "
 class NoSettings:
     """The settings of a method that has none."""
 
-    def resolve(self, env_id: str) -> NoSettings:
-        """These settings with every per-env default (``None``) filled in for ``env_id``."""
+    def resolve(self, env_id: str, neural: bool = False) -> NoSettings:
+        """These settings with every per-env default (``None``) filled in for ``env_id``
+        (and for the neural route where ``neural``)."""
         return self
 
 
@@ -97,6 +99,16 @@ class Method:
         :meth:`automaton_reward`; ``None``: the method runs on the tabular route only."""
         fn = cls.automaton_reward(dfa, gamma)
         return None if fn is None else letter_reward(dfa, fn)
+
+    @classmethod
+    def neural_learner(cls, product: gym.Env[Any, Any], settings: Any, *, gamma: float,
+                       seed: int, make_product: Callable[[], gym.Env[Any, Any]],
+                       coverage_options: Callable[[int], dict[str, Any]]) -> Any:
+        """A reward learned from data on the neural route (a
+        :class:`~rlaf_learn.methods.neural_learned.NeuralLearner`, which imports torch), for
+        the run's product env ``product``; ``None`` (the default): the method's reward is
+        the fixed :meth:`neural_reward`."""
+        return None
 
     @classmethod
     def automaton_reward(cls, dfa: DFA, gamma: float

@@ -160,7 +160,7 @@ class OnlineSettings:
 
         check_distance(self)
 
-    def resolve(self, env_id: str) -> OnlineSettings:
+    def resolve(self, env_id: str, neural: bool = False) -> OnlineSettings:
         return self if self.distance is not None else replace(self, distance="graph")
 
     @property

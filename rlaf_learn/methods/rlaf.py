@@ -30,7 +30,7 @@ import numpy as np
 from rlaf_learn.agents.q_learning import QLearner, RewardTable, absorbing_values
 from rlaf_learn.envs.base import DISTANCES
 from rlaf_learn.feedback.preferences import Preferences, preferences
-from rlaf_learn.feedback.reward_config import RewardConfig, RewardDivergedError
+from rlaf_learn.feedback.reward_config import PotentialConfig, RewardConfig, RewardDivergedError
 from rlaf_learn.feedback.scoring import ScoreWeights, combined_scores, subtask_scores
 from rlaf_learn.feedback.trajectories import Segments, concat, rollout_segments
 from rlaf_learn.methods.base import Method, register_method
@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     import torch
 
 __all__ = ["DynamicSettings", "LearnedSettings", "StaticSettings", "check_distance",
-           "learned_table"]
+           "learned_table", "stable"]
 
 
 def learned_table(product: TabularProduct, table: np.ndarray, gamma: float,
@@ -85,6 +85,10 @@ class LearnedSettings:
 
     reward: RewardConfig = field(default_factory=RewardConfig, metadata={"prefix": "reward-"})
     """The reward model's training settings (flags --reward-lr, --reward-epochs, ...)."""
+    potential: PotentialConfig = field(default_factory=PotentialConfig,
+                                       metadata={"prefix": "potential-"})
+    """The neural route's reward model, an MLP potential (flags --potential-hidden,
+    --potential-lr, ...); its loss, margin and hold-out are the --reward-* ones."""
     distance: str | None = None
     """The subtask score's distance to the next subgoal: graph (shortest paths on the env's
     state graph), euclidean, manhattan (between positions, ignoring walls) or none; None:
@@ -93,7 +97,7 @@ class LearnedSettings:
     def __post_init__(self) -> None:
         check_distance(self)
 
-    def resolve(self, env_id: str) -> Any:
+    def resolve(self, env_id: str, neural: bool = False) -> Any:
         return self if self.distance is not None else replace(self, distance="graph")
 
     @property
@@ -119,13 +123,21 @@ SEGMENTS_BY_ENV: dict[str, int] = {
 }
 
 
+#: Coverage segments of ``static`` on the neural route: 500 of 30 steps spend 15% of the
+#: 100,000 env steps of its budget.
+NEURAL_SEGMENTS = 500
+
+#: Agent env steps between ``dynamic``'s rounds, on each route.
+ROUND_STEPS = {"tabular": 51_200, "neural": 10_000}
+
+
 @dataclass(frozen=True)
 class StaticSettings(LearnedSettings):
     """Settings of ``static``."""
 
     n_segments: int | None = field(default=None, metadata={"flag": "--segments"})
     """Coverage segments the reward is learned from; None: 3000, or more on the larger
-    envs (rlaf_learn.methods.rlaf.SEGMENTS_BY_ENV)."""
+    envs (rlaf_learn.methods.rlaf.SEGMENTS_BY_ENV); 500 on the neural route."""
     segment_length: int = 30
     """Steps per segment."""
     pairs_per_segment: int = 10
@@ -141,11 +153,12 @@ class StaticSettings(LearnedSettings):
                                   "must be in [1, 10000]"),
         })
 
-    def resolve(self, env_id: str) -> StaticSettings:
-        done = super().resolve(env_id)
+    def resolve(self, env_id: str, neural: bool = False) -> StaticSettings:
+        done = super().resolve(env_id, neural)
         if done.n_segments is not None:
             return done
-        return replace(done, n_segments=SEGMENTS_BY_ENV.get(env_id, 3000))
+        return replace(done, n_segments=NEURAL_SEGMENTS if neural
+                       else SEGMENTS_BY_ENV.get(env_id, 3000))
 
 
 @dataclass(frozen=True)
@@ -160,8 +173,9 @@ class DynamicSettings(LearnedSettings):
     """Start-state segments per round (the newest of the agent's episodes, or rollouts)."""
     round_length: int = 60
     """Steps per segment."""
-    round_steps: int = 51_200
-    """Agent env steps of Q-learning between rounds (rounded up to whole batches)."""
+    round_steps: int | None = None
+    """Agent env steps of learning between rounds (rounded up to whole batches); None:
+    51,200 on the tabular route, 10,000 on the neural one."""
     round_pairs: int = 4
     """New preference pairs per segment rolled out in a round."""
     collect_epsilon: float | None = 0.3
@@ -179,13 +193,30 @@ class DynamicSettings(LearnedSettings):
             "collect": (self.collect in ("own", "rollouts"), "must be 'own' or 'rollouts'"),
             "round_segments": (1 <= self.round_segments <= 10**7, "must be in [1, 10**7]"),
             "round_length": (1 <= self.round_length <= 100_000, "must be in [1, 100000]"),
-            "round_steps": (1 <= self.round_steps <= 10**12, "must be in [1, 10**12]"),
+            "round_steps": (self.round_steps is None or 1 <= self.round_steps <= 10**12,
+                            "must be in [1, 10**12]"),
             "round_pairs": (1 <= self.round_pairs <= 10_000, "must be in [1, 10000]"),
             "collect_epsilon": (self.collect_epsilon is None
                                 or 0.0 <= self.collect_epsilon <= 1.0, "must be in [0, 1]"),
             "patience": (self.patience >= 1, "must be >= 1"),
             "stop_success": (0.0 <= self.stop_success <= 1.0, "must be in [0, 1]"),
         })
+
+    def resolve(self, env_id: str, neural: bool = False) -> DynamicSettings:
+        done = super().resolve(env_id, neural)
+        if done.round_steps is not None:
+            return done
+        return replace(done, round_steps=ROUND_STEPS["neural" if neural else "tabular"])
+
+
+def stable(evals: list[dict[str, float]], patience: int, stop_success: float) -> bool:
+    """Whether the last ``patience`` round evaluations succeed at least ``stop_success`` of
+    the time with mean lengths within 2% of each other (``dynamic``'s stopping rule)."""
+    last = [e for e in evals if e.get("round_end")][-patience:]
+    if len(last) < patience or any(e["success_rate"] < stop_success for e in last):
+        return False
+    lengths = [e["mean_length"] for e in last]
+    return max(lengths) <= 1.02 * min(lengths)
 
 
 class _Learned(Method):
@@ -255,6 +286,13 @@ class StaticMethod(_Learned):
                "then Q-learning on it")
     Settings = StaticSettings
     settings: StaticSettings
+    neural = True
+
+    @classmethod
+    def neural_learner(cls, product: Any, settings: Any, **kwargs: Any) -> Any:
+        from rlaf_learn.methods.neural_learned import NeuralStatic  # torch: only when used
+
+        return NeuralStatic(product, settings, **kwargs)
 
     def min_budget(self) -> int:
         return (self.settings.n_segments or 0) * self.settings.segment_length
@@ -302,11 +340,18 @@ class DynamicMethod(_Learned):
                "preferences so far, Q-learning continued until evaluation is stable")
     Settings = DynamicSettings
     settings: DynamicSettings
+    neural = True
+
+    @classmethod
+    def neural_learner(cls, product: Any, settings: Any, **kwargs: Any) -> Any:
+        from rlaf_learn.methods.neural_learned import NeuralDynamic  # torch: only when used
+
+        return NeuralDynamic(product, settings, **kwargs)
 
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
         super().__init__(product, settings, gamma=gamma, seed=seed)
-        self.round_steps = self.settings.round_steps
+        self.round_steps = self.settings.round_steps or ROUND_STEPS["tabular"]
         self.segments: Segments | None = None
         self.prefs: Preferences | None = None
         self.rounds = 0
@@ -408,12 +453,7 @@ class DynamicMethod(_Learned):
                                                learner.epsilon() if eps is None else eps))
 
     def finished(self, evals: list[dict[str, float]]) -> bool:
-        s = self.settings
-        last = [e for e in evals if e.get("round_end")][-s.patience:]
-        if len(last) < s.patience or any(e["success_rate"] < s.stop_success for e in last):
-            return False
-        lengths = [e["mean_length"] for e in last]
-        return max(lengths) <= 1.02 * min(lengths)
+        return stable(evals, self.settings.patience, self.settings.stop_success)
 
     def info(self) -> dict[str, Any]:
         return {**super().info(), "rounds": self.rounds,

@@ -163,6 +163,8 @@ class _Pref(Method):
     teacher's transition values, and the weights of the combined score."""
 
     transfer: ClassVar[bool] = True
+    #: The teacher's values index the tabular model's label sets: tabular route only.
+    neural: ClassVar[bool] = False
     #: The teacher's values mapped onto [0, 1] (``static``'s and ``dynamic``'s own field,
     #: ``None`` there without a teacher).
     q_dfa: np.ndarray | None

@@ -1,0 +1,400 @@
+"""The neural route's reward model: a potential ``phi(s, q)`` learned from the DFA's preferences.
+
+Where no table can hold ``r(s, q, a)`` (DQN, TD3: DESIGN 5), the reward model
+is an MLP over the observation features and the one-hot DFA state, in the
+potential form the ``online`` method uses: the agent is paid
+
+    ``r = -c + gamma * phi(s', q') - phi(s, q)``   (and ``-c gamma / (1 - gamma)`` more on
+    entering a rejecting sink; ``phi = 0`` in done DFA states)
+
+so that, whatever the fit, the optimal policies are those of the sparse task
+(Ng et al. 1999): the reward model can slow the agent down, never teach it to
+circle. Under this reward the discounted return of a segment of ``T`` steps
+telescopes to ``gamma^T phi(s_T, q_T) - phi(s_0, q_0)`` (plus a constant of the
+length), so a segment is held by its two ends (:class:`EndpointSegments`) and
+the margin ranking loss of DESIGN 5 (or Bradley-Terry) is taken on those returns,
+undiscounted (``gamma = 1`` in the fit: the score ranks ``S(end) - S(start)``,
+which only the undiscounted return of a potential matches; discounted, a segment
+that stays at a high progress level would be charged ``(1 - gamma^T) w_s level``
+and the fit would have to flatten the levels to undo it, as it did).
+
+The DFA's score of a segment is the subtask score made relative to where the
+segment starts, ``S(s_T, q_T) - S(s_0, q_0)`` with ``S(s, q) = w_s level(q) -
+w_d d(s, q)``: the progress level and the distance to the nearest next subgoal,
+as in :mod:`rlaf_learn.feedback.scoring`, with ``w_s = w_d (2 cap + 1)`` so that
+one more subgoal outranks any change of distance. Segments that start in the start state (a
+policy's episodes) are ranked as by ``S(s_T, q_T)`` alone, the paper's score;
+coverage segments start anywhere, and for them this is the progress made
+*within* the segment, as ``N_s`` is for the tabular route's coverage segments
+(the start's distance is subtracted too, since a potential that must rank the
+two ends of every segment can only be consistent with a score of both ends).
+
+Units: the network (:class:`PotentialNet`) is ``w_s level(q)`` plus a learned
+part, in ``S``'s units (a distance step is the hinge margin), its offset to ``S``
+set after each fit; ``S`` gives the steps to go, ``S(acceptance) - S``; ``phi`` is then minus the discounted
+cost of those steps, ``-c (1 - gamma^steps) / (1 - gamma)``, the form of the
+``online`` value prior (:func:`rlaf_learn.methods.online.neural_potential`), so
+that the reward's scale is that of the step cost whatever the margin.
+
+Input normalisation: the flat features (:meth:`ObsParts.features
+<rlaf_learn.agents.observations.ObsParts.features>`, bounded boxes already in
+[-1, 1]) are standardised by the mean and spread of the first fit's training
+states, kept fixed afterwards so that a re-fit continues the same function.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from rlaf_learn.agents.encoders import Encoder, mlp
+from rlaf_learn.agents.observations import ObsParts
+from rlaf_learn.agents.replay import Transitions
+from rlaf_learn.feedback.preferences import Preferences, split
+from rlaf_learn.feedback.reward_config import PotentialConfig, RewardConfig, RewardDivergedError
+from rlaf_learn.feedback.reward_model import (
+    bt_loss,
+    hinge_loss,
+    preference_accuracy,
+    torch_threads,
+)
+from rlaf_learn.feedback.scoring import level_table
+from rlaf_spec import DFA
+from rlaf_spec.analysis import distances, next_subgoals, rejecting_sinks
+
+__all__ = ["EndpointSegments", "PotentialFit", "PotentialNet", "Scores", "SubgoalDistance",
+           "check_finite", "endpoint_scores", "fit_potential", "potential_reward",
+           "steps_potential"]
+
+#: ``distance(obs, q) -> (B,)``: steps from each observation to the nearest next subgoal of
+#: its DFA state (0 where none is needed, inf where none is reachable).
+SubgoalDistanceFn = Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]
+
+
+class SubgoalDistance:
+    """``d(s, q)`` read off observations: the env's distance (``env.obs_distances(obs, kind)``,
+    in env steps; the shipped continuous envs have it) to the nearest place where a next
+    subgoal of ``q`` holds. 0 in accepting states and where the next progress needs no
+    particular proposition; 0 everywhere for an env without ``obs_distances`` or
+    ``kind="none"`` (the score is then the progress level alone)."""
+
+    def __init__(self, dfa: DFA, env: Any, kind: str) -> None:
+        self.measure = getattr(env, "obs_distances", None) if kind != "none" else None
+        self.kind = kind
+        sinks = rejecting_sinks(dfa)
+        self.goals = [sorted(next_subgoals(dfa, q))
+                      if q not in dfa.accepting and q not in sinks else []
+                      for q in range(dfa.states)]
+
+    def __call__(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+        near = np.zeros(q.size)
+        if self.measure is None:
+            return near
+        d = self.measure(obs.get("", obs), self.kind)
+        for k in np.unique(q).tolist():
+            if self.goals[k]:
+                at = q == k
+                near[at] = np.min([d[p][at] for p in self.goals[k] if p in d] or [0.0], axis=0)
+        return near
+
+
+@dataclass(frozen=True, eq=False)
+class EndpointSegments:
+    """Segments of ``length`` steps held by their ends: observation parts (``{path: (N, ...)}``),
+    DFA states ``(N,)`` and the distance to the next subgoal at each end (a segment that
+    reached a done DFA state stays there: acceptance and sinks are absorbing, DESIGN 5.1)."""
+
+    start: dict[str, np.ndarray]
+    start_q: np.ndarray
+    start_d: np.ndarray
+    end: dict[str, np.ndarray]
+    end_q: np.ndarray
+    end_d: np.ndarray
+    length: int
+
+    @property
+    def n(self) -> int:
+        return int(self.start_q.size)
+
+    FIELDS = ("start_q", "start_d", "end_q", "end_d")
+
+    def concat(self, other: EndpointSegments) -> EndpointSegments:
+        """These segments, then ``other``'s (of the same length)."""
+        if other.length != self.length:
+            raise ValueError(f"segments of {other.length} steps after ones of {self.length}")
+        cat = np.concatenate
+        return EndpointSegments(
+            {k: cat([v, other.start[k]]) for k, v in self.start.items()},
+            cat([self.start_q, other.start_q]), cat([self.start_d, other.start_d]),
+            {k: cat([v, other.end[k]]) for k, v in self.end.items()},
+            cat([self.end_q, other.end_q]), cat([self.end_d, other.end_d]), self.length)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """As named arrays (a checkpoint's)."""
+        out = {f"start[{k}]": v for k, v in self.start.items()}
+        out |= {f"end[{k}]": v for k, v in self.end.items()}
+        out |= {f: getattr(self, f) for f in self.FIELDS}
+        out["length"] = np.array(self.length)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> EndpointSegments:
+        """Restore what :meth:`arrays` gave."""
+        start = {k[6:-1]: v for k, v in arrays.items() if k.startswith("start[")}
+        end = {k[4:-1]: v for k, v in arrays.items() if k.startswith("end[")}
+        return cls(start, *(arrays[f] for f in cls.FIELDS[:2]), end,
+                   *(arrays[f] for f in cls.FIELDS[2:]), int(arrays["length"]))
+
+
+@dataclass(frozen=True, eq=False)
+class Scores:
+    """The DFA's scores of segments (:func:`endpoint_scores`)."""
+
+    score: np.ndarray
+    """``(N,)``: ``S(end) - S(start)``."""
+    start: np.ndarray
+    """``(N,)``: ``S`` at the starts."""
+    end: np.ndarray
+    """``(N,)``: ``S`` at the ends."""
+    top: float
+    """``S`` of acceptance."""
+    w_s: float
+    """The weight of a progress level."""
+
+
+def endpoint_scores(dfa: DFA, segs: EndpointSegments, w_d: float = 1.0) -> Scores:
+    """The DFA's scores, ``S(s, q) = w_s level(q) - w_d min(d, cap)`` with ``cap`` the largest
+    finite distance of these segments plus one (a sink's distance is ``cap``) and
+    ``w_s = w_d (2 cap + 1)``; a segment's score is ``S(end) - S(start)`` (module doc), so
+    one more subgoal outranks any change of distance between the two ends."""
+    levels = level_table(dfa)
+    sinks = np.zeros(dfa.states, bool)
+    sinks[list(rejecting_sinks(dfa))] = True
+    d = np.concatenate([segs.start_d, segs.end_d])
+    finite = d[np.isfinite(d)]
+    cap = float(finite.max()) + 1.0 if finite.size else 1.0
+    w_s = w_d * (2.0 * cap + 1.0)
+
+    def s(q: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        return w_s * levels[q] - w_d * np.where(sinks[q], cap, np.minimum(dist, cap))
+
+    s0, s1 = s(segs.start_q, segs.start_d), s(segs.end_q, segs.end_d)
+    top = w_s * float(levels[list(dfa.accepting)].max()) if dfa.accepting else float(
+        max(s0.max(), s1.max()))
+    return Scores(s1 - s0, s0, s1, top, w_s)
+
+
+class PotentialNet(nn.Module):
+    """``phi(s, q) = w_s level(q) + f(s, q)``, in the units of the score ``S``: the DFA gives
+    the progress level (its weight ``w_s`` is the score's, set by each fit), and ``f``, an
+    :class:`~rlaf_learn.agents.encoders.Encoder` (CNNs for image parts) then an MLP over
+    standardised flat features, learns from the preferences what the DFA cannot know: how
+    the env state stands to the next subgoal. The hinge margin is then one step of the
+    distance; the offset to ``S`` is set after each fit (:attr:`PotentialFit.offset`)."""
+
+    def __init__(self, parts: ObsParts, dfa: DFA, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.parts, self.n_q = parts, dfa.states
+        self.encoder = Encoder(parts, dfa.states)
+        self.head = mlp([self.encoder.out_dim, *hidden, 1])
+        width = parts.flat_width(dfa.states)
+        self.register_buffer("mean", torch.zeros(width))
+        self.register_buffer("std", torch.ones(width))
+        self.register_buffer("normalised", torch.zeros(()))
+        self.register_buffer("levels", torch.from_numpy(level_table(dfa)).float())
+        self.register_buffer("w_s", torch.zeros(()))
+
+    def inputs(self, obs: dict[str, np.ndarray], q: np.ndarray
+               ) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor]:
+        """A batch of observation parts and DFA states as the network's inputs."""
+        q = np.asarray(q, np.int64)
+        x = torch.from_numpy(self.parts.features(obs, q, self.n_q))
+        return x, {p.path: torch.from_numpy(np.ascontiguousarray(obs[p.path]))
+                   for p in self.parts.images}, torch.from_numpy(q)
+
+    def normalise(self, x: torch.Tensor) -> None:
+        """Fix the standardisation from the features ``x`` (once)."""
+        if float(self.normalised):
+            return
+        self.mean.copy_(x.mean(dim=0))
+        std = x.std(dim=0) if x.shape[0] > 1 else torch.ones_like(self.std)
+        self.std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+        self.normalised.fill_(1.0)
+
+    def learned(self, x: torch.Tensor, images: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The learned part ``f``."""
+        return self.head(self.encoder((x - self.mean) / self.std, images)).squeeze(-1)
+
+    def forward(self, x: torch.Tensor, images: dict[str, torch.Tensor], q: torch.Tensor
+                ) -> torch.Tensor:
+        return self.w_s * self.levels[q] + self.learned(x, images)
+
+    def values(self, obs: dict[str, np.ndarray], q: np.ndarray, chunk: int = 65_536
+               ) -> np.ndarray:
+        """The learned part ``f`` of a batch as float64 numpy, without gradients."""
+        out = np.empty(np.asarray(q).size)
+        with torch.no_grad():
+            for a in range(0, out.size, chunk):
+                sl = slice(a, a + chunk)
+                x, img, _ = self.inputs({k: v[sl] for k, v in obs.items()}, np.asarray(q)[sl])
+                out[sl] = self.learned(x, img).double().numpy()
+        return out
+
+
+@dataclass(frozen=True)
+class PotentialFit:
+    """What a fit of :func:`fit_potential` reports, and the map to steps to go it sets."""
+
+    heldout_accuracy: float
+    """Held-out strict pairs whose preferred segment has the higher return (NaN: none)."""
+    train_loss: float
+    seconds: float
+    scale: float
+    offset: float
+    """The learned distance to the next subgoal is ``-(scale f + offset)``: the least-squares
+    fit of ``-w_d min(d, cap)`` by ``f`` on the live training states (``scale > 0``; the
+    hinge fixes ``f``'s order, not its units)."""
+    gap: float
+    """Env steps a further progress level is taken to cost (:func:`steps_potential`)."""
+
+
+def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
+                  dfa: DFA, reward: RewardConfig, config: PotentialConfig, *,
+                  gamma: float, seed: int, gap: float, w_d: float = 1.0) -> PotentialFit:
+    """Train ``net`` so that each preferred segment's return ``phi(end) - phi(start)`` beats
+    the other's (``reward.loss``: margin ranking or Bradley-Terry), with Adam on
+    mini-batches of pairs; ``reward.holdout`` of the pairs are held out. ``seed`` seeds the
+    split and the batch order (nothing global); torch runs on ``reward.threads`` threads.
+    Raises :class:`RewardDivergedError` if the loss becomes non-finite."""
+    t0 = time.perf_counter()
+    sc = endpoint_scores(dfa, segs, w_d)
+    net.w_s.fill_(sc.w_s)
+    train, held = split(prefs, reward.holdout, np.random.default_rng(seed))
+    if reward.loss == "hinge":
+        train = train[train.strict]
+    x0, img0, q0 = net.inputs(segs.start, segs.start_q)
+    x1, img1, q1 = net.inputs(segs.end, segs.end_q)
+    net.normalise(torch.cat([x0, x1]))
+    # Undiscounted: the score ranks S(end) - S(start), which a potential's return matches
+    # only so; discounted, ``gamma^T phi(end) - phi(start)`` would charge a segment that
+    # stays at a high level ``(1 - gamma^T) w_s level`` and the fit would flatten the levels.
+    disc = 1.0
+    first, second = torch.from_numpy(train.first), torch.from_numpy(train.second)
+    label = torch.from_numpy(train.label).float()
+    gen = torch.Generator().manual_seed(seed)
+
+    def returns(idx: torch.Tensor) -> torch.Tensor:
+        return (disc * net(x1[idx], {k: v[idx] for k, v in img1.items()}, q1[idx])
+                - net(x0[idx], {k: v[idx] for k, v in img0.items()}, q0[idx]))
+
+    def loss_of(r1: torch.Tensor, r2: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:
+        if reward.loss == "hinge":
+            return hinge_loss(r1, r2, lab, reward.margin)
+        return bt_loss(r1, r2, lab)
+
+    n = len(train)
+    total = torch.zeros(())
+    with torch_threads(reward.threads):
+        opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=reward.weight_decay)
+        for epoch in range(config.epochs if n else 0):
+            order = torch.randperm(n, generator=gen)
+            total = torch.zeros(())
+            for b in range(0, n, config.batch_size):
+                pick = order[b:b + config.batch_size]
+                loss = loss_of(returns(first[pick]), returns(second[pick]), label[pick])
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += loss.detach() * pick.numel()
+            if not torch.isfinite(total):
+                raise RewardDivergedError(
+                    f"the potential model's {reward.loss} loss became non-finite in epoch "
+                    f"{epoch + 1} (lr={config.lr}); lower --potential-lr")
+        q = np.concatenate([segs.start_q, segs.end_q])
+        f = net.values({k: np.concatenate([segs.start[k], segs.end[k]]) for k in segs.start}, q)
+    # f is in S's units by construction (the level term; the margin, one step): its offset
+    # to S's distance term is the mean difference on the live training states.
+    levels = net.levels.double().numpy()[q]
+    target = np.concatenate([sc.start, sc.end]) - sc.w_s * levels
+    live = ~done_states(dfa)[q]
+    scale, offset = _line(f[live], target[live])
+    phi = sc.w_s * levels + f
+    acc = preference_accuracy(disc * phi[segs.n:] - phi[:segs.n], held)
+    return PotentialFit(acc, float(total) / max(n, 1), time.perf_counter() - t0, scale,
+                        offset, float(gap))
+
+
+def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """``(a, b)`` of the least-squares ``y ~ a x + b`` with ``a > 0`` (``a = 1`` where the
+    fit gives none: too few points, no spread, or the wrong sign)."""
+    if x.size < 2 or np.var(x) < 1e-12:
+        return 1.0, float(np.mean(y - x)) if x.size else 0.0
+    a = float(np.cov(x, y)[0, 1] / np.var(x, ddof=1))
+    if not a > 0:
+        a = 1.0
+    return a, float(np.mean(y) - a * np.mean(x))
+
+
+def done_states(dfa: DFA) -> np.ndarray:
+    """``(Q,)`` bool: accepting or a rejecting sink (an episode ends on entering one)."""
+    done = np.zeros(dfa.states, bool)
+    done[list(dfa.accepting) + list(rejecting_sinks(dfa))] = True
+    return done
+
+
+def potential_reward(dfa: DFA, phi: Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray],
+                     step_cost: float, gamma: float
+                     ) -> Callable[[Transitions], np.ndarray]:
+    """The reward of replayed transitions under the potential ``phi`` (0 is put in done DFA
+    states here): ``-c + gamma phi(s', q') - phi(s, q)``, and ``-c gamma / (1 - gamma)``
+    more on entering a rejecting sink (what staying there for ever would cost)."""
+    c, g = step_cost, gamma
+    done = done_states(dfa)
+    sink = np.zeros(dfa.states, bool)
+    sink[list(rejecting_sinks(dfa))] = True
+
+    def masked(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+        out = np.zeros(q.size)
+        live = ~done[q]
+        if live.any():
+            out[live] = phi({k: v[live] for k, v in obs.items()}, q[live])
+        return out
+
+    def reward(t: Transitions) -> np.ndarray:
+        base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
+        return base + g * masked(t.next_obs, t.next_q) - masked(t.obs, t.q)
+
+    return reward
+
+
+def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: float,
+                    gamma: float) -> Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]:
+    """``phi(s, q) = -c (1 - gamma^steps) / (1 - gamma)`` with ``steps`` the learned distance
+    to the next subgoal, ``max(-(scale f(s, q) + offset), 0)``, plus ``gap`` for every progress
+    level beyond that subgoal still to go (the ``online`` value prior's form, with the
+    learned distance in place of the env's)."""
+    c, g = step_cost, gamma
+    dist = distances(dfa)
+    beyond = np.array([max(dist[q] - 1.0, 0.0) if math.isfinite(dist[q]) else 0.0
+                       for q in range(dfa.states)])
+
+    def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+        learned = -(fit.scale * net.values(obs, q) + fit.offset)
+        steps = fit.gap * beyond[q] + np.maximum(learned, 0.0)
+        return -c * (1.0 - g ** steps) / (1.0 - g)
+
+    return phi
+
+
+def check_finite(fit: PotentialFit) -> None:
+    """A fit whose map to steps is not finite has diverged."""
+    if not all(math.isfinite(v) for v in (fit.scale, fit.offset, fit.gap)):
+        raise RewardDivergedError("the potential model's values are not finite (it diverged); "
+                                  "lower --potential-lr")

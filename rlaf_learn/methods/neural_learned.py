@@ -1,0 +1,337 @@
+"""``static`` and ``dynamic`` on the neural route: the learned potential for DQN and TD3.
+
+The tabular route's RLAF methods (:mod:`rlaf_learn.methods.rlaf`) learn a
+table ``r[s, q, a]``; here, where no table can hold the product, they learn the
+MLP potential of :mod:`rlaf_learn.feedback.potential_model` from the same
+kind of preferences, and the agent's replay buffer is relabelled with the new
+reward after every fit (its counterfactual copies use it too).
+
+- ``static``: ``n_segments`` coverage segments (a random point of the env, for
+  the shipped envs, and a random live DFA state; then ``segment_length``
+  uniformly random actions, acceptance and sinks absorbing), ranked, one fit,
+  then the agent. Their env steps count on the fair clock (DESIGN 5.2).
+- ``dynamic``: no data of its own. The agent's episodes are cut into windows
+  of ``round_length`` steps (a window cut short by acceptance or a sink stays
+  there, absorbing; one cut short by the step limit is dropped); every
+  ``round_steps`` agent steps the newest ``round_segments`` windows of the round
+  are added, ``round_pairs`` new pairs per window are drawn among all windows
+  so far, and the potential is trained further on all pairs. The first round
+  runs on the step cost alone. It stops as the tabular ``dynamic`` does, on
+  ``patience`` stable round evaluations.
+
+What a learner keeps (the network, the segments, the pairs, the windows not yet
+used) is in its checkpoint, so a resumed run continues the uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from rlaf_learn.agents.observations import obs_parts
+from rlaf_learn.agents.q_learning import EpisodeBatch
+from rlaf_learn.agents.replay import ReplayBuffer, RewardFn
+from rlaf_learn.feedback.potential_model import (
+    EndpointSegments,
+    PotentialFit,
+    PotentialNet,
+    SubgoalDistance,
+    check_finite,
+    endpoint_scores,
+    fit_potential,
+    potential_reward,
+    steps_potential,
+)
+from rlaf_learn.feedback.preferences import Preferences, preferences
+from rlaf_learn.feedback.reward_config import RewardDivergedError
+from rlaf_learn.methods.rlaf import DynamicSettings, LearnedSettings, StaticSettings, stable
+from rlaf_spec.analysis import rejecting_sinks
+from rlaf_spec.errors import RlafError
+
+__all__ = ["NeuralDynamic", "NeuralLearner", "NeuralStatic", "STEP_COST"]
+
+#: The step cost ``c`` of the potential form's base reward (the value prior's units).
+STEP_COST = 1.0
+
+
+def random_action(space: spaces.Space[Any], rng: np.random.Generator) -> Any:
+    """A uniformly random action of a ``Discrete`` or bounded ``Box`` space, from ``rng``."""
+    if isinstance(space, spaces.Discrete):
+        return int(space.start) + int(rng.integers(int(space.n)))
+    if isinstance(space, spaces.Box):
+        return rng.uniform(space.low, space.high).astype(space.dtype)
+    raise RlafError(f"no random action for the action space {space}")
+
+
+class NeuralLearner:
+    """A learned reward on the neural route, which
+    :class:`~rlaf_learn.experiments.neural.NeuralRun` drives: the potential network, its
+    segments and pairs, its fits.
+
+    ``product`` is the run's product env (``observation="dict"``); ``make_product``
+    makes another copy (static's rollouts); ``coverage_options(q)`` are the reset
+    options of a coverage start in DFA state ``q``.
+    """
+
+    settings: LearnedSettings
+
+    def __init__(self, product: Any, settings: Any, *, gamma: float, seed: int,
+                 make_product: Callable[[], Any],
+                 coverage_options: Callable[[int], dict[str, Any]]) -> None:
+        self.settings, self.gamma, self.seed = settings, gamma, seed
+        self.dfa = product.dfa
+        self.make_product, self.coverage_options = make_product, coverage_options
+        self.action_space = product.action_space
+        self.unwrapped = product.unwrapped
+        self.parts = obs_parts(product.observation_space["env"], warn=False)
+        self.distance = SubgoalDistance(self.dfa, product.unwrapped, settings.distance or "graph")
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed * 1_000_003 + 17)
+            self.net = PotentialNet(self.parts, self.dfa, settings.potential.hidden)
+        self.segments: EndpointSegments | None = None
+        self.prefs: Preferences | None = None
+        self.fit: PotentialFit | None = None
+        self.fits = 0
+        #: Env steps of the learner's own data (static's rollouts).
+        self.env_steps = 0
+        self.reward_seconds = 0.0
+
+    # ---- what the run calls
+    def start(self, rng: np.random.Generator) -> RewardFn:
+        """The reward the agent starts with (may collect data and fit)."""
+        raise NotImplementedError
+
+    def round_end(self, agent_steps: int) -> int | None:
+        """The agent steps after ``agent_steps`` at which :meth:`update` is next called."""
+        return None
+
+    def observe(self, buffer: ReplayBuffer, batch: EpisodeBatch) -> None:
+        """The episodes of the last chunk, whose transitions are the newest in ``buffer``."""
+
+    def update(self, rng: np.random.Generator) -> RewardFn | None:
+        """The end of a round: a new reward, or ``None``."""
+        return None
+
+    def finished(self, evals: list[dict[str, float]]) -> bool:
+        return False
+
+    def reward(self) -> RewardFn:
+        """The current reward: the step cost alone before the first fit."""
+        if self.fit is None:
+            return potential_reward(self.dfa, lambda obs, q: np.zeros(q.size), STEP_COST,
+                                    self.gamma)
+        return potential_reward(self.dfa, steps_potential(self.net, self.fit, self.dfa,
+                                                          STEP_COST, self.gamma),
+                                STEP_COST, self.gamma)
+
+    # ---- fitting
+    def _refit(self, new: EndpointSegments, n_pairs: int, rng: np.random.Generator
+               ) -> RewardFn:
+        t0 = time.perf_counter()
+        segs = new if self.segments is None else self.segments.concat(new)
+        scores = endpoint_scores(self.dfa, segs).score
+        fresh = preferences(scores, n_pairs, rng)  # among all segments: old and new compared
+        prefs = fresh if self.prefs is None else Preferences(
+            *(np.concatenate([getattr(self.prefs, f), getattr(fresh, f)])
+              for f in ("first", "second", "label")))
+        self.segments, self.prefs = segs, prefs
+        s = self.settings
+        try:
+            fit = fit_potential(self.net, segs, prefs, self.dfa, s.reward, s.potential,
+                                gamma=self.gamma, seed=self.seed * 1000 + self.fits,
+                                gap=self._gap(segs))
+            check_finite(fit)
+        except RewardDivergedError as exc:
+            raise RlafError(str(exc)) from None
+        self.fit = fit
+        self.fits += 1
+        self.reward_seconds += time.perf_counter() - t0
+        return self.reward()
+
+    def _gap(self, segs: EndpointSegments) -> float:
+        """Env steps a further progress level is taken to cost: the env's typical distance
+        between subgoals where it gives one (``subgoal_gap``, as ``online`` takes it), else
+        the mean finite distance to the next subgoal in the segments (at least 1)."""
+        kind = self.settings.distance or "graph"
+        env = self.unwrapped
+        if kind != "none" and hasattr(env, "subgoal_gap"):
+            return float(env.subgoal_gap(kind))
+        d = np.concatenate([segs.start_d, segs.end_d])
+        d = d[np.isfinite(d) & (d > 0)]
+        return max(1.0, float(d.mean())) if d.size else 1.0
+
+    def _ends(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+        return self.distance(obs, q)
+
+    # ---- reporting and checkpoints
+    def info(self) -> dict[str, Any]:
+        acc = self.fit.heldout_accuracy if self.fit else math.nan
+        return {"heldout_accuracy": acc, "reward_fits": self.fits,
+                "segments": 0 if self.segments is None else self.segments.n,
+                "pairs": 0 if self.prefs is None else len(self.prefs)}
+
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
+        js: dict[str, Any] = {"env_steps": self.env_steps, "reward_seconds": self.reward_seconds,
+                              "fits": self.fits,
+                              "fit": None if self.fit is None else vars(self.fit)}
+        arrays: dict[str, np.ndarray] = {}
+        if self.segments is not None and self.prefs is not None:
+            arrays |= {f"segments.{k}": v for k, v in self.segments.arrays().items()}
+            arrays |= {f"prefs.{f}": getattr(self.prefs, f) for f in ("first", "second", "label")}
+        tensors = {f"net.{k}": v.detach().clone() for k, v in self.net.state_dict().items()}
+        return js, arrays, tensors
+
+    def load_state(self, js: dict[str, Any], arrays: dict[str, np.ndarray],
+                   tensors: dict[str, torch.Tensor]) -> None:
+        self.env_steps, self.fits = int(js["env_steps"]), int(js["fits"])
+        self.reward_seconds = float(js["reward_seconds"])
+        self.fit = None if js["fit"] is None else PotentialFit(**js["fit"])
+        seg = {k[9:]: v for k, v in arrays.items() if k.startswith("segments.")}
+        if seg:
+            self.segments = EndpointSegments.from_arrays(seg)
+            self.prefs = Preferences(*(arrays[f"prefs.{f}"] for f in ("first", "second",
+                                                                      "label")))
+        self.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+
+
+class NeuralStatic(NeuralLearner):
+    """``static`` on the neural route (module doc)."""
+
+    settings: StaticSettings
+
+    def start(self, rng: np.random.Generator) -> RewardFn:
+        t0 = time.perf_counter()
+        s = self.settings
+        segs = self._rollouts(s.n_segments or 0, s.segment_length, rng)
+        self.reward_seconds += time.perf_counter() - t0
+        return self._refit(segs, s.pairs_per_segment * segs.n, rng)
+
+    def _rollouts(self, n: int, length: int, rng: np.random.Generator) -> EndpointSegments:
+        """``n`` coverage segments of uniformly random actions in a copy of the product."""
+        env = self.make_product()
+        done = np.zeros(self.dfa.states, bool)
+        done[list(self.dfa.accepting) + list(rejecting_sinks(self.dfa))] = True
+        live = np.flatnonzero(~done)
+        starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
+        try:
+            for i in range(n):
+                q = int(live[rng.integers(live.size)])
+                obs, info = env.reset(seed=int(rng.integers(2**31)),
+                                      options=self.coverage_options(q))
+                starts.append(self.parts.split(obs["env"]))
+                q0[i] = int(obs["dfa"])
+                ended = bool(info["accepted"] or info["rejected"])
+                for _ in range(length):
+                    if ended:
+                        break
+                    obs, _, terminated, truncated, info = env.step(
+                        random_action(self.action_space, rng))
+                    self.env_steps += 1
+                    ended = terminated or truncated
+                ends.append(self.parts.split(obs["env"]))
+                q1[i] = int(obs["dfa"])
+        finally:
+            env.close()
+        start = {k: np.stack([o[k] for o in starts]) for k in starts[0]}
+        end = {k: np.stack([o[k] for o in ends]) for k in ends[0]}
+        return EndpointSegments(start, q0, self._ends(start, q0), end, q1,
+                                self._ends(end, q1), length)
+
+
+class NeuralDynamic(NeuralLearner):
+    """``dynamic`` on the neural route (module doc)."""
+
+    settings: DynamicSettings
+
+    def __init__(self, product: Any, settings: Any, **kwargs: Any) -> None:
+        super().__init__(product, settings, **kwargs)
+        if self.settings.collect != "own":
+            raise RlafError("--collect rollouts is the tabular route's; on the neural route "
+                            "dynamic learns from the agent's own episodes (--collect own)")
+        self._pending: list[EndpointSegments] = []
+        self.rounds = 0
+
+    def start(self, rng: np.random.Generator) -> RewardFn:
+        return self.reward()
+
+    def round_end(self, agent_steps: int) -> int | None:
+        r = self.settings.round_steps
+        assert r is not None
+        return (agent_steps // r + 1) * r
+
+    def observe(self, buffer: ReplayBuffer, batch: EpisodeBatch) -> None:
+        t = self.settings.round_length
+        total = int(batch.length.sum())
+        if total == 0:
+            return
+        if total > buffer.capacity:
+            raise RlafError(f"a chunk of {total} env steps does not fit the replay buffer "
+                            f"({buffer.capacity}): raise --buffer-size")
+        first = (buffer.pos - total) % buffer.capacity
+        a_idx, b_idx = [], []
+        offset = 0
+        for length in batch.length.tolist():
+            for k in range(0, length, t):
+                last = min(k + t, length) - 1
+                a_idx.append(offset + k)
+                b_idx.append(offset + last)
+            offset += length
+        if not a_idx:
+            return
+        a = (first + np.array(a_idx)) % buffer.capacity
+        b = (first + np.array(b_idx)) % buffer.capacity
+        full = (np.array(b_idx) - np.array(a_idx)) == t - 1
+        ta, tb = buffer.stored(a), buffer.stored(b)
+        keep = full | buffer.automaton.done[tb.next_q]  # cut short by acceptance or a sink
+        if not keep.any():
+            return
+        start = {k: v[keep] for k, v in ta.obs.items()}
+        end = {k: v[keep] for k, v in tb.next_obs.items()}
+        q0, q1 = ta.q[keep], tb.next_q[keep]
+        self._pending.append(EndpointSegments(start, q0, self._ends(start, q0), end, q1,
+                                              self._ends(end, q1), t))
+
+    def update(self, rng: np.random.Generator) -> RewardFn | None:
+        if not self._pending:
+            return None
+        new = self._pending[0]
+        for more in self._pending[1:]:
+            new = new.concat(more)
+        self._pending = []
+        keep = np.arange(new.n)[-self.settings.round_segments:]
+        new = EndpointSegments({k: v[keep] for k, v in new.start.items()}, new.start_q[keep],
+                               new.start_d[keep], {k: v[keep] for k, v in new.end.items()},
+                               new.end_q[keep], new.end_d[keep], new.length)
+        self.rounds += 1
+        return self._refit(new, self.settings.round_pairs * new.n, rng)
+
+    def finished(self, evals: list[dict[str, float]]) -> bool:
+        s = self.settings
+        return stable(evals, s.patience, s.stop_success)
+
+    def info(self) -> dict[str, Any]:
+        return {**super().info(), "rounds": self.rounds}
+
+    def state(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, torch.Tensor]]:
+        js, arrays, tensors = super().state()
+        js["rounds"] = self.rounds
+        js["pending"] = len(self._pending)
+        for i, p in enumerate(self._pending):
+            arrays |= {f"pending{i}.{k}": v for k, v in p.arrays().items()}
+        return js, arrays, tensors
+
+    def load_state(self, js: dict[str, Any], arrays: dict[str, np.ndarray],
+                   tensors: dict[str, torch.Tensor]) -> None:
+        super().load_state(js, arrays, tensors)
+        self.rounds = int(js["rounds"])
+        self._pending = []
+        for i in range(int(js["pending"])):
+            pre = f"pending{i}."
+            self._pending.append(EndpointSegments.from_arrays(
+                {k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}))

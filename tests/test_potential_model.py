@@ -1,0 +1,130 @@
+"""The neural route's reward model: the MLP potential fitted to the DFA's preferences.
+
+A point on a line, ``x`` in [-1, 1], with the task ``seq(a, b)``: ``a`` holds
+near ``x = -0.8``, ``b`` near ``x = 0.8``, and the distance to a proposition is
+``|x - centre| / 0.1`` steps. Segments are drawn as coverage segments are (a
+random start and DFA state, a random end); the DFA's score ranks them, the
+potential is fitted, and what it learned is compared with the true distances.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import rlaf_spec
+from rlaf_learn.agents.observations import obs_parts
+from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, encode_letter
+from rlaf_learn.feedback.potential_model import (
+    EndpointSegments,
+    PotentialNet,
+    endpoint_scores,
+    fit_potential,
+    potential_reward,
+    steps_potential,
+)
+from rlaf_learn.feedback.preferences import preferences
+from rlaf_learn.feedback.reward_config import PotentialConfig, RewardConfig
+
+DFA = rlaf_spec.compile("seq(a, b)")
+CENTRE = {"a": -0.8, "b": 0.8}
+PARTS = obs_parts(spaces.Box(-1.0, 1.0, (1,), np.float32))
+
+
+def _letter(x: float) -> frozenset[str]:
+    return frozenset(p for p, c in CENTRE.items() if abs(x - c) <= 0.05)
+
+
+def _distance(x: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Steps from ``x`` to the next subgoal of ``q`` (0 in the accepting state)."""
+    goal = {0: "a", 1: "b"}
+    out = np.zeros(x.size)
+    for k, p in goal.items():
+        at = q == k
+        out[at] = np.maximum(np.abs(x[at] - CENTRE[p]) - 0.05, 0.0) / 0.1
+    return out
+
+
+def _segments(n: int, rng: np.random.Generator) -> EndpointSegments:
+    x0 = rng.uniform(-1, 1, n)
+    q0 = rng.integers(0, 2, n)
+    x1 = np.clip(x0 + rng.uniform(-0.6, 0.6, n), -1, 1)
+    # The DFA's run along the straight move from x0 to x1 (fine steps).
+    q1 = q0.copy()
+    for i in range(n):
+        for x in np.linspace(x0[i], x1[i], 60):
+            q1[i] = DFA.step(int(q1[i]), _letter(float(x)))
+    obs0 = {"": x0[:, None].astype(np.float32)}
+    obs1 = {"": x1[:, None].astype(np.float32)}
+    return EndpointSegments(obs0, q0, _distance(x0, q0), obs1, q1, _distance(x1, q1), 6)
+
+
+def test_the_score_ranks_progress_within_a_segment_above_any_distance() -> None:
+    rng = np.random.default_rng(0)
+    segs = _segments(400, rng)
+    sc = endpoint_scores(DFA, segs)
+    progressed = segs.end_q > segs.start_q
+    # One more subgoal outranks any change of distance.
+    assert sc.score[progressed].min() > sc.score[~progressed].max()
+    # Without progress the score is the distance gained.
+    same = ~progressed
+    assert np.allclose(sc.score[same], segs.start_d[same] - segs.end_d[same])
+
+
+def test_the_fitted_potential_learns_the_distance_to_the_next_subgoal() -> None:
+    rng = np.random.default_rng(1)
+    segs = _segments(600, rng)
+    prefs = preferences(endpoint_scores(DFA, segs).score, 6000, rng)
+    net = PotentialNet(PARTS, DFA, (64, 64))
+    fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=30),
+                        gamma=0.99, seed=0, gap=16.0)
+    assert fit.heldout_accuracy > 0.9, fit
+    test = _segments(300, np.random.default_rng(2))
+    learned = -(fit.scale * net.values(test.start, test.start_q) + fit.offset)
+    true = test.start_d
+    for q in (0, 1):
+        at = test.start_q == q
+        assert np.corrcoef(learned[at], true[at])[0, 1] > 0.9
+    assert np.mean(np.abs(learned - true)) < 2.0  # steps, on a range of 0-16
+
+
+def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
+    """``r = -c + gamma phi(s') - phi(s)``, phi 0 in the accepting state, and relabelling a
+    buffer with it changes exactly the stored rewards."""
+    rng = np.random.default_rng(3)
+    segs = _segments(300, rng)
+    prefs = preferences(endpoint_scores(DFA, segs).score, 3000, rng)
+    net = PotentialNet(PARTS, DFA, (32,))
+    fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=5),
+                        gamma=0.9, seed=0, gap=16.0)
+    phi = steps_potential(net, fit, DFA, 1.0, 0.9)
+    fn = potential_reward(DFA, phi, 1.0, 0.9)
+    steps = DfaStepper(DFA)
+    flat = potential_reward(DFA, lambda obs, q: np.zeros(q.size), 1.0, 0.9)
+    buf = ReplayBuffer(50, PARTS, (1,), np.float32, steps, flat)
+    xs = np.linspace(-0.9, 0.9, 20)
+    q = 0
+    for x, x2 in zip(xs[:-1], xs[1:], strict=True):
+        letter = encode_letter(DFA, _letter(float(x2)))
+        q2 = steps.step_one(q, letter)
+        buf.add({"": np.array([x], np.float32)}, q, np.zeros(1, np.float32),
+                {"": np.array([x2], np.float32)}, q2, letter, False)
+        q = q2
+    assert np.all(buf.reward[:len(buf)] == -1.0)
+    buf.relabel(fn)
+    t = buf.stored(np.arange(len(buf)))
+    p0 = np.where(t.q == 2, 0.0, phi(t.obs, t.q))
+    p1 = np.where(t.next_q == 2, 0.0, phi(t.next_obs, t.next_q))
+    assert np.allclose(buf.reward[:len(buf)], -1.0 + 0.9 * p1 - p0)
+    assert (p0 <= 0).all() and (p0 >= -1.0 / (1 - 0.9) - 1e-9).all()
+
+
+@pytest.mark.parametrize("field", ["start", "end"])
+def test_segments_round_trip_through_their_arrays(field: str) -> None:
+    segs = _segments(10, np.random.default_rng(4))
+    back = EndpointSegments.from_arrays(segs.arrays())
+    assert back.length == segs.length
+    assert np.array_equal(getattr(back, field)[""], getattr(segs, field)[""])
+    for f in EndpointSegments.FIELDS:
+        assert np.array_equal(getattr(back, f), getattr(segs, f))
