@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from gymnasium import spaces
 
 import rlaf_spec
@@ -76,17 +77,20 @@ def test_the_fitted_potential_learns_the_distance_to_the_next_subgoal() -> None:
     rng = np.random.default_rng(1)
     segs = _segments(600, rng)
     prefs = preferences(endpoint_scores(DFA, segs).score, 6000, rng)
+    torch.manual_seed(0)
     net = PotentialNet(PARTS, DFA, (64, 64))
     fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=30),
                         gamma=0.99, seed=0, gap=16.0)
     assert fit.heldout_accuracy > 0.9, fit
     test = _segments(300, np.random.default_rng(2))
-    learned = -(fit.scale * net.values(test.start, test.start_q) + fit.offset)
+    offset = np.asarray(fit.offset)[test.start_q]
+    learned = -(fit.scale * net.values(test.start, test.start_q) + offset)
     true = test.start_d
     for q in (0, 1):
         at = test.start_q == q
-        assert np.corrcoef(learned[at], true[at])[0, 1] > 0.9
-    assert np.mean(np.abs(learned - true)) < 2.0  # steps, on a range of 0-16
+        assert np.corrcoef(learned[at], true[at])[0, 1] > 0.9, q
+    # Steps, of a range of 0-16: 0.2-0.6 with the networks of four seeds.
+    assert np.mean(np.abs(learned - true)) < 1.0, np.mean(np.abs(learned - true))
 
 
 def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
@@ -95,6 +99,7 @@ def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
     rng = np.random.default_rng(3)
     segs = _segments(300, rng)
     prefs = preferences(endpoint_scores(DFA, segs).score, 3000, rng)
+    torch.manual_seed(0)
     net = PotentialNet(PARTS, DFA, (32,))
     fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=5),
                         gamma=0.9, seed=0, gap=16.0)

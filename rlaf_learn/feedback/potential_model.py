@@ -257,10 +257,11 @@ class PotentialFit:
     train_loss: float
     seconds: float
     scale: float
-    offset: float
-    """The learned distance to the next subgoal is ``-(scale f + offset)``: the least-squares
-    fit of ``-w_d min(d, cap)`` by ``f`` on the live training states (``scale > 0``; the
-    hinge fixes ``f``'s order, not its units)."""
+    offset: tuple[float, ...]
+    """The learned distance to the next subgoal is ``-(scale f + offset[q])``: ``scale`` the
+    least-squares slope of ``-w_d min(d, cap)`` on ``f`` over the live training states
+    (``> 0``; the hinge fixes ``f``'s order, not its units), ``offset[q]`` the mean
+    remainder in DFA state ``q`` (the level term leaves each state's offset free)."""
     gap: float
     """Env steps a further progress level is taken to cost (:func:`steps_potential`)."""
 
@@ -324,7 +325,10 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
     levels = net.levels.double().numpy()[q]
     target = np.concatenate([sc.start, sc.end]) - sc.w_s * levels
     live = ~done_states(dfa)[q]
-    scale, offset = _line(f[live], target[live])
+    scale, common = _line(f[live], target[live])
+    rest = target - scale * f
+    offset = tuple(float(np.mean(rest[live & (q == k)])) if (live & (q == k)).any()
+                   else common for k in range(dfa.states))
     phi = sc.w_s * levels + f
     acc = preference_accuracy(disc * phi[segs.n:] - phi[:segs.n], held)
     return PotentialFit(acc, float(total) / max(n, 1), time.perf_counter() - t0, scale,
@@ -377,16 +381,17 @@ def potential_reward(dfa: DFA, phi: Callable[[dict[str, np.ndarray], np.ndarray]
 def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: float,
                     gamma: float) -> Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]:
     """``phi(s, q) = -c (1 - gamma^steps) / (1 - gamma)`` with ``steps`` the learned distance
-    to the next subgoal, ``max(-(scale f(s, q) + offset), 0)``, plus ``gap`` for every progress
+    to the next subgoal, ``max(-(scale f(s, q) + offset[q]), 0)``, plus ``gap`` for every progress
     level beyond that subgoal still to go (the ``online`` value prior's form, with the
     learned distance in place of the env's)."""
     c, g = step_cost, gamma
+    offset = np.asarray(fit.offset, dtype=np.float64)
     dist = distances(dfa)
     beyond = np.array([max(dist[q] - 1.0, 0.0) if math.isfinite(dist[q]) else 0.0
                        for q in range(dfa.states)])
 
     def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        learned = -(fit.scale * net.values(obs, q) + fit.offset)
+        learned = -(fit.scale * net.values(obs, q) + offset[q])
         steps = fit.gap * beyond[q] + np.maximum(learned, 0.0)
         return -c * (1.0 - g ** steps) / (1.0 - g)
 
@@ -395,6 +400,6 @@ def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: f
 
 def check_finite(fit: PotentialFit) -> None:
     """A fit whose map to steps is not finite has diverged."""
-    if not all(math.isfinite(v) for v in (fit.scale, fit.offset, fit.gap)):
+    if not all(math.isfinite(v) for v in (fit.scale, fit.gap, *fit.offset)):
         raise RewardDivergedError("the potential model's values are not finite (it diverged); "
                                   "lower --potential-lr")

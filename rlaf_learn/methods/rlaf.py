@@ -123,12 +123,24 @@ SEGMENTS_BY_ENV: dict[str, int] = {
 }
 
 
-#: Coverage segments of ``static`` on the neural route: 500 of 30 steps spend 15% of the
-#: 100,000 env steps of its budget.
-NEURAL_SEGMENTS = 500
+#: Coverage segments of ``static`` on the neural route: 1500 of 10 steps spend 15% of the
+#: 100,000 env steps of its budget. The potential's return depends on a segment's ends
+#: alone, so shorter segments give more ends for the same env steps: on
+#: IronSwordContinuous the learned distance to the next subgoal was off by 0.7-2.2 steps
+#: (by DFA state) with 1500 of 10, 1.5-4.5 with 500 of 30, 0.9-3.7 with 3000 of 5.
+NEURAL_SEGMENTS = 1500
 
-#: Agent env steps between ``dynamic``'s rounds, on each route.
-ROUND_STEPS = {"tabular": 51_200, "neural": 10_000}
+#: Per-route defaults of the settings that are None until resolved.
+ROUTE_DEFAULTS: dict[str, dict[str, int]] = {
+    "tabular": {"segment_length": 30, "round_length": 60, "round_steps": 51_200},
+    "neural": {"segment_length": 10, "round_length": 10, "round_steps": 10_000},
+}
+
+
+def _route_defaults(settings: Any, neural: bool, names: tuple[str, ...]) -> Any:
+    """``settings`` with those of ``names`` that are None set to their route's default."""
+    table = ROUTE_DEFAULTS["neural" if neural else "tabular"]
+    return replace(settings, **{n: table[n] for n in names if getattr(settings, n) is None})
 
 
 @dataclass(frozen=True)
@@ -138,8 +150,8 @@ class StaticSettings(LearnedSettings):
     n_segments: int | None = field(default=None, metadata={"flag": "--segments"})
     """Coverage segments the reward is learned from; None: 3000, or more on the larger
     envs (rlaf_learn.methods.rlaf.SEGMENTS_BY_ENV); 500 on the neural route."""
-    segment_length: int = 30
-    """Steps per segment."""
+    segment_length: int | None = None
+    """Steps per segment; None: 30 on the tabular route, 10 on the neural one."""
     pairs_per_segment: int = 10
     """Preference pairs drawn per segment."""
 
@@ -148,13 +160,14 @@ class StaticSettings(LearnedSettings):
         require_fields(self, {
             "n_segments": (self.n_segments is None or 1 <= self.n_segments <= 10**8,
                            "must be in [1, 10**8]"),
-            "segment_length": (1 <= self.segment_length <= 100_000, "must be in [1, 100000]"),
+            "segment_length": (self.segment_length is None
+                               or 1 <= self.segment_length <= 100_000, "must be in [1, 100000]"),
             "pairs_per_segment": (1 <= self.pairs_per_segment <= 10_000,
                                   "must be in [1, 10000]"),
         })
 
     def resolve(self, env_id: str, neural: bool = False) -> StaticSettings:
-        done = super().resolve(env_id, neural)
+        done = _route_defaults(super().resolve(env_id, neural), neural, ("segment_length",))
         if done.n_segments is not None:
             return done
         return replace(done, n_segments=NEURAL_SEGMENTS if neural
@@ -171,8 +184,9 @@ class DynamicSettings(LearnedSettings):
     rollouts of the current policy (round_segments of them, counted as env steps)."""
     round_segments: int = 300
     """Start-state segments per round (the newest of the agent's episodes, or rollouts)."""
-    round_length: int = 60
-    """Steps per segment."""
+    round_length: int | None = None
+    """Steps per segment; None: 60 on the tabular route, 10 on the neural one (windows of
+    the agent's episodes)."""
     round_steps: int | None = None
     """Agent env steps of learning between rounds (rounded up to whole batches); None:
     51,200 on the tabular route, 10,000 on the neural one."""
@@ -192,7 +206,8 @@ class DynamicSettings(LearnedSettings):
         require_fields(self, {
             "collect": (self.collect in ("own", "rollouts"), "must be 'own' or 'rollouts'"),
             "round_segments": (1 <= self.round_segments <= 10**7, "must be in [1, 10**7]"),
-            "round_length": (1 <= self.round_length <= 100_000, "must be in [1, 100000]"),
+            "round_length": (self.round_length is None or 1 <= self.round_length <= 100_000,
+                             "must be in [1, 100000]"),
             "round_steps": (self.round_steps is None or 1 <= self.round_steps <= 10**12,
                             "must be in [1, 10**12]"),
             "round_pairs": (1 <= self.round_pairs <= 10_000, "must be in [1, 10000]"),
@@ -203,10 +218,8 @@ class DynamicSettings(LearnedSettings):
         })
 
     def resolve(self, env_id: str, neural: bool = False) -> DynamicSettings:
-        done = super().resolve(env_id, neural)
-        if done.round_steps is not None:
-            return done
-        return replace(done, round_steps=ROUND_STEPS["neural" if neural else "tabular"])
+        return _route_defaults(super().resolve(env_id, neural), neural,
+                               ("round_length", "round_steps"))
 
 
 def stable(evals: list[dict[str, float]], patience: int, stop_success: float) -> bool:
@@ -351,7 +364,7 @@ class DynamicMethod(_Learned):
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
         super().__init__(product, settings, gamma=gamma, seed=seed)
-        self.round_steps = self.settings.round_steps or ROUND_STEPS["tabular"]
+        self.round_steps = self.settings.round_steps
         self.segments: Segments | None = None
         self.prefs: Preferences | None = None
         self.rounds = 0
