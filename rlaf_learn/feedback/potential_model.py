@@ -29,12 +29,16 @@ coverage segments start anywhere, and for them this is the progress made
 (the start's distance is subtracted too, since a potential that must rank the
 two ends of every segment can only be consistent with a score of both ends).
 
-Units: the network (:class:`PotentialNet`) is ``w_s level(q)`` plus a learned
-part, in ``S``'s units (a distance step is the hinge margin), its offset to ``S``
-set after each fit; ``S`` gives the steps to go, ``S(acceptance) - S``; ``phi`` is then minus the discounted
-cost of those steps, ``-c (1 - gamma^steps) / (1 - gamma)``, the form of the
-``online`` value prior (:func:`rlaf_learn.methods.online.neural_potential`), so
-that the reward's scale is that of the step cost whatever the margin.
+Units: the network (:class:`PotentialNet`) is ``w_s level(q) + f(s, q)``: the DFA
+gives the level, ``f`` is learned. The hinge fixes ``f``'s order, not its units,
+so after each fit the learned distance to the next subgoal, ``-(a f + b_q)``, is
+calibrated to ``d`` by least squares on the training states; ``phi`` is then
+minus the discounted cost of the steps to go, ``-c (1 - gamma^steps) / (1 -
+gamma)`` with ``steps`` that distance plus a typical subgoal gap per further DFA
+level: the form of the ``online`` value prior
+(:func:`rlaf_learn.methods.online.neural_potential`), with the learned distance
+in place of the env's, so that the reward's scale is that of the step cost
+whatever the margin.
 
 Input normalisation: the flat features (:meth:`ObsParts.features
 <rlaf_learn.agents.observations.ObsParts.features>`, bounded boxes already in
@@ -72,11 +76,6 @@ from rlaf_spec.analysis import distances, next_subgoals, rejecting_sinks
 __all__ = ["EndpointSegments", "PotentialFit", "PotentialNet", "Scores", "SubgoalDistance",
            "check_finite", "endpoint_scores", "fit_potential", "potential_reward",
            "steps_potential"]
-
-#: ``distance(obs, q) -> (B,)``: steps from each observation to the nearest next subgoal of
-#: its DFA state (0 where none is needed, inf where none is reachable).
-SubgoalDistanceFn = Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]
-
 
 class SubgoalDistance:
     """``d(s, q)`` read off observations: the env's distance (``env.obs_distances(obs, kind)``,
@@ -149,8 +148,8 @@ class EndpointSegments:
         """Restore what :meth:`arrays` gave."""
         start = {k[6:-1]: v for k, v in arrays.items() if k.startswith("start[")}
         end = {k[4:-1]: v for k, v in arrays.items() if k.startswith("end[")}
-        return cls(start, *(arrays[f] for f in cls.FIELDS[:2]), end,
-                   *(arrays[f] for f in cls.FIELDS[2:]), int(arrays["length"]))
+        return cls(start, arrays["start_q"], arrays["start_d"], end, arrays["end_q"],
+                   arrays["end_d"], int(arrays["length"]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,6 +197,12 @@ class PotentialNet(nn.Module):
     standardised flat features, learns from the preferences what the DFA cannot know: how
     the env state stands to the next subgoal. The hinge margin is then one step of the
     distance; the offset to ``S`` is set after each fit (:attr:`PotentialFit.offset`)."""
+
+    mean: torch.Tensor
+    std: torch.Tensor
+    normalised: torch.Tensor
+    levels: torch.Tensor
+    w_s: torch.Tensor
 
     def __init__(self, parts: ObsParts, dfa: DFA, hidden: tuple[int, ...]) -> None:
         super().__init__()

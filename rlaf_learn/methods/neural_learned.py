@@ -209,7 +209,7 @@ class NeuralStatic(NeuralLearner):
     def start(self, rng: np.random.Generator) -> RewardFn:
         t0 = time.perf_counter()
         s = self.settings
-        segs = self._rollouts(s.n_segments or 0, s.segment_length, rng)
+        segs = self._rollouts(s.n_segments or 0, s.length, rng)
         self.reward_seconds += time.perf_counter() - t0
         return self._refit(segs, s.pairs_per_segment * segs.n, rng)
 
@@ -262,12 +262,11 @@ class NeuralDynamic(NeuralLearner):
         return self.reward()
 
     def round_end(self, agent_steps: int) -> int | None:
-        r = self.settings.round_steps
-        assert r is not None
+        r = self.settings.every
         return (agent_steps // r + 1) * r
 
     def observe(self, buffer: ReplayBuffer, batch: EpisodeBatch) -> None:
-        t = self.settings.round_length
+        t = self.settings.length
         total = int(batch.length.sum())
         if total == 0:
             return

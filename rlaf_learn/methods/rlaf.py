@@ -143,6 +143,15 @@ def _route_defaults(settings: Any, neural: bool, names: tuple[str, ...]) -> Any:
     return replace(settings, **{n: table[n] for n in names if getattr(settings, n) is None})
 
 
+def _resolved(settings: Any, name: str) -> int:
+    """The value of a setting that is None until :meth:`resolve` fills it in."""
+    value = getattr(settings, name)
+    if value is None:
+        raise ValueError(f"{type(settings).__name__}.{name} is None: resolve the settings "
+                         "first (settings.resolve(env_id, neural=...))")
+    return int(value)
+
+
 @dataclass(frozen=True)
 class StaticSettings(LearnedSettings):
     """Settings of ``static``."""
@@ -165,6 +174,11 @@ class StaticSettings(LearnedSettings):
             "pairs_per_segment": (1 <= self.pairs_per_segment <= 10_000,
                                   "must be in [1, 10000]"),
         })
+
+    @property
+    def length(self) -> int:
+        """``segment_length``, resolved."""
+        return _resolved(self, "segment_length")
 
     def resolve(self, env_id: str, neural: bool = False) -> StaticSettings:
         done = _route_defaults(super().resolve(env_id, neural), neural, ("segment_length",))
@@ -216,6 +230,16 @@ class DynamicSettings(LearnedSettings):
             "patience": (self.patience >= 1, "must be >= 1"),
             "stop_success": (0.0 <= self.stop_success <= 1.0, "must be in [0, 1]"),
         })
+
+    @property
+    def length(self) -> int:
+        """``round_length``, resolved."""
+        return _resolved(self, "round_length")
+
+    @property
+    def every(self) -> int:
+        """``round_steps``, resolved."""
+        return _resolved(self, "round_steps")
 
     def resolve(self, env_id: str, neural: bool = False) -> DynamicSettings:
         return _route_defaults(super().resolve(env_id, neural), neural,
@@ -308,7 +332,7 @@ class StaticMethod(_Learned):
         return NeuralStatic(product, settings, **kwargs)
 
     def min_budget(self) -> int:
-        return (self.settings.n_segments or 0) * self.settings.segment_length
+        return (self.settings.n_segments or 0) * self.settings.length
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         t0 = time.perf_counter()
@@ -317,11 +341,11 @@ class StaticMethod(_Learned):
         s = self.settings
         n = s.n_segments or 0
         table = self._fit(lambda: learn_reward(
-            self.product, rng, n_segments=n, length=s.segment_length,
+            self.product, rng, n_segments=n, length=s.length,
             n_pairs=s.pairs_per_segment * n, config=s.reward, coverage=True,
             q_dfa=self.q_dfa, weights=self.weights,
             gamma=self.gamma, seed=self.seed)[0])
-        self.env_steps += n * s.segment_length
+        self.env_steps += n * s.length
         self.reward_seconds += time.perf_counter() - t0
         return table
 
@@ -364,13 +388,13 @@ class DynamicMethod(_Learned):
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
         super().__init__(product, settings, gamma=gamma, seed=seed)
-        self.round_steps = self.settings.round_steps
+        self.round_steps = self.settings.every
         self.segments: Segments | None = None
         self.prefs: Preferences | None = None
         self.rounds = 0
         if self.settings.collect == "own":
             self.observer = self._observe
-        t = self.settings.round_length
+        t = self.settings.length
         self._s: np.ndarray | None = None  # (B, T+1) flat product states of each copy's
         self._a: np.ndarray | None = None  # (B, T) actions: its episode's first steps
         self._fill: np.ndarray | None = None  # (B,) steps recorded; T + 1 once emitted
@@ -379,11 +403,11 @@ class DynamicMethod(_Learned):
 
     def min_budget(self) -> int:
         s = self.settings
-        return s.round_segments * s.round_length if s.collect == "rollouts" else 0
+        return s.round_segments * s.length if s.collect == "rollouts" else 0
 
     # ---- the agent's own episodes
     def _observe(self, p: np.ndarray, a: np.ndarray, p2: np.ndarray, end: np.ndarray) -> None:
-        t = self.settings.round_length
+        t = self.settings.length
         if self._s is None or self._s.shape[0] != p.size:
             self._s = np.zeros((p.size, t + 1), dtype=np.int64)
             self._a = np.zeros((p.size, t), dtype=np.int64)
@@ -413,7 +437,7 @@ class DynamicMethod(_Learned):
         self._new = []
         if rows.shape[0] == 0:
             return None
-        t, n_q = self.settings.round_length, self.product.n_dfa_states
+        t, n_q = self.settings.length, self.product.n_dfa_states
         flat = rows[:, :t + 1]
         return Segments.from_states(self.product, flat // n_q, flat % n_q, rows[:, t + 1:])
 
@@ -443,8 +467,8 @@ class DynamicMethod(_Learned):
     def _rollouts(self, rng: np.random.Generator, policy: np.ndarray | None,
                   epsilon: float) -> Segments:
         s = self.settings
-        self.env_steps += s.round_segments * s.round_length
-        return rollout_segments(self.product, s.round_segments, s.round_length, rng,
+        self.env_steps += s.round_segments * s.length
+        return rollout_segments(self.product, s.round_segments, s.length, rng,
                                 policy=policy, coverage=False, epsilon=epsilon)
 
     def start(self, rng: np.random.Generator) -> RewardTable:
