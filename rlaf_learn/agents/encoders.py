@@ -33,12 +33,16 @@ CNN_FEATURES = 128
 
 
 def mlp(sizes: Sequence[int], out_activation: nn.Module | None = None) -> nn.Sequential:
-    """``Linear -> ReLU -> ... -> Linear`` through ``sizes`` (input first, output last)."""
+    """``Linear -> ReLU -> ... -> Linear`` through ``sizes`` (input first, output last).
+
+    The ReLUs work in place (a ``Linear``'s backward needs its input, not its output),
+    which saves a tensor a layer and its trip through the cache.
+    """
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
         layers.append(nn.Linear(a, b))
         if i < len(sizes) - 2:
-            layers.append(nn.ReLU())
+            layers.append(nn.ReLU(inplace=True))
     if out_activation is not None:
         layers.append(out_activation)
     return nn.Sequential(*layers)
@@ -68,7 +72,7 @@ class EnsembleMLP(nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = torch.baddbmm(b, h, w)
             if i < last:
-                h = torch.relu(h)
+                h = h.relu_()  # in place, as in mlp
         return h
 
     def member(self, i: int, x: torch.Tensor) -> torch.Tensor:
@@ -78,7 +82,7 @@ class EnsembleMLP(nn.Module):
         for j, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = torch.addmm(b[i], h, w[i])
             if j < last:
-                h = torch.relu(h)
+                h = h.relu_()
         return h
 
 

@@ -16,16 +16,24 @@ from the paper:
 Actions are handled in the normalised box ``[-1, 1]^n`` (the actor ends in
 ``tanh``; noise scales are in those units, as in the paper, whose actions were
 in [-1, 1]) and mapped to the env's ``Box`` bounds only when acting; the
-replay buffer stores the env action. The two critics are one
-:class:`~rlaf_learn.agents.encoders.EnsembleMLP` (two independent MLPs run as
-one batched product), and the target updates are single ``_foreach_lerp_``
-calls: that, and a sampling path with no per-transition Python, is where the
-speed over stable-baselines3 comes from (``benchmarks/td3_bench.py``).
+replay buffer stores the env action.
+
+Where the speed over stable-baselines3 comes from (``benchmarks/td3_bench.py``):
+the two critics are one :class:`~rlaf_learn.agents.encoders.EnsembleMLP` (two
+independent MLPs run as one batched product); each Adam step is one call of
+torch's fused Adam kernel on the gradients :func:`torch.autograd.grad` returns
+(:func:`fused_adam_step`: no ``.grad`` fields to fill and clear, none of
+``Optimizer.step``'s per-call bookkeeping); the target update is one
+``_foreach_lerp_``; the actor loss is differentiated for the actor's parameters
+only; the ReLUs work in place; an update runs with denormal floats flushed to
+zero (:func:`flush_denormals`); and sampling has no per-transition Python.
 """
 
 from __future__ import annotations
 
 import copy
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -40,7 +48,7 @@ from rlaf_learn.agents.replay import RewardFn
 from rlaf_learn.tasks.product import ProductWrapper
 from rlaf_spec.errors import RlafError
 
-__all__ = ["TD3", "Actor", "TD3Config", "TwinCritic"]
+__all__ = ["TD3", "Actor", "TD3Config", "TwinCritic", "flush_denormals", "fused_adam_step"]
 
 
 class Actor(nn.Module):
@@ -78,6 +86,56 @@ class TwinCritic(nn.Module):
                                               dim=1)).squeeze(-1)
 
 
+@contextmanager
+def flush_denormals() -> Iterator[None]:
+    """Compute with denormal floats flushed to zero (``torch.set_flush_denormal``), then
+    switch that off again.
+
+    Adam's first moment of a weight whose gradient is zero (a dead ReLU unit, an
+    input feature that is always 0) decays by ``beta1`` a step and reaches the
+    denormal range (below 1.2e-38) after about 800 updates; on x86 every
+    operation that reads one is several times slower (one critic Adam step:
+    340 us with 16% of its moments denormal, 81 us flushed, measured alone). The
+    flag is per thread and the agent computes on one (``torch_threads=1``), so
+    this covers all of an update; it changes nothing but numbers below 1.2e-38.
+    The rest of the process (another library's training in it, as in the
+    benchmark) computes as before, since the flag is off again afterwards.
+    """
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def fused_adam_step(opt: torch.optim.Adam, grads: Sequence[torch.Tensor]) -> None:
+    """One step of ``opt`` (a ``torch.optim.Adam(..., fused=True)`` of one parameter group,
+    no weight decay, no amsgrad) with ``grads``, one per parameter in the group's order.
+
+    The same kernel call and the same state (``step``, ``exp_avg``, ``exp_avg_sq``,
+    checkpointed as ``opt.state_dict()``) as ``opt.step()``, so the same numbers, without
+    its per-call Python: the gradients come straight from :func:`torch.autograd.grad`
+    rather than through each parameter's ``.grad``.
+    """
+    group = opt.param_groups[0]
+    params: list[torch.Tensor] = group["params"]
+    if not opt.state:  # as Adam's first step makes it (a float32 step for the fused kernel)
+        for p in params:
+            opt.state[p] = {"step": torch.zeros((), dtype=torch.float32),
+                            "exp_avg": torch.zeros_like(p, memory_format=torch.preserve_format),
+                            "exp_avg_sq": torch.zeros_like(p,
+                                                           memory_format=torch.preserve_format)}
+    states = [opt.state[p] for p in params]
+    steps = [st["step"] for st in states]
+    beta1, beta2 = group["betas"]
+    with torch.no_grad():
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(params, list(grads), [st["exp_avg"] for st in states],
+                           [st["exp_avg_sq"] for st in states], [], steps, amsgrad=False,
+                           lr=group["lr"], beta1=beta1, beta2=beta2, weight_decay=0.0,
+                           eps=group["eps"], maximize=False, grad_scale=None, found_inf=None)
+
+
 class TD3(OffPolicyAgent):
     """TD3 over a :class:`~rlaf_learn.agents.replay.ReplayBuffer` of product transitions.
 
@@ -113,6 +171,7 @@ class TD3(OffPolicyAgent):
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr, fused=True)
         self._actor_params = list(self.actor.parameters())
+        self._critic_params = list(self.critic.parameters())
         self._online: list[torch.Tensor] = [*self.actor.parameters(),
                                              *self.critic.parameters()]
         self._target: list[torch.Tensor] = [*self.actor_target.parameters(),
@@ -154,6 +213,10 @@ class TD3(OffPolicyAgent):
         return self._to_env(u)
 
     def _update(self) -> None:
+        with flush_denormals():
+            self._update_batch()
+
+    def _update_batch(self) -> None:
         c = self.config
         b = self.buffer.sample(c.batch_size, self.rng, c.counterfactual)
         x, img = self._inputs(b.obs, b.q)
@@ -169,9 +232,7 @@ class TD3(OffPolicyAgent):
             v2 = self.critic_target(x2, img2, a2).min(dim=0).values
             y = reward + c.gamma * not_done * v2
         critic_loss = (self.critic(x, img, a) - y).pow(2).mean(dim=1).sum()
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
+        fused_adam_step(self.critic_opt, torch.autograd.grad(critic_loss, self._critic_params))
         if (self.n_updates + 1) % c.policy_delay == 0:
             pre = self.actor.pre(x, img)
             actor_loss = -self.critic.q1(x, img, torch.tanh(pre)).mean()
@@ -179,9 +240,6 @@ class TD3(OffPolicyAgent):
                 actor_loss = actor_loss + c.pre_activation_weight * pre.pow(2).mean()
             # Gradients for the actor only: the critics' weight gradients of this loss
             # would be thrown away, so they are never computed.
-            grads = torch.autograd.grad(actor_loss, self._actor_params)
-            for p, g in zip(self._actor_params, grads, strict=True):
-                p.grad = g
-            self.actor_opt.step()
+            fused_adam_step(self.actor_opt, torch.autograd.grad(actor_loss, self._actor_params))
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, c.tau)
