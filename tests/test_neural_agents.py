@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
+from torch import nn
 
 import rlaf_spec
 from rlaf_learn.agents.dqn import DQN, DQNConfig
@@ -33,7 +34,7 @@ from rlaf_learn.agents.replay import (
     encode_letter,
     letter_reward,
 )
-from rlaf_learn.agents.td3 import TD3, TD3Config
+from rlaf_learn.agents.td3 import TD3, TD3Config, flush_denormals, fused_adam_step
 from rlaf_learn.experiments.checkpoint import load_checkpoint, save_checkpoint
 from rlaf_learn.settings import SettingError
 from rlaf_learn.tasks.product import ProductWrapper
@@ -290,6 +291,38 @@ def test_encoder_features() -> None:
     assert out.shape == (2, enc.out_dim) and enc.out_dim == x.shape[1] + 128
     assert torch.equal(out[:, :x.shape[1]], torch.from_numpy(x))
     assert Encoder(obs_parts(spaces.Discrete(5)), 3).out_dim == 8
+
+
+def test_fused_adam_step_is_the_step_of_torch_adam() -> None:
+    torch.manual_seed(0)
+    nets = [nn.Sequential(nn.Linear(3, 8), nn.ReLU(), nn.Linear(8, 2)) for _ in range(2)]
+    nets[1].load_state_dict(nets[0].state_dict())
+    opts = [torch.optim.Adam(n.parameters(), lr=1e-2, fused=True) for n in nets]
+    for _ in range(6):
+        x = torch.randn(16, 3)
+        loss = nets[0](x).pow(2).mean()
+        opts[0].zero_grad()
+        loss.backward()
+        opts[0].step()
+        loss = nets[1](x).pow(2).mean()
+        fused_adam_step(opts[1], torch.autograd.grad(loss, list(nets[1].parameters())))
+    for p, q in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        assert torch.equal(p, q)
+    states = [o.state_dict()["state"] for o in opts]
+    assert states[0].keys() == states[1].keys() and len(states[0]) == 4
+    for i in states[0]:
+        for k in ("step", "exp_avg", "exp_avg_sq"):
+            assert torch.equal(states[0][i][k], states[1][i][k]), (i, k)
+
+
+def test_flush_denormals_holds_inside_only() -> None:
+    if not torch.set_flush_denormal(False):
+        pytest.skip("this CPU cannot flush denormals")
+    tiny = torch.tensor([1e-39])  # a denormal float32
+    assert (tiny * 1.0).item() > 0.0
+    with flush_denormals():
+        assert (tiny * 1.0).item() == 0.0
+    assert (tiny * 1.0).item() > 0.0
 
 
 def test_settings_are_checked() -> None:
