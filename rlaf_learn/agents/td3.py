@@ -96,8 +96,9 @@ def flush_denormals() -> Iterator[None]:
     denormal range (below 1.2e-38) after about 800 updates; on x86 every
     operation that reads one is several times slower (one critic Adam step:
     340 us with 16% of its moments denormal, 81 us flushed, measured alone). The
-    flag is per thread and the agent computes on one (``torch_threads=1``), so
-    this covers all of an update; it changes nothing but numbers below 1.2e-38.
+    flag is per thread and the agent computes on one by default (``torch_threads=1``),
+    so this covers all of an update (with more threads, the calling thread's share);
+    it changes nothing but numbers below 1.2e-38.
     The rest of the process (another library's training in it, as in the
     benchmark) computes as before, since the flag is off again afterwards.
     """
