@@ -8,7 +8,10 @@ method's :data:`~rlaf_learn.agents.replay.RewardFn` gives it, and after
 ``train_freq`` env steps on mini-batches from the buffer (counterfactual ones
 across every live DFA state when ``counterfactual``, as CRM does). The
 wrapper's own reward is ignored; its ``info`` gives the labels, whether the DFA
-accepted (success) and the ``known`` reward (the true return).
+accepted (success) and the ``known`` reward (the true return). A user's task
+with a distance function (:class:`~rlaf_learn.tasks.task.UserDistances`) also
+gives the distances of each state reached, and the buffer stores them with the
+transition (``dist`` for the state left, ``next_dist`` for the state reached).
 
 Exact resume: :meth:`OffPolicyAgent.run` returns only between episodes, and
 every reset seeds the env from the agent's generator, so the agent's arrays,
@@ -39,6 +42,7 @@ from rlaf_learn.agents.observations import ObsParts, obs_parts
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, RewardFn, encode_letter
 from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_learn.tasks.task import DISTANCES_INFO
 from rlaf_spec.errors import RlafError
 
 __all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_optimizer_state"]
@@ -97,8 +101,12 @@ class OffPolicyAgent:
             torch.manual_seed(int(rng.integers(2**63)))
             self._build()
         shape, dtype = self._action_storage()
+        # A user's distance function: the product reports one distance a proposition.
+        self.n_distances = (len(product.get_wrapper_attr("distance_props"))
+                            if product.has_wrapper_attr("distance_props") else 0)
         per = 2 * sum(int(np.prod(p.shape, dtype=np.int64)) * p.dtype.itemsize
-                      for p in self.parts.parts) + 8 * 5 + 1 + 8 * int(np.prod(shape))
+                      for p in self.parts.parts) + 8 * 5 + 1 + 8 * int(np.prod(shape)) \
+            + 2 * 8 * self.n_distances
         if per * config.buffer_size > MAX_BUFFER_BYTES:
             raise RlafError(
                 f"buffer_size={config.buffer_size} (--buffer-size) would take "
@@ -106,7 +114,7 @@ class OffPolicyAgent:
                 f"({per} bytes a transition); the limit is {MAX_BUFFER_BYTES / 2**30:.0f} GiB: "
                 f"use at most {MAX_BUFFER_BYTES // per}")
         self.buffer = ReplayBuffer(config.buffer_size, self.parts, shape, dtype,
-                                   self.automaton, reward_fn)
+                                   self.automaton, reward_fn, self.n_distances)
         self.env_steps = 0
         self.n_updates = 0
         self.episodes = 0
@@ -156,6 +164,7 @@ class OffPolicyAgent:
             obs, info = product.reset(seed=int(self.rng.integers(2**31)),
                                       options=self._start_options())
             parts, q = self.parts.split(obs["env"]), int(obs["dfa"])
+            dist = info.get(DISTANCES_INFO) if self.n_distances else None
             length, ret, accepted = 0, 0.0, bool(info["accepted"])
             ended = accepted or bool(info["rejected"])
             while not ended:
@@ -165,8 +174,9 @@ class OffPolicyAgent:
                 parts2, q2 = self.parts.split(obs2["env"]), int(obs2["dfa"])
                 accepted = bool(info["accepted"])
                 env_term = terminated and not (accepted or info["rejected"])
+                dist2 = info.get(DISTANCES_INFO) if self.n_distances else None
                 self.buffer.add(parts, q, a, parts2, q2, encode_letter(self.dfa, info["labels"]),
-                                env_term)
+                                env_term, dist, dist2)
                 self.env_steps += 1
                 length += 1
                 ret += float(info["known_reward"])
@@ -176,7 +186,7 @@ class OffPolicyAgent:
                         self._update()
                         self.n_updates += 1
                 ended = terminated or truncated or length >= self.max_episode_steps
-                parts, q = parts2, q2
+                parts, q, dist = parts2, q2, dist2
             self.episodes += 1
             steps_at.append(self.env_steps)
             lengths.append(length)

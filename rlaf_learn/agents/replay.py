@@ -13,6 +13,12 @@ the fact can be recomputed from the stored data alone:
   live DFA states ``q``, with ``q'' = delta(q, letter)``, the reward of that
   transition and its own end flag, as CRM does (Toro Icarte et al. 2022).
 
+A buffer made with ``n_distances`` also stores, for each transition, the
+distances of the user's distance function on both sides (``dist`` for
+``obs``, ``next_dist`` for ``obs'``, one column per ``dfa.props``): they
+belong to the env move, not to the DFA state, so a reward read off them
+stays exact for every counterfactual copy.
+
 What is a reward and what is a DFA step are functions passed in: a
 :data:`RewardFn` maps a batch of :class:`Transitions` to rewards, and an
 :class:`Automaton` steps DFA states on stored letters (:class:`DfaStepper`
@@ -162,6 +168,9 @@ class Transitions:
     arriving in ``next_obs``; ``env_terminated`` says the environment itself
     ended the episode there; ``done`` is ``env_terminated`` or ``next_q`` done
     (no bootstrap); ``reward`` is filled in once a reward function has seen it.
+    ``dist`` and ``next_dist`` are ``(batch, len(dfa.props))`` distances of the
+    env states of ``obs`` and ``next_obs`` to each proposition, when the buffer
+    stores them (a user's distance function), else ``None``.
     """
 
     obs: dict[str, np.ndarray]
@@ -173,6 +182,8 @@ class Transitions:
     env_terminated: np.ndarray
     done: np.ndarray
     reward: np.ndarray
+    dist: np.ndarray | None = None
+    next_dist: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.q.size)
@@ -208,13 +219,17 @@ class ReplayBuffer:
     ``action_shape``/``action_dtype`` are those of one env action (``()`` and
     int64 for ``Discrete``). ``reward_fn`` gives the reward of every
     transition added and of every counterfactual one sampled; replace it
-    with :meth:`relabel`.
+    with :meth:`relabel`. ``n_distances`` > 0: each transition also stores that many
+    distances on each side (:attr:`Transitions.dist`), given to :meth:`add`.
     """
 
     def __init__(self, capacity: int, parts: ObsParts, action_shape: tuple[int, ...],
-                 action_dtype: Any, automaton: Automaton, reward_fn: RewardFn) -> None:
+                 action_dtype: Any, automaton: Automaton, reward_fn: RewardFn,
+                 n_distances: int = 0) -> None:
         if capacity < 1:
             raise ValueError(f"capacity={capacity} must be >= 1")
+        if n_distances < 0:
+            raise ValueError(f"n_distances={n_distances} must be >= 0")
         self.capacity, self.parts, self.automaton = capacity, parts, automaton
         self.reward_fn = reward_fn
         n = capacity
@@ -226,6 +241,8 @@ class ReplayBuffer:
         self.letter = np.zeros(n, np.int64)
         self.env_terminated = np.zeros(n, bool)
         self.reward = np.zeros(n, np.float64)
+        self.dist = np.zeros((n, n_distances), np.float64) if n_distances else None
+        self.next_dist = np.zeros((n, n_distances), np.float64) if n_distances else None
         self.pos = 0
         self.size = 0
 
@@ -233,9 +250,18 @@ class ReplayBuffer:
         return self.size
 
     def add(self, obs: dict[str, np.ndarray], q: int, action: Any, next_obs: dict[str, np.ndarray],
-            next_q: int, letter: int, env_terminated: bool) -> float:
-        """Store one transition (overwriting the oldest when full); returns its reward."""
+            next_q: int, letter: int, env_terminated: bool, dist: np.ndarray | None = None,
+            next_dist: np.ndarray | None = None) -> float:
+        """Store one transition (overwriting the oldest when full); returns its reward.
+        ``dist``/``next_dist``: the distances of both sides, exactly when the buffer
+        stores them."""
         i = self.pos
+        if self.dist is not None and self.next_dist is not None:
+            if dist is None or next_dist is None:
+                raise ValueError("this buffer stores distances: add needs dist and next_dist")
+            self.dist[i], self.next_dist[i] = dist, next_dist
+        elif dist is not None or next_dist is not None:
+            raise ValueError("this buffer stores no distances (made with n_distances=0)")
         for k, v in obs.items():
             self.obs[k][i] = v
         for k, v in next_obs.items():
@@ -256,7 +282,9 @@ class ReplayBuffer:
             {k: v[idx] for k, v in self.obs.items()}, q, self.action[idx],
             {k: v[idx] for k, v in self.next_obs.items()}, next_q, self.letter[idx], term,
             term | self.automaton.done[next_q],
-            np.full(idx.size, np.nan) if reward is None else reward)
+            np.full(idx.size, np.nan) if reward is None else reward,
+            None if self.dist is None else self.dist[idx],
+            None if self.next_dist is None else self.next_dist[idx])
 
     def _relabelled(self, idx: np.ndarray, q: np.ndarray) -> Transitions:
         t = self._view(idx, q, self.automaton.step(q, self.letter[idx]))
@@ -311,6 +339,8 @@ class ReplayBuffer:
         out |= {"q": self.q[:n], "next_q": self.next_q[:n], "action": self.action[:n],
                 "letter": self.letter[:n], "env_terminated": self.env_terminated[:n],
                 "reward": self.reward[:n], "pos": np.array(self.pos)}
+        if self.dist is not None and self.next_dist is not None:
+            out |= {"dist": self.dist[:n], "next_dist": self.next_dist[:n]}
         return out
 
     def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
@@ -323,6 +353,10 @@ class ReplayBuffer:
                    | {"q": self.q, "next_q": self.next_q, "action": self.action,
                       "letter": self.letter, "env_terminated": self.env_terminated,
                       "reward": self.reward})
+        if self.dist is not None and self.next_dist is not None:
+            targets |= {"dist": self.dist, "next_dist": self.next_dist}
+        elif "dist" in arrays:
+            raise ValueError("checkpoint holds distances; this buffer stores none")
         missing = sorted(set(targets) - set(arrays))
         if missing:
             raise ValueError(f"checkpoint lacks replay arrays {', '.join(missing)}")

@@ -73,6 +73,7 @@ from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
 from rlaf_spec.analysis import distances, next_subgoals, rejecting_sinks
+from rlaf_spec.errors import RlafError
 
 if TYPE_CHECKING:
     import torch
@@ -250,8 +251,17 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
     env's distance of ``settings.distance`` (``env.obs_distances``, in steps; the
     continuous grids give ``graph``, shortest paths around obstacles, and ``euclidean``)
     from ``s`` to the nearest next subgoal of ``q``, then ``env.subgoal_gap()`` per
-    further DFA level; 0 in done states. An env without ``obs_distances`` (or
-    ``distance="none"``) gives the levels alone. The potential is not refitted on this
+    further DFA level; 0 in done states.
+
+    A user's env without ``obs_distances`` whose task has a distance function gives the
+    distances stored with each transition (:attr:`Transitions.dist`, one column a
+    ``dfa.props``), for ``distance="graph"`` (the default: the function replaces the
+    graph distances, as on the tabular route). Its gap per further level is read off
+    the same state: the mean of its distances to the subgoals of the live DFA states,
+    at least 1, a stateless estimate (no running statistic), so ``phi`` stays a
+    function of the state and the shaping keeps the optimal policy; specs of one level
+    (``F goal``, ``!lava U goal``) never use it. Without distances (or with
+    ``distance="none"``) the levels alone. The potential is not refitted on this
     route: on the tabular route refits added nothing measurable to the prior
     (docs/results.md, the ablation of ``online``).
     """
@@ -269,22 +279,42 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
     kind = settings.distance or "graph"
     measure = getattr(env, "obs_distances", None) if kind != "none" else None
     gap = float(env.subgoal_gap(kind)) if hasattr(env, "subgoal_gap") else 1.0
+    column = {p: i for i, p in enumerate(dfa.props)}
+    # The user's distances: the subgoals of each DFA state as columns, and every
+    # subgoal of a live state for the per-state gap.
+    goal_cols = [[column[p] for p in goals[k] if p in column] for k in range(n_q)]
+    all_goals = sorted({i for cols in goal_cols for i in cols})
 
-    def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        steps = gap * to_go[q]
-        if measure is not None:
-            d = measure(obs.get("", obs), kind)
-            near = np.zeros(q.size)
-            for k in np.unique(q).tolist():
-                at = q == k
+    def nearest(d: dict[str, np.ndarray] | np.ndarray, q: np.ndarray) -> np.ndarray:
+        near = np.zeros(q.size)
+        for k in np.unique(q).tolist():
+            at = q == k
+            if isinstance(d, dict):
                 if goals[k]:
                     near[at] = np.min([d[p][at] for p in goals[k] if p in d] or [0.0], axis=0)
-            steps = steps + near
+            elif goal_cols[k]:
+                near[at] = d[at][:, goal_cols[k]].min(axis=1)
+        return near
+
+    def phi(obs: dict[str, np.ndarray], q: np.ndarray, stored: np.ndarray | None
+            ) -> np.ndarray:
+        if measure is not None:
+            steps = gap * to_go[q] + nearest(measure(obs.get("", obs), kind), q)
+        elif stored is not None and kind != "none":
+            if kind != "graph":
+                raise RlafError(f"--distance {kind} needs an env that measures it "
+                                "(obs_distances); your distance function serves --distance "
+                                "graph (the default)")
+            own_gap = (np.maximum(stored[:, all_goals].mean(axis=1), 1.0) if all_goals
+                       else np.ones(q.size))
+            steps = own_gap * to_go[q] + nearest(stored, q)
+        else:
+            steps = gap * to_go[q]
         return np.where(done[q], 0.0, -c * (1.0 - g ** steps) / (1.0 - g))
 
     def reward(t: Transitions) -> np.ndarray:
         base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
-        return base + g * phi(t.next_obs, t.next_q) - phi(t.obs, t.q)
+        return base + g * phi(t.next_obs, t.next_q, t.next_dist) - phi(t.obs, t.q, t.dist)
 
     return reward
 

@@ -9,7 +9,9 @@ over those propositions. Optional:
 
 - ``distance(env, prop) -> float``: how far the env's current state is from
   the nearest state where ``prop`` holds (the subtask score's ``d``); on the
-  tabular route the default is the shortest path on the enumerated graph,
+  tabular route the default is the shortest path on the enumerated graph; on
+  the neural route :class:`UserDistances` calls it after every reset and step
+  and puts the distances in ``info`` (what ``online``'s potential reads),
 - ``state_key(env) -> hashable``: what identifies the env's state, for the
   tabular route (default: the observation, when the observation space is
   ``Discrete``),
@@ -42,6 +44,7 @@ import difflib
 import importlib
 import json
 import logging
+import math
 import os
 import re
 import sys
@@ -52,6 +55,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 import gymnasium as gym
+import numpy as np
 
 from rlaf_learn.envs.base import TabularModel
 from rlaf_learn.envs.registry import ENVS, entry
@@ -60,7 +64,8 @@ from rlaf_learn.tasks.product import STOCHASTIC_METHODS, ProductWrapper, Tabular
 from rlaf_spec import DFA, Spec, compile, load_spec
 from rlaf_spec.errors import RlafError
 
-__all__ = ["TASKS", "CheckedLabeller", "Labeller", "Task", "check_method", "get_task",
+__all__ = ["DISTANCES_INFO", "TASKS", "CheckedLabeller", "Labeller", "Task", "UserDistances",
+           "check_method", "get_task",
            "is_user_env", "load_callable", "make_user_env", "parse_env_kwargs", "register_task",
            "neural_product", "portable_fields", "tabular_product"]
 
@@ -75,6 +80,9 @@ StateKey = Callable[[gym.Env[Any, Any]], Hashable]
 
 #: Episodes after which a spec proposition the labeller never produced is warned about.
 WARN_AFTER_EPISODES = 20
+
+#: The ``info`` key of :class:`UserDistances`: a float64 array, one distance a ``dfa.props``.
+DISTANCES_INFO = "distances"
 
 
 def load_callable(path: str, flag: str) -> Callable[..., Any]:
@@ -329,6 +337,12 @@ class Task:
         """The distance function, imported if given as a path."""
         return self._fn(self.distance, "--distance-function")
 
+    @property
+    def distance_name(self) -> str:
+        """How the distance function is named in messages."""
+        fn = self.distance
+        return fn if isinstance(fn, str) else getattr(fn, "__qualname__", repr(fn))
+
     def state_key_fn(self) -> StateKey | None:
         """The state key function, imported if given as a path."""
         return self._fn(self.state_key, "--state-key")
@@ -373,7 +387,9 @@ class Task:
     def product_env(self, **kwargs: Any) -> gym.Env[Any, Any]:
         """The env times the DFA as a gymnasium env (:class:`ProductWrapper`), with the
         checked labeller; a spec proposition it never produces is warned about once after
-        the first episodes. ``kwargs`` go to the wrapper (``observation=``, ``reward=``)."""
+        the first episodes. ``kwargs`` go to the wrapper (``observation=``, ``reward=``).
+        With a distance function, ``info`` also has the distances (:class:`UserDistances`).
+        """
         env = self.make_env()
         limit = self.step_limit(env)
         if limit is not None and env.spec is not None and env.spec.max_episode_steps is None:
@@ -384,14 +400,71 @@ class Task:
         def labeller(obs: Any, info: dict[str, Any]) -> frozenset[str]:
             return checked(inner, obs, info, lambda: f" on observation {obs!r}")
 
-        return LabelCoverage(ProductWrapper(env, self.dfa, labeller, **kwargs), checked)
+        product: gym.Env[Any, Any] = ProductWrapper(env, self.dfa, labeller, **kwargs)
+        distance = self.distance_fn()
+        if distance is not None:
+            product = UserDistances(product, self.dfa, distance, self.distance_name)
+        return LabelCoverage(product, checked)
+
+
+class UserDistances(gym.Wrapper[Any, Any, Any, Any]):
+    """Puts the user's distances in ``info[DISTANCES_INFO]`` after every reset and step.
+
+    ``distance(env.unwrapped, p)`` for each ``p`` of ``dfa.props``, in that
+    order, as a float64 array: how far the env's state just reached is from
+    the nearest state where ``p`` holds. The neural agents store them with
+    each transition (:class:`~rlaf_learn.agents.replay.ReplayBuffer`), and
+    ``online``'s potential reads them. A result that is not a finite number
+    >= 0, or a raise, is one :class:`RlafError` line naming the function and
+    the proposition (unlike the tabular route, no ``inf``: a network cannot
+    learn from it; give a large finite number where a proposition cannot hold).
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], dfa: DFA, distance: Distance, name: str) -> None:
+        super().__init__(env)
+        self.dfa, self.distance, self.name = dfa, distance, name
+        self.distance_props: tuple[str, ...] = tuple(dfa.props)
+        self._steps, self._where = 0, "after reset"
+
+    def distances(self) -> np.ndarray:
+        """The distances of the env's current state, one a proposition of ``dfa.props``."""
+        inner = self.env.unwrapped
+        out = np.empty(len(self.distance_props), np.float64)
+        for i, p in enumerate(self.distance_props):
+            try:
+                d = self.distance(inner, p)
+            except RlafError:
+                raise
+            except Exception as exc:
+                raise RlafError(f"distance function {self.name} raised {type(exc).__name__} "
+                                f"for {p!r} {self._where}: {exc}") from None
+            if isinstance(d, bool) or not isinstance(d, int | float | np.integer | np.floating) \
+                    or not math.isfinite(d) or d < 0:
+                raise RlafError(f"distance function {self.name} returned {d!r} for {p!r} "
+                                f"{self._where}; on the neural route a distance is a finite "
+                                "number >= 0 (give a large finite one where the proposition "
+                                "cannot hold)")
+            out[i] = d
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._steps, self._where = 0, "after reset"
+        return obs, {**info, DISTANCES_INFO: self.distances()}
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._steps += 1
+        self._where = f"after step {self._steps}"
+        return obs, reward, terminated, truncated, {**info, DISTANCES_INFO: self.distances()}
 
 
 class LabelCoverage(gym.Wrapper[Any, Any, Any, Any]):
     """Warns once, after :data:`WARN_AFTER_EPISODES` episodes, about the spec's propositions
     the labeller has never made true (the task may be impossible as labelled)."""
 
-    def __init__(self, env: ProductWrapper, labeller: CheckedLabeller) -> None:
+    def __init__(self, env: ProductWrapper | UserDistances, labeller: CheckedLabeller) -> None:
         super().__init__(env)
         self.labeller, self.episodes, self.warned = labeller, 0, False
         self.dfa = env.dfa  # what the agents read of a product
