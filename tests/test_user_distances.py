@@ -172,6 +172,15 @@ def test_distance_none_ignores_the_stored_distances(toys: Any) -> None:
     assert not np.allclose(levels, with_d(t))
 
 
+def test_a_distance_kind_the_function_cannot_give_is_an_error(toys: Any) -> None:
+    fn = neural_potential(compile("seq(key, goal)"), None,
+                          OnlineSettings(distance="euclidean"), GAMMA)
+    agent, product = _agent(toys, reward=lambda t: np.zeros(len(t)))
+    agent.run(product, 30)
+    with pytest.raises(RlafError, match="--distance euclidean needs an env that measures it"):
+        fn(agent.buffer.stored(np.arange(3)))
+
+
 @pytest.mark.parametrize(("fn", "message"), [
     ("broken", "distance function toys:broken returned nan for 'goal' after step 1; on the "
                "neural route a distance is a finite number >= 0"),
