@@ -52,7 +52,7 @@ from collections.abc import Callable, Collection, Hashable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -400,7 +400,8 @@ class Task:
         def labeller(obs: Any, info: dict[str, Any]) -> frozenset[str]:
             return checked(inner, obs, info, lambda: f" on observation {obs!r}")
 
-        product: gym.Env[Any, Any] = ProductWrapper(env, self.dfa, labeller, **kwargs)
+        product: ProductWrapper | UserDistances = ProductWrapper(env, self.dfa, labeller,
+                                                                 **kwargs)
         distance = self.distance_fn()
         if distance is not None:
             product = UserDistances(product, self.dfa, distance, self.distance_name)
@@ -453,7 +454,7 @@ class UserDistances(gym.Wrapper[Any, Any, Any, Any]):
         self._steps, self._where = 0, "after reset"
         return obs, {**info, DISTANCES_INFO: self.distances()}
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._steps += 1
         self._where = f"after step {self._steps}"
