@@ -14,6 +14,7 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rlaf_learn.agents.q_learning import QConfig
@@ -68,6 +69,10 @@ def corridor_goal(env, obs, info):
 
 def line_goal(env, obs, info):
     return {"goal"} if abs(env.x) <= 0.1 else set()
+
+
+def corridor_distance(env, prop):
+    return float(5 - env.x)
 '''
 
 CORRIDOR = ["--env", "toys:Corridor", "--labeller", "toys:corridor_goal", "--spec",
@@ -126,6 +131,25 @@ def test_the_learned_rewards_train_dqn_on_the_corridor(folder: Path, method: str
     assert s["success_rate"] == 1.0 and s["mean_length"] == 5.0, s
     if method == "static":  # its coverage segments count on the clock
         assert 0 < s["reward_env_steps"] <= 50 * 30 and s["env_steps"] >= 3000
+
+
+def test_static_scores_its_segments_with_the_users_distance(folder: Path) -> None:
+    """A user's distance function reaches the learned reward's score on the neural route:
+    each coverage segment's ends carry the distance the function gave there."""
+    from rlaf_learn.experiments.neural import NeuralRun
+
+    config = resolve(TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal",
+                                 spec="goal.ltl", distance_function="toys:corridor_distance",
+                                 method="static", agent_type="dqn", agent=STEPS_20,
+                                 settings=StaticSettings(n_segments=30, potential=QUICK)))
+    run = NeuralRun(config)
+    assert run.learner is not None
+    run.learner.start(run.rng)
+    segs = run.learner.segments
+    x = np.rint(segs.end[""][:, 0] * 5)  # the observation is x / 5
+    live = segs.end_q == 0
+    assert live.any() and np.array_equal(segs.end_d[live], 5 - x[live])
+    assert np.all(segs.end_d[~live] == 0)  # accepted: no subgoal left
 
 
 def test_td3_learns_the_line(folder: Path) -> None:

@@ -20,9 +20,9 @@ from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, encode_letter
 from rlaf_learn.feedback.potential_model import (
     EndpointSegments,
     PotentialNet,
-    endpoint_scores,
     fit_potential,
     potential_reward,
+    relative_scores,
     steps_potential,
 )
 from rlaf_learn.feedback.preferences import preferences
@@ -64,7 +64,7 @@ def _segments(n: int, rng: np.random.Generator) -> EndpointSegments:
 def test_the_score_ranks_progress_within_a_segment_above_any_distance() -> None:
     rng = np.random.default_rng(0)
     segs = _segments(400, rng)
-    sc = endpoint_scores(DFA, segs)
+    sc = relative_scores(DFA, segs)
     progressed = segs.end_q > segs.start_q
     # One more subgoal outranks any change of distance.
     assert sc.score[progressed].min() > sc.score[~progressed].max()
@@ -76,7 +76,7 @@ def test_the_score_ranks_progress_within_a_segment_above_any_distance() -> None:
 def test_the_fitted_potential_learns_the_distance_to_the_next_subgoal() -> None:
     rng = np.random.default_rng(1)
     segs = _segments(600, rng)
-    prefs = preferences(endpoint_scores(DFA, segs).score, 6000, rng)
+    prefs = preferences(relative_scores(DFA, segs).score, 6000, rng)
     torch.manual_seed(0)
     net = PotentialNet(PARTS, DFA, (64, 64))
     fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=30),
@@ -98,7 +98,7 @@ def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
     buffer with it changes exactly the stored rewards."""
     rng = np.random.default_rng(3)
     segs = _segments(300, rng)
-    prefs = preferences(endpoint_scores(DFA, segs).score, 3000, rng)
+    prefs = preferences(relative_scores(DFA, segs).score, 3000, rng)
     torch.manual_seed(0)
     net = PotentialNet(PARTS, DFA, (32,))
     fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=5),

@@ -282,10 +282,10 @@ def test_a_proposition_never_labelled_is_a_warning(folder: Path,
 def test_no_tabular_model_points_to_the_neural_route(folder: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["train", "--env", "CartPole-v1", "--labeller", "my_labels:label", "--spec",
-                 "gift.ltl", "--out", "run"]) == 2
+                 "gift.ltl", "--method", "static-pref", "--out", "run"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and ("--method dynamic runs on the tabular route only (it "
-                                      "needs the product's tables); with --agent dqn") in err
+    assert err.count("\n") == 1 and ("--method static-pref runs on the tabular route only "
+                                      "(it needs the product's tables); with --agent dqn") in err
 
 
 def test_lake_and_cliff_train_to_the_product_optimum(folder: Path,

@@ -52,7 +52,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import torch
@@ -71,38 +70,10 @@ from rlaf_learn.feedback.reward_model import (
 )
 from rlaf_learn.feedback.scoring import level_table
 from rlaf_spec import DFA
-from rlaf_spec.analysis import distances, next_subgoals, rejecting_sinks
+from rlaf_spec.analysis import distances, rejecting_sinks
 
-__all__ = ["EndpointSegments", "PotentialFit", "PotentialNet", "Scores", "SubgoalDistance",
-           "check_finite", "endpoint_scores", "fit_potential", "potential_reward",
-           "steps_potential"]
-
-class SubgoalDistance:
-    """``d(s, q)`` read off observations: the env's distance (``env.obs_distances(obs, kind)``,
-    in env steps; the shipped continuous envs have it) to the nearest place where a next
-    subgoal of ``q`` holds. 0 in accepting states and where the next progress needs no
-    particular proposition; 0 everywhere for an env without ``obs_distances`` or
-    ``kind="none"`` (the score is then the progress level alone)."""
-
-    def __init__(self, dfa: DFA, env: Any, kind: str) -> None:
-        self.measure = getattr(env, "obs_distances", None) if kind != "none" else None
-        self.kind = kind
-        sinks = rejecting_sinks(dfa)
-        self.goals = [sorted(next_subgoals(dfa, q))
-                      if q not in dfa.accepting and q not in sinks else []
-                      for q in range(dfa.states)]
-
-    def __call__(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        near = np.zeros(q.size)
-        if self.measure is None:
-            return near
-        d = self.measure(obs.get("", obs), self.kind)
-        for k in np.unique(q).tolist():
-            if self.goals[k]:
-                at = q == k
-                near[at] = np.min([d[p][at] for p in self.goals[k] if p in d] or [0.0], axis=0)
-        return near
-
+__all__ = ["EndpointSegments", "PotentialFit", "PotentialNet", "Scores", "check_finite",
+           "fit_potential", "potential_reward", "relative_scores", "steps_potential"]
 
 @dataclass(frozen=True, eq=False)
 class EndpointSegments:
@@ -154,7 +125,7 @@ class EndpointSegments:
 
 @dataclass(frozen=True, eq=False)
 class Scores:
-    """The DFA's scores of segments (:func:`endpoint_scores`)."""
+    """The DFA's scores of segments (:func:`relative_scores`)."""
 
     score: np.ndarray
     """``(N,)``: ``S(end) - S(start)``."""
@@ -168,7 +139,7 @@ class Scores:
     """The weight of a progress level."""
 
 
-def endpoint_scores(dfa: DFA, segs: EndpointSegments, w_d: float = 1.0) -> Scores:
+def relative_scores(dfa: DFA, segs: EndpointSegments, w_d: float = 1.0) -> Scores:
     """The DFA's scores, ``S(s, q) = w_s level(q) - w_d min(d, cap)`` with ``cap`` the largest
     finite distance of these segments plus one (a sink's distance is ``cap``) and
     ``w_s = w_d (2 cap + 1)``; a segment's score is ``S(end) - S(start)`` (module doc), so
@@ -280,7 +251,7 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
     split and the batch order (nothing global); torch runs on ``reward.threads`` threads.
     Raises :class:`RewardDivergedError` if the loss becomes non-finite."""
     t0 = time.perf_counter()
-    sc = endpoint_scores(dfa, segs, w_d)
+    sc = relative_scores(dfa, segs, w_d)
     net.w_s.fill_(sc.w_s)
     train, held = split(prefs, reward.holdout, np.random.default_rng(seed))
     if reward.loss == "hinge":

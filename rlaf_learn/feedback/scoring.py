@@ -47,16 +47,19 @@ import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from rlaf_learn.feedback.trajectories import Segments
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
-from rlaf_spec.analysis import next_subgoals, progress_level
+from rlaf_spec.analysis import next_subgoals, progress_level, rejecting_sinks
+from rlaf_spec.errors import RlafError
 
 __all__ = [
-    "ScoreTables", "ScoreWeights", "combined_scores", "endpoint_scores", "level_table",
+    "ScoreTables", "ScoreWeights", "SubgoalDistance", "combined_scores", "endpoint_scores",
+    "level_table",
     "reindex_labels", "resolved_weights",
     "score_tables", "subtask_scores", "transition_value_scores",
 ]
@@ -241,3 +244,55 @@ def reindex_labels(q_dfa: np.ndarray, from_labels: Sequence[frozenset[str]],
         if i is not None:
             out[:, j] = q_dfa[:, i]
     return out
+
+
+class SubgoalDistance:
+    """``d(s, q)`` on the neural route: the distance in env steps from observations to the
+    nearest place where a next subgoal of ``q`` holds (0 in done states and where the next
+    progress needs no particular proposition).
+
+    Where it comes from: the env's own measure (``env.obs_distances(obs, kind)``: the
+    shipped continuous envs give ``graph`` and ``euclidean``), else the distances a user's
+    distance function gave with each transition (``stored``: one column per
+    ``dfa.props``, :attr:`~rlaf_learn.agents.replay.Transitions.dist`), which serve
+    ``kind="graph"``, the default, as the function replaces the graph distances on the
+    tabular route; else (or with ``kind="none"``) 0 everywhere.
+    """
+
+    def __init__(self, dfa: DFA, env: Any, kind: str) -> None:
+        self.kind = kind
+        self.measure = getattr(env, "obs_distances", None) if kind != "none" else None
+        sinks = rejecting_sinks(dfa)
+        self.goals = [sorted(next_subgoals(dfa, q))
+                      if q not in dfa.accepting and q not in sinks else []
+                      for q in range(dfa.states)]
+        column = {p: i for i, p in enumerate(dfa.props)}
+        self.goal_columns = [[column[p] for p in g if p in column] for g in self.goals]
+
+    def uses_stored(self, stored: np.ndarray | None) -> bool:
+        """Whether ``stored`` distances are what this reads (no measure of the env's)."""
+        if self.measure is not None or stored is None or self.kind == "none":
+            return False
+        if self.kind != "graph":
+            raise RlafError(f"--distance {self.kind} needs an env that measures it "
+                            "(obs_distances); your distance function serves --distance graph "
+                            "(the default)")
+        return True
+
+    def __call__(self, obs: dict[str, np.ndarray], q: np.ndarray,
+                 stored: np.ndarray | None = None) -> np.ndarray:
+        near = np.zeros(q.size)
+        if self.measure is not None:
+            d = self.measure(obs.get("", obs), self.kind)
+            for k in np.unique(q).tolist():
+                if self.goals[k]:
+                    at = q == k
+                    near[at] = np.min([d[p][at] for p in self.goals[k] if p in d] or [0.0],
+                                      axis=0)
+        elif self.uses_stored(stored):
+            assert stored is not None
+            for k in np.unique(q).tolist():
+                if self.goal_columns[k]:
+                    at = q == k
+                    near[at] = stored[at][:, self.goal_columns[k]].min(axis=1)
+        return near

@@ -41,16 +41,17 @@ from rlaf_learn.feedback.potential_model import (
     EndpointSegments,
     PotentialFit,
     PotentialNet,
-    SubgoalDistance,
     check_finite,
-    endpoint_scores,
     fit_potential,
     potential_reward,
+    relative_scores,
     steps_potential,
 )
 from rlaf_learn.feedback.preferences import Preferences, preferences
 from rlaf_learn.feedback.reward_config import RewardDivergedError
+from rlaf_learn.feedback.scoring import SubgoalDistance
 from rlaf_learn.methods.rlaf import DynamicSettings, LearnedSettings, StaticSettings, stable
+from rlaf_learn.tasks.task import DISTANCES_INFO
 from rlaf_spec.analysis import rejecting_sinks
 from rlaf_spec.errors import RlafError
 
@@ -135,7 +136,7 @@ class NeuralLearner:
                ) -> RewardFn:
         t0 = time.perf_counter()
         segs = new if self.segments is None else self.segments.concat(new)
-        scores = endpoint_scores(self.dfa, segs).score
+        scores = relative_scores(self.dfa, segs).score
         fresh = preferences(scores, n_pairs, rng)  # among all segments: old and new compared
         prefs = fresh if self.prefs is None else Preferences(
             *(np.concatenate([getattr(self.prefs, f), getattr(fresh, f)])
@@ -166,8 +167,11 @@ class NeuralLearner:
         d = d[np.isfinite(d) & (d > 0)]
         return max(1.0, float(d.mean())) if d.size else 1.0
 
-    def _ends(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        return self.distance(obs, q)
+    def _ends(self, obs: dict[str, np.ndarray], q: np.ndarray,
+              stored: np.ndarray | None = None) -> np.ndarray:
+        """The distance to the next subgoal at segment ends (``stored``: the user's distance
+        function's, one column per ``dfa.props``, where the task has one)."""
+        return self.distance(obs, q, stored)
 
     # ---- reporting and checkpoints
     def info(self) -> dict[str, Any]:
@@ -220,6 +224,7 @@ class NeuralStatic(NeuralLearner):
         done[list(self.dfa.accepting) + list(rejecting_sinks(self.dfa))] = True
         live = np.flatnonzero(~done)
         starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
+        d0, d1 = [], []  # the user's distances, where the task has a distance function
         try:
             for i in range(n):
                 q = int(live[rng.integers(live.size)])
@@ -227,6 +232,7 @@ class NeuralStatic(NeuralLearner):
                                       options=self.coverage_options(q))
                 starts.append(self.parts.split(obs["env"]))
                 q0[i] = int(obs["dfa"])
+                d0.append(info.get(DISTANCES_INFO))
                 ended = bool(info["accepted"] or info["rejected"])
                 for _ in range(length):
                     if ended:
@@ -237,12 +243,15 @@ class NeuralStatic(NeuralLearner):
                     ended = terminated or truncated
                 ends.append(self.parts.split(obs["env"]))
                 q1[i] = int(obs["dfa"])
+                d1.append(info.get(DISTANCES_INFO))
         finally:
             env.close()
         start = {k: np.stack([o[k] for o in starts]) for k in starts[0]}
         end = {k: np.stack([o[k] for o in ends]) for k in ends[0]}
-        return EndpointSegments(start, q0, self._ends(start, q0), end, q1,
-                                self._ends(end, q1), length)
+        s0 = np.stack(d0) if n and d0[0] is not None else None
+        s1 = np.stack(d1) if n and d1[0] is not None else None
+        return EndpointSegments(start, q0, self._ends(start, q0, s0), end, q1,
+                                self._ends(end, q1, s1), length)
 
 
 class NeuralDynamic(NeuralLearner):
@@ -294,8 +303,10 @@ class NeuralDynamic(NeuralLearner):
         start = {k: v[keep] for k, v in ta.obs.items()}
         end = {k: v[keep] for k, v in tb.next_obs.items()}
         q0, q1 = ta.q[keep], tb.next_q[keep]
-        self._pending.append(EndpointSegments(start, q0, self._ends(start, q0), end, q1,
-                                              self._ends(end, q1), t))
+        s0 = ta.dist[keep] if ta.dist is not None else None
+        s1 = tb.next_dist[keep] if tb.next_dist is not None else None
+        self._pending.append(EndpointSegments(start, q0, self._ends(start, q0, s0), end, q1,
+                                              self._ends(end, q1, s1), t))
 
     def update(self, rng: np.random.Generator) -> RewardFn | None:
         if not self._pending:

@@ -63,6 +63,7 @@ from rlaf_learn.agents.replay import RewardFn, Transitions
 from rlaf_learn.feedback.preferences import preferences
 from rlaf_learn.feedback.scoring import (
     ScoreWeights,
+    SubgoalDistance,
     endpoint_scores,
     resolved_weights,
     score_tables,
@@ -72,8 +73,7 @@ from rlaf_learn.methods.rlaf import check_distance
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
-from rlaf_spec.analysis import distances, next_subgoals, rejecting_sinks
-from rlaf_spec.errors import RlafError
+from rlaf_spec.analysis import distances, rejecting_sinks
 
 if TYPE_CHECKING:
     import torch
@@ -275,41 +275,21 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
     done |= sink
     to_go = np.array([max(dist[q] - 1.0, 0.0) if np.isfinite(dist[q]) else 0.0
                       for q in range(n_q)])
-    goals = [sorted(next_subgoals(dfa, q)) if not done[q] else [] for q in range(n_q)]
     kind = settings.distance or "graph"
-    measure = getattr(env, "obs_distances", None) if kind != "none" else None
+    near = SubgoalDistance(dfa, env, kind)
     gap = float(env.subgoal_gap(kind)) if hasattr(env, "subgoal_gap") else 1.0
-    column = {p: i for i, p in enumerate(dfa.props)}
-    # The user's distances: the subgoals of each DFA state as columns, and every
-    # subgoal of a live state for the per-state gap.
-    goal_cols = [[column[p] for p in goals[k] if p in column] for k in range(n_q)]
-    all_goals = sorted({i for cols in goal_cols for i in cols})
-
-    def nearest(d: dict[str, np.ndarray] | np.ndarray, q: np.ndarray) -> np.ndarray:
-        near = np.zeros(q.size)
-        for k in np.unique(q).tolist():
-            at = q == k
-            if isinstance(d, dict):
-                if goals[k]:
-                    near[at] = np.min([d[p][at] for p in goals[k] if p in d] or [0.0], axis=0)
-            elif goal_cols[k]:
-                near[at] = d[at][:, goal_cols[k]].min(axis=1)
-        return near
+    # Every subgoal of a live state, for the per-state gap of the user's distances.
+    all_goals = sorted({i for cols in near.goal_columns for i in cols})
 
     def phi(obs: dict[str, np.ndarray], q: np.ndarray, stored: np.ndarray | None
             ) -> np.ndarray:
-        if measure is not None:
-            steps = gap * to_go[q] + nearest(measure(obs.get("", obs), kind), q)
-        elif stored is not None and kind != "none":
-            if kind != "graph":
-                raise RlafError(f"--distance {kind} needs an env that measures it "
-                                "(obs_distances); your distance function serves --distance "
-                                "graph (the default)")
+        if near.uses_stored(stored):
+            assert stored is not None
             own_gap = (np.maximum(stored[:, all_goals].mean(axis=1), 1.0) if all_goals
                        else np.ones(q.size))
-            steps = own_gap * to_go[q] + nearest(stored, q)
+            steps = own_gap * to_go[q] + near(obs, q, stored)
         else:
-            steps = gap * to_go[q]
+            steps = gap * to_go[q] + near(obs, q)
         return np.where(done[q], 0.0, -c * (1.0 - g ** steps) / (1.0 - g))
 
     def reward(t: Transitions) -> np.ndarray:
