@@ -13,8 +13,8 @@ reward after every fit (its counterfactual copies use it too).
 - ``dynamic``: no data of its own. The agent's episodes are cut into windows
   of ``round_length`` steps (a window cut short by acceptance or a sink stays
   there, absorbing; one cut short by the step limit is dropped); every
-  ``round_steps`` agent steps the newest ``round_segments`` windows of the round
-  are added, ``round_pairs`` new pairs per window are drawn among all windows
+  ``round_steps`` agent steps ``round_segments`` windows drawn uniformly from the
+  round's are added, ``round_pairs`` new pairs per window are drawn among all windows
   so far, and the potential is trained further on all pairs. The first round
   runs on the step cost alone. It stops as the tabular ``dynamic`` does, on
   ``patience`` stable round evaluations.
@@ -315,7 +315,11 @@ class NeuralDynamic(NeuralLearner):
         for more in self._pending[1:]:
             new = new.concat(more)
         self._pending = []
-        keep = np.arange(new.n)[-self.settings.round_segments:]
+        # A uniform sample of the round's windows: on the neural route training episodes
+        # start anywhere (coverage starts), and the newest windows alone would cover the
+        # last few episodes' corner of the env.
+        k = min(self.settings.round_segments, new.n)
+        keep = np.sort(rng.choice(new.n, k, replace=False))
         new = EndpointSegments({k: v[keep] for k, v in new.start.items()}, new.start_q[keep],
                                new.start_d[keep], {k: v[keep] for k, v in new.end.items()},
                                new.end_q[keep], new.end_d[keep], new.length)
