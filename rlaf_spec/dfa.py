@@ -30,10 +30,12 @@ True
 
 from __future__ import annotations
 
+import gc
 import itertools
 import json
 import math
 from collections.abc import Collection, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, NamedTuple
@@ -153,7 +155,7 @@ class DFA:
 
     def transitions(self) -> tuple[Transition, ...]:
         """Every edge, ordered by source then destination."""
-        return tuple(self.iter_transitions())
+        return tuple(Transition(*e) for e in _guards(self).edges())
 
     def iter_transitions(self) -> Iterator[Transition]:
         """Every edge, ordered by source then destination, computed as it is consumed."""
@@ -200,8 +202,8 @@ class DFA:
             "states": self.states,
             "initial": self.initial,
             "accepting": sorted(self.accepting),
-            "transitions": [{"src": t.src, "dst": t.dst, "guard": t.guard}
-                            for t in self.iter_transitions()],
+            "transitions": [{"src": q, "dst": dst, "guard": guard}
+                            for q, dst, guard in _guards(self).edges()],
         }
         if self.exclusive:
             out["exclusive"] = [sorted(g) for g in self.exclusive]
@@ -247,12 +249,16 @@ class _GuardTable:
         self._texts: dict[int, dict[int, list[str]]] = {}
         self._cover_texts: dict[int, list[str]] = {}
         self._factored: dict[int, list[Cube]] = {}
-        self._factors: dict[int, tuple[int, ...]] = {TRUE: ()}
+        self._factors: dict[int, tuple[int, ...]] = {FALSE: (FALSE,), TRUE: ()}
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
         self._g_texts: dict[int, list[str]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
+        mk = self.m.mk
+        # Per proposition index: (the BDD of its negative literal, of its positive one).
+        self._literal_bdds = [(mk(v, TRUE, FALSE), mk(v, FALSE, TRUE))
+                              for v in range(len(dfa.props))]
 
     def reach(self, u: int) -> dict[int, int]:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
@@ -293,7 +299,8 @@ class _GuardTable:
         if hit is None:
             root = self.dfa.roots[q]
             if self.invalid == FALSE:
-                hit = {leaf_state(t): self.piece(root, t, False) for t in self.targets(root)}
+                hit = {leaf_state(t): list(_prefixed(*self.piece(root, t, False)))
+                       for t in self.targets(root)}
             else:
                 m, invalid = self.m, self.invalid
                 hit = {leaf_state(t): m.isop(u, m.or_(u, invalid))
@@ -343,42 +350,59 @@ class _GuardTable:
             dom[n] = doms
         return dom[u]
 
-    def piece(self, u: int, t: int, texts: bool) -> list[Any]:
-        """The guard from diagram ref ``u`` to leaf ``t``: cubes, or (``texts``) cube texts.
+    def piece(self, u: int, t: int, texts: bool) -> tuple[Any, Sequence[Any]]:
+        """The guard from diagram ref ``u`` to leaf ``t`` as ``(prefix, base)``.
 
-        Built from memoised pieces as :meth:`targets` describes, so each
-        piece (a cover, a text) is made once however many guards share it,
-        and only the pieces a guard needs: the chain of nodes from ``u``
-        down through the dominators of ``t``.  ``""`` is the empty cube's text.
+        The guard's cubes are ``prefix`` (a conjunction of literals: a cube,
+        or with ``texts`` a cube text) joined with each cube of ``base``; see
+        :meth:`cubes` and :meth:`text`.  Built from memoised pieces as
+        :meth:`targets` describes, so each piece (a cover, a text) is made
+        once however many guards share it, and only the pieces a guard needs:
+        the chain of nodes from ``u`` down through the dominators of ``t``.
+        A node where ``t`` lies below one branch only adds its literal to the
+        prefix, with no list built, so a chain of ``k`` literals above a
+        cover of ``c`` cubes costs ``k`` short concatenations, not ``k * c``;
+        the cubes are joined to their prefix once, where a product needs them
+        or where the guard is written.  ``""`` is the empty cube's text.
         """
         empty: Any = "" if texts else ()
         if u < 0:
-            return [empty]
+            return empty, (empty,)
         self.targets(u)
         memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
-        nodes, both = self.dfa.nodes, self._both
+        nodes, both, dom, hub = self.dfa.nodes, self._both, self._dom, _HUB
         chain = []
         n = u
-        while n >= 0 and t not in memo.get(n, ()):
-            chain.append(n)
-            n = self._via(n, t)
-        below: list[Any] = memo[n][t] if n >= 0 else [empty]
+        while n >= 0:
+            hit = memo.get(n)
+            if hit is not None and t in hit:
+                break
+            # _via(n, t), inlined: this walk is the serialiser's inner loop.
+            d = dom[n][t]
+            if d >= 0 and t in both[n] and len(dom[d]) < hub:
+                d = -1
+            chain.append((n, d))
+            n = d
+        prefix, base = memo[n][t] if n >= 0 else (empty, (empty,))
         neg, pos = self._lits
-        for n in reversed(chain):
-            d = self._via(n, t)
+        for n, d in reversed(chain):
             var, lo, _ = nodes[n]
             if t in both[n]:
                 g = self.reach(n)[t] if d < 0 else self._path(n, d, t)
-                whole: list[Any] = self.cover_texts(g) if texts else self.cover(g)
-                below = whole if d < 0 else [_join(a, b) for a in whole for b in below]
+                whole = self.cover_texts(g) if texts else self.cover(g)
+                if d < 0:
+                    base = whole
+                else:
+                    below = _prefixed(prefix, base)
+                    base = tuple([_join(a, b) for a in whole for b in below])
+                prefix = empty
             elif texts:
                 lit = neg[var] if d == lo else pos[var]
-                below = [lit + " & " + b if b else lit for b in below]
+                prefix = lit + " & " + prefix if prefix else lit
             else:
-                cube = ((var, d != lo),)
-                below = [cube + b for b in below]
-            memo.setdefault(n, {})[t] = below
-        return below
+                prefix = ((var, d != lo),) + prefix
+            memo.setdefault(n, {})[t] = (prefix, base)
+        return prefix, base
 
     def _via(self, n: int, t: int) -> int:
         """The node the guard of ``n -> t`` is built on (a leaf ref: none).
@@ -508,6 +532,7 @@ class _GuardTable:
             return hit
         m = self.m
         var, low, high, mk, and_ = m._var, m._lo, m._hi, m.mk, m.and_
+        literal = self._literal_bdds
         stack = [g]
         while stack:
             n = stack[-1]
@@ -515,17 +540,24 @@ class _GuardTable:
                 stack.pop()
                 continue
             f0, f1 = low[n], high[n]
-            pending = [c for c in (f0, f1) if c > TRUE and c not in memo]
-            if pending:
-                stack += pending
+            if f0 == FALSE or f1 == FALSE:
+                # A literal factor, and the factors of the other cofactor.
+                rest = f1 if f0 == FALSE else f0
+                below = memo.get(rest)
+                if below is None:
+                    stack.append(rest)
+                    continue
+                stack.pop()
+                memo[n] = (literal[var[n]][f0 == FALSE], *below)
+                continue
+            d0, d1 = memo.get(f0), memo.get(f1)
+            if d0 is None or d1 is None:
+                if d1 is None:
+                    stack.append(f1)
+                if d0 is None:
+                    stack.append(f0)
                 continue
             stack.pop()
-            x = var[n]
-            if f0 == FALSE or f1 == FALSE:
-                literal = mk(x, FALSE, TRUE) if f0 == FALSE else mk(x, TRUE, FALSE)
-                memo[n] = (literal, *memo[f1 if f0 == FALSE else f0])
-                continue
-            d0, d1 = memo[f0], memo[f1]
             common = set(d0).intersection(d1)
             if not common:
                 memo[n] = (n,)
@@ -538,16 +570,36 @@ class _GuardTable:
                 if f not in common:
                     a1 = and_(f, a1)
             # x is above every variable of a0 and a1.
-            memo[n] = (mk(x, a0, a1), *[f for f in d0 if f in common])
+            memo[n] = (mk(var[n], a0, a1), *[f for f in d0 if f in common])
         return memo[g]
 
+    def edges(self) -> list[tuple[int, int, str]]:
+        """Every ``(src, dst, guard text)``, ordered by source then destination.
+
+        Built with the cyclic garbage collector paused: the tables are
+        thousands of containers that never form a cycle, which the collector
+        would otherwise re-scan as they grow, for nothing (a third of the
+        time on the largest DFAs).  Reference counting frees memory as usual.
+        """
+        with _collector_paused():
+            text = self.text
+            return [(q, dst, text(q, dst)) for q in range(self.dfa.states)
+                    for dst in self.dsts(q)]
+
     def text(self, q: int, dst: int) -> str:
+        """The guard of ``q -> dst`` as text (memoised)."""
         key = (q, dst)
         hit = self._text.get(key)
         if hit is None:
             if self.invalid == FALSE:
-                cubes = self.piece(self.dfa.roots[q], leaf(dst), True)
-                hit = "true" if cubes == [""] else " | ".join(cubes)
+                prefix, base = self.piece(self.dfa.roots[q], leaf(dst), True)
+                if len(base) == 1 and not base[0]:  # the empty cube
+                    hit = prefix or "true"
+                elif prefix:
+                    # The prefix joined with every cube of base, in one join.
+                    hit = prefix + " & " + (" | " + prefix + " & ").join(base)
+                else:
+                    hit = " | ".join(base)
             else:
                 hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
             self._text[key] = hit
@@ -564,11 +616,32 @@ class _GuardTable:
         return hit
 
 
+def _prefixed(prefix: Any, base: Sequence[Any]) -> Sequence[Any]:
+    """The cubes of a piece: ``prefix`` joined with each cube of ``base``."""
+    if not prefix:
+        return base
+    if isinstance(prefix, tuple):
+        return tuple([prefix + b for b in base])
+    return tuple([prefix + " & " + b if b else prefix for b in base])
+
+
 def _join(a: Any, b: Any) -> Any:
     """The product of two cubes: tuples concatenated, or texts joined with ``&``."""
     if isinstance(a, tuple):
         return a + b
     return a + " & " + b if a and b else a or b
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector for the block (if it was running)."""
+    running = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if running:
+            gc.enable()
 
 
 @lru_cache(maxsize=8)
