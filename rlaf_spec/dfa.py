@@ -228,7 +228,7 @@ class DFA:
 
 # -- guards ---------------------------------------------------------------------------
 
-#: Fewest targets below a dominator for guards to be built on it (see _GuardTable._via).
+#: Fewest targets below a dominator for guards to be built on it (see _GuardTable.piece).
 _HUB = 16
 
 
@@ -250,6 +250,7 @@ class _GuardTable:
         self._cover_texts: dict[int, list[str]] = {}
         self._factored: dict[int, list[Cube]] = {}
         self._factors: dict[int, tuple[int, ...]] = {FALSE: (FALSE,), TRUE: ()}
+        self._factored_upto = 2  # nodes below this one are split (see factors)
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
         self._g_texts: dict[int, list[str]] = {}
@@ -272,13 +273,15 @@ class _GuardTable:
                 stack.pop()
                 continue
             var, lo, hi = nodes[n]
-            pending = [c for c in (lo, hi) if c >= 0 and c not in memo]
-            if pending:
-                stack += pending
+            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
+            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
+            if low is None or high is None:
+                if high is None:
+                    stack.append(hi)
+                if low is None:
+                    stack.append(lo)
                 continue
             stack.pop()
-            low = memo[lo] if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
-            high = memo[hi] if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
             # mk(var, g, h), with the unique table's hit (the usual case) inlined;
             # (g == h: no such entry, and mk returns g.)
             out = {t: unique.get((var, g, h)) or mk(var, g, h)
@@ -324,7 +327,7 @@ class _GuardTable:
         """
         if u < 0:
             return () if u == INVALID else (u,)
-        dom, nodes = self._dom, self.dfa.nodes
+        dom, nodes, boths = self._dom, self.dfa.nodes, self._both
         stack = [u]
         while stack:
             n = stack[-1]
@@ -332,21 +335,32 @@ class _GuardTable:
                 stack.pop()
                 continue
             _, lo, hi = nodes[n]
-            pending = [c for c in (lo, hi) if c >= 0 and c not in dom]
-            if pending:
-                stack += pending
+            low = dom.get(lo) if lo >= 0 else (() if lo == INVALID else (lo,))
+            high = dom.get(hi) if hi >= 0 else (() if hi == INVALID else (hi,))
+            if low is None or high is None:
+                if high is None:
+                    stack.append(hi)
+                if low is None:
+                    stack.append(lo)
                 continue
             stack.pop()
-            low = dom[lo] if lo >= 0 else (() if lo == INVALID else (lo,))
-            high = dom[hi] if hi >= 0 else (() if hi == INVALID else (hi,))
             doms = dict.fromkeys(low, lo)
-            both = self._both[n] = set()
+            both = boths[n] = set()
             for t in high:
-                if t in doms:
-                    both.add(t)
-                    doms[t] = self._meet(lo, hi, t)
-                else:
+                if t not in doms:
                     doms[t] = hi
+                    continue
+                both.add(t)
+                # The meet: the highest node on both dominator chains of t, from lo
+                # and from hi (walked level by level), or -1 if they share none.
+                x, y = lo, hi
+                while x >= 0 and y >= 0 and x != y:
+                    vx, vy = nodes[x][0], nodes[y][0]
+                    if vx <= vy:
+                        x = dom[x][t]
+                    if vy <= vx:
+                        y = dom[y][t]
+                doms[t] = x if x == y and x >= 0 else -1
             dom[n] = doms
         return dom[u]
 
@@ -377,7 +391,11 @@ class _GuardTable:
             hit = memo.get(n)
             if hit is not None and t in hit:
                 break
-            # _via(n, t), inlined: this walk is the serialiser's inner loop.
+            # The node the guard of n -> t is built on (a leaf ref: none).  A
+            # target below both branches uses its dominator only if that node
+            # leads to at least _HUB targets: the letters from n to it are then
+            # shared by that many guards, else they cost more than the guard's
+            # own cover.
             d = dom[n][t]
             if d >= 0 and t in both[n] and len(dom[d]) < hub:
                 d = -1
@@ -403,35 +421,6 @@ class _GuardTable:
                 prefix = ((var, d != lo),) + prefix
             memo.setdefault(n, {})[t] = (prefix, base)
         return prefix, base
-
-    def _via(self, n: int, t: int) -> int:
-        """The node the guard of ``n -> t`` is built on (a leaf ref: none).
-
-        A target below both branches uses its dominator only if that node
-        leads to at least :data:`_HUB` targets: the letters from ``n`` to it
-        are then shared by that many guards, else they cost more than the
-        guard's own cover.
-        """
-        d = self._dom[n][t]
-        if d >= 0 and t in self._both[n] and len(self._dom[d]) < _HUB:
-            return -1
-        return d
-
-    def _meet(self, x: int, y: int, t: int) -> int:
-        """The highest node on both dominator chains of target ``t`` from ``x`` and from ``y``.
-
-        Negative (a leaf) if the chains share no node.
-        """
-        nodes, dom = self.dfa.nodes, self._dom
-        while x >= 0 and y >= 0:
-            if x == y:
-                return x
-            vx, vy = nodes[x][0], nodes[y][0]
-            if vx <= vy:
-                x = dom[x][t]
-            if vy <= vx:
-                y = dom[y][t]
-        return -1
 
     def _path(self, u: int, d: int, t: int) -> int:
         """The BDD of the letters that lead from diagram node ``u`` to node ``d``.
@@ -510,7 +499,24 @@ class _GuardTable:
                     cover = self._factor_cover[f] = self.m.isop(f, f)
                 part = memo[f] = self._texts_of(cover)
             parts.append(part)
-        hit = parts[0] if len(parts) == 1 else [" & ".join(p) for p in itertools.product(*parts)]
+        if len(parts) == 1:
+            hit = parts[0]
+        else:
+            # Runs of one-cube factors (literals, mostly) are joined once, not per cube.
+            groups: list[Sequence[str]] = []
+            run: list[str] = []
+            for part in parts:
+                if len(part) == 1:
+                    run.append(part[0])
+                    continue
+                if run:
+                    groups.append((" & ".join(run),))
+                    run = []
+                groups.append(part)
+            if run:
+                groups.append((" & ".join(run),))
+            hit = (groups[0] if len(groups) == 1
+                   else tuple([" & ".join(p) for p in itertools.product(*groups)]))
         self._g_texts[g] = hit
         return hit
 
@@ -523,8 +529,11 @@ class _GuardTable:
         same BDD node in both: those common factors are factors of ``g``, and
         what is left, ``x ? (the rest of g1) : (the rest of g0)``, is one
         factor (it cannot split further, or the split would be common too).
-        A cofactor ``false`` makes ``x`` a literal factor of its own.  One
-        pass over the nodes, children first, on an explicit stack.
+        A cofactor ``false`` makes ``x`` a literal factor of its own.  A
+        node's children are older than it, so one pass over the manager's
+        nodes in creation order, from where the last call stopped up to
+        ``g``, meets children first: each node is split once, with no stack,
+        and the nodes made meanwhile (the new factors) are newer than ``g``.
         """
         memo = self._factors
         hit = memo.get(g)
@@ -533,31 +542,17 @@ class _GuardTable:
         m = self.m
         var, low, high, mk, and_ = m._var, m._lo, m._hi, m.mk, m.and_
         literal = self._literal_bdds
-        stack = [g]
-        while stack:
-            n = stack[-1]
+        for n in range(self._factored_upto, g + 1):
             if n in memo:
-                stack.pop()
                 continue
             f0, f1 = low[n], high[n]
-            if f0 == FALSE or f1 == FALSE:
-                # A literal factor, and the factors of the other cofactor.
-                rest = f1 if f0 == FALSE else f0
-                below = memo.get(rest)
-                if below is None:
-                    stack.append(rest)
-                    continue
-                stack.pop()
-                memo[n] = (literal[var[n]][f0 == FALSE], *below)
+            if f0 == FALSE:  # a literal factor, and the factors of the other cofactor
+                memo[n] = (literal[var[n]][1], *memo[f1])
                 continue
-            d0, d1 = memo.get(f0), memo.get(f1)
-            if d0 is None or d1 is None:
-                if d1 is None:
-                    stack.append(f1)
-                if d0 is None:
-                    stack.append(f0)
+            if f1 == FALSE:
+                memo[n] = (literal[var[n]][0], *memo[f0])
                 continue
-            stack.pop()
+            d0, d1 = memo[f0], memo[f1]
             common = set(d0).intersection(d1)
             if not common:
                 memo[n] = (n,)
@@ -571,6 +566,7 @@ class _GuardTable:
                     a1 = and_(f, a1)
             # x is above every variable of a0 and a1.
             memo[n] = (mk(var[n], a0, a1), *[f for f in d0 if f in common])
+        self._factored_upto = g + 1
         return memo[g]
 
     def edges(self) -> list[tuple[int, int, str]]:
