@@ -248,12 +248,14 @@ class _GuardTable:
         self._cubes: dict[int, dict[int, list[Cube]]] = {}
         self._texts: dict[int, dict[int, list[str]]] = {}
         self._cover_texts: dict[int, list[str]] = {}
-        self._factored: dict[int, list[Cube]] = {}
+        self._factored: dict[tuple[int, ...], list[Cube]] = {}
         self._factors: dict[int, tuple[int, ...]] = {FALSE: (FALSE,), TRUE: ()}
         self._factored_upto = 2  # nodes below this one are split (see factors)
+        self._factor_map: dict[int, dict[int, tuple[int, ...]]] = {}
+        self._merge: dict[tuple[int, int, int], tuple[int, ...]] = {}
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
-        self._g_texts: dict[int, list[str]] = {}
+        self._g_texts: dict[tuple[int, ...], Sequence[str]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
         mk = self.m.mk
@@ -406,8 +408,8 @@ class _GuardTable:
         for n, d in reversed(chain):
             var, lo, _ = nodes[n]
             if t in both[n]:
-                g = self.reach(n)[t] if d < 0 else self._path(n, d, t)
-                whole = self.cover_texts(g) if texts else self.cover(g)
+                fs = self.factor_map(n)[t] if d < 0 else self.factors(self._path(n, d, t))
+                whole = self.cover_texts(fs) if texts else self.cover(fs)
                 if d < 0:
                     base = whole
                 else:
@@ -459,39 +461,40 @@ class _GuardTable:
             stack.pop()
         return memo[(u, d)]
 
-    def cover(self, g: int) -> list[Cube]:
-        """An irredundant prime cover of the BDD ``g`` (no don't-cares).
+    def cover(self, factors: tuple[int, ...]) -> list[Cube]:
+        """An irredundant prime cover (no don't-cares) of the product of ``factors``.
 
-        ``g`` is split into its factors over disjoint sets of propositions
-        (:meth:`factors`, ``g = A & B & ...``, as in "no hazard, and grant 1
-        or no request 1, and ..."); over disjoint variables the product of
-        irredundant prime covers is one, so the cover is the product of the
-        factors' covers, each memoised: a factor shared by many edges is
-        covered once, and a guard with ``k`` two-way factors costs its
-        ``2^k`` cubes, not a cover search over its whole diagram.
+        ``factors`` split a guard over disjoint sets of propositions
+        (:meth:`factors`, :meth:`factor_map`: ``g = A & B & ...``, as in "no
+        hazard, and grant 1 or no request 1, and ..."); over disjoint
+        variables the product of irredundant prime covers is one, so the
+        cover is the product of the factors' covers, each memoised: a factor
+        shared by many edges is covered once, and a guard with ``k`` two-way
+        factors costs its ``2^k`` cubes, not a cover search over its whole
+        diagram.  Memoised per tuple of factors.
         """
-        hit = self._factored.get(g)
+        hit = self._factored.get(factors)
         if hit is not None:
             return hit
         m, memo = self.m, self._factor_cover
         cover: list[Cube] = [()]
-        for f in self.factors(g):
+        for f in factors:
             part = memo.get(f)
             if part is None:
                 part = memo[f] = m.isop(f, f)
             cover = part if cover == [()] else [c + d for c in cover for d in part]
-        self._factored[g] = cover
+        self._factored[factors] = cover
         return cover
 
-    def cover_texts(self, g: int) -> list[str]:
+    def cover_texts(self, factors: tuple[int, ...]) -> Sequence[str]:
         """The cube texts of :meth:`cover` (memoised): each cube the factors' cube texts
         joined, factor by factor, without building or sorting the cubes themselves."""
-        hit = self._g_texts.get(g)
+        hit = self._g_texts.get(factors)
         if hit is not None:
             return hit
         memo = self._factor_texts
         parts = []
-        for f in self.factors(g):
+        for f in factors:
             part = memo.get(f)
             if part is None:
                 cover = self._factor_cover.get(f)
@@ -517,8 +520,85 @@ class _GuardTable:
                 groups.append((" & ".join(run),))
             hit = (groups[0] if len(groups) == 1
                    else tuple([" & ".join(p) for p in itertools.product(*groups)]))
-        self._g_texts[g] = hit
+        self._g_texts[factors] = hit
         return hit
+
+    def factor_map(self, u: int) -> dict[int, tuple[int, ...]]:
+        """``{leaf ref: factors(reach(u)[leaf])}``, computed on the diagram itself.
+
+        The guards' BDDs are not built: children first, a target below one
+        branch of node ``n`` only gets ``n``'s literal in front of that
+        branch's factors, a target below both branches with the same factors
+        (the same function: the decomposition is unique) keeps them, and
+        otherwise the two tuples are merged as :meth:`factors` merges the
+        cofactors of a BDD node (:meth:`_merged`, memoised per node variable
+        and pair of tuples).  By induction from the leaves (``()``, true) each
+        tuple is exactly :meth:`factors` of that guard's BDD.  One pass per
+        node over its targets, children first, on an explicit stack: a tuple
+        per (node, target) where the BDD route paid a BDD node and then its
+        split.
+        """
+        if u < 0:
+            return {} if u == INVALID else {u: ()}
+        memo, nodes, literal = self._factor_map, self.dfa.nodes, self._literal_bdds
+        merge = self._merge
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            var, lo, hi = nodes[n]
+            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: ()})
+            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: ()})
+            if low is None or high is None:
+                if high is None:
+                    stack.append(hi)
+                if low is None:
+                    stack.append(lo)
+                continue
+            stack.pop()
+            neg, pos = literal[var]
+            out = {}
+            for t, d0 in low.items():
+                d1 = high.get(t)
+                if d1 is None:
+                    out[t] = (neg, *d0)
+                elif d0 == d1:
+                    out[t] = d0
+                else:
+                    key = (var, d0, d1)
+                    f = merge.get(key)
+                    if f is None:
+                        f = merge[key] = self._merged(var, d0, d1)
+                    out[t] = f
+            for t, d1 in high.items():
+                if t not in low:
+                    out[t] = (pos, *d1)
+            memo[n] = out
+        return memo[u]
+
+    def _merged(self, x: int, d0: tuple[int, ...], d1: tuple[int, ...]) -> tuple[int, ...]:
+        """The factors of ``x ? (product of d1) : (product of d0)``, for ``d0 != d1``.
+
+        The same steps as :meth:`factors` on a node whose cofactors split
+        into ``d0`` and ``d1``: the common factors stay, the rest of each
+        side is one factor, ``x`` above it; with none in common, the node
+        itself is the one factor (its BDD built from the two products).
+        """
+        m = self.m
+        and_ = m.and_
+        common = set(d0).intersection(d1)
+        a0, a1 = TRUE, TRUE
+        for f in reversed(d0):  # bottom-up: each conjunction meets disjoint supports
+            if f not in common:
+                a0 = and_(f, a0)
+        for f in reversed(d1):
+            if f not in common:
+                a1 = and_(f, a1)
+        # x is above every variable of a0 and a1.
+        out = (m.mk(x, a0, a1), *[f for f in d0 if f in common])
+        return out
 
     def factors(self, g: int) -> tuple[int, ...]:
         """The finest split of ``g`` into factors over disjoint supports (memoised per node).
