@@ -252,7 +252,7 @@ class _GuardTable:
         self._factors: dict[int, tuple[int, ...]] = {FALSE: (FALSE,), TRUE: ()}
         self._factored_upto = 2  # nodes below this one are split (see factors)
         self._factor_map: dict[int, dict[int, tuple[int, ...]]] = {}
-        self._merge: dict[tuple[int, int, int], tuple[int, ...]] = {}
+        self._merge: dict[tuple[int, tuple[int, ...], tuple[int, ...]], tuple[int, ...]] = {}
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
         self._g_texts: dict[tuple[int, ...], Sequence[str]] = {}
