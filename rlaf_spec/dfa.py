@@ -399,15 +399,15 @@ class _GuardTable:
             # shared by that many guards, else they cost more than the guard's
             # own cover.
             d = dom[n][t]
-            if d >= 0 and t in both[n] and len(dom[d]) < hub:
+            two = t in both[n]
+            if two and d >= 0 and len(dom[d]) < hub:
                 d = -1
-            chain.append((n, d))
+            chain.append((n, d, two, hit))
             n = d
         prefix, base = memo[n][t] if n >= 0 else (empty, (empty,))
         neg, pos = self._lits
-        for n, d in reversed(chain):
-            var, lo, _ = nodes[n]
-            if t in both[n]:
+        for n, d, two, row in reversed(chain):
+            if two:
                 fs = self.factor_map(n)[t] if d < 0 else self.factors(self._path(n, d, t))
                 whole = self.cover_texts(fs) if texts else self.cover(fs)
                 if d < 0:
@@ -416,12 +416,16 @@ class _GuardTable:
                     below = _prefixed(prefix, base)
                     base = tuple([_join(a, b) for a in whole for b in below])
                 prefix = empty
-            elif texts:
-                lit = neg[var] if d == lo else pos[var]
-                prefix = lit + " & " + prefix if prefix else lit
             else:
-                prefix = ((var, d != lo),) + prefix
-            memo.setdefault(n, {})[t] = (prefix, base)
+                var, lo, _ = nodes[n]
+                if texts:
+                    lit = neg[var] if d == lo else pos[var]
+                    prefix = lit + " & " + prefix if prefix else lit
+                else:
+                    prefix = ((var, d != lo),) + prefix
+            if row is None:
+                row = memo[n] = {}
+            row[t] = (prefix, base)
         return prefix, base
 
     def _path(self, u: int, d: int, t: int) -> int:
