@@ -325,7 +325,7 @@ class _GuardTable:
         every target below ``d``) times ``d``'s guard of the target (shared by
         every node above ``d``): over disjoint propositions, the product of
         two irredundant prime covers is one.  Only targets without such a
-        node run the full algorithm (on their BDD, memoised in the manager).
+        node are split into factors on the diagram (:meth:`factor_map`).
         """
         if u < 0:
             return () if u == INVALID else (u,)
@@ -371,7 +371,7 @@ class _GuardTable:
 
         The guard's cubes are ``prefix`` (a conjunction of literals: a cube,
         or with ``texts`` a cube text) joined with each cube of ``base``; see
-        :meth:`cubes` and :meth:`text`.  Built from memoised pieces as
+        :func:`_prefixed` and :meth:`text`.  Built from memoised pieces as
         :meth:`targets` describes, so each piece (a cover, a text) is made
         once however many guards share it, and only the pieces a guard needs:
         the chain of nodes from ``u`` down through the dominators of ``t``.

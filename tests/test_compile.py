@@ -136,6 +136,39 @@ def _check_guards(dfa, what):
             assert by_cube == hits, (what, q, sorted(letter))
 
 
+def _check_factor_map(dfa, what):
+    """factor_map (guards split on the diagram) equals factors() of each guard's BDD (reach).
+
+    Returns how many (node, target) guards were compared."""
+    table = dfa_module._GuardTable(dfa)
+    for q in range(dfa.states):
+        table.factor_map(dfa.roots[q])
+    for n, split in table._factor_map.items():  # every node below a root, every target
+        bdds = table.reach(n)
+        assert split.keys() == bdds.keys(), (what, n)
+        for t, g in bdds.items():
+            assert split[t] == table.factors(g), (what, n, t)
+    return sum(len(split) for split in table._factor_map.values())
+
+
+@FAST
+@given(formulas(props=("a", "b", "c", "d"), max_depth=4))
+def test_guards_split_on_the_diagram_are_the_bdds_factors(f):
+    # The guard texts rely on it: the split read off the diagram, without a
+    # BDD per guard, is the finest disjoint-support split of the guard's BDD.
+    _check_factor_map(compile(f, props=("a", "b", "c", "d")), str(f))
+
+
+def test_guards_of_wide_responses_split_as_their_bdds():
+    # Responses with hazards (a smaller respavoid_8): many guards below both
+    # branches of a node, products of (g_i | !r_i) and literals.
+    text = " & ".join([f"G(r{i} -> F g{i})" for i in range(1, 5)] + ["G !h1", "G !h2"])
+    dfa = compile(text)
+    assert dfa.states == 2 ** 4 + 2
+    assert _check_factor_map(dfa, text) > 1000
+    _check_guards(dfa, text)
+
+
 def test_guards_of_a_shared_hub_are_right():
     # nextmutex_3: every state's diagram goes through the one b-diagram
     # (8 targets), so, with the hub size lowered to 8, its guards are
