@@ -71,6 +71,7 @@ PUBLIC = ROOT / "tests" / "data" / "ltlf_public.tsv"
 SCALE_TSV = ROOT / "tests" / "data" / "ltlf_scale.tsv"
 SCALE_LIMIT_S = 2.0
 JSON_MAX_EDGES = 600_000  # to_json is timed up to this many edges
+JSON_RUNS = 3  # to_json: best of this many runs, each from a cold guard table
 EDGES_PER_S_GOAL = 50_000
 MONA_RATIO_GOAL = 3.0
 
@@ -193,10 +194,13 @@ def scale_row(family: str, ident: str, text: str, expected: int, runs: int,
         # Guards are memoised per DFA value: start from a cold table.
         from rlaf_spec import dfa as dfa_module
 
-        dfa_module._guards.cache_clear()
-        t0, c0 = time.perf_counter(), time.process_time()
-        dfa.to_json()
-        json_s, json_cpu = time.perf_counter() - t0, time.process_time() - c0
+        for _ in range(JSON_RUNS):
+            dfa_module._guards.cache_clear()
+            t0, c0 = time.perf_counter(), time.process_time()
+            dfa.to_json()
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            json_s = wall if json_s is None else min(json_s, wall)
+            json_cpu = cpu if json_cpu is None else min(json_cpu, cpu)
         dfa_module._guards.cache_clear()
     mona_s, mona_cpu, note = (mona_alone(ref, text, mona_timeout) if ref is not None
                               else (None, None, "-"))
@@ -522,7 +526,8 @@ def render_scale(rows: list[ScaleRow], args: argparse.Namespace) -> list[str]:
            f"`compile` is the best of {args.runs} in-process `rlaf_spec.compile` runs after a "
            "warm-up (one run past 1 s), as MONA's is its best of 3: "
            "the minimal DFA with its guards as decision diagrams, what `rlaf check` needs. "
-           "`to_json` is one run of `dfa.to_json()` on that DFA from a cold guard table (every "
+           f"`to_json` is the best of {JSON_RUNS} runs of `dfa.to_json()` on that DFA, each from a "
+           "cold guard table (every "
            f"edge's guard printed as a minimised DNF; `-` past {JSON_MAX_EDGES:,} edges). "
            "`MONA` is MONA alone on ltlf2dfa's MSO encoding of the formula (`mona -q -u FILE`, "
            f"best of 3, process start included, {args.mona_timeout:g} s per run). "
