@@ -30,10 +30,12 @@ True
 
 from __future__ import annotations
 
+import gc
 import itertools
 import json
 import math
 from collections.abc import Collection, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, NamedTuple
@@ -153,7 +155,7 @@ class DFA:
 
     def transitions(self) -> tuple[Transition, ...]:
         """Every edge, ordered by source then destination."""
-        return tuple(self.iter_transitions())
+        return tuple(Transition(*e) for e in _guards(self).edges())
 
     def iter_transitions(self) -> Iterator[Transition]:
         """Every edge, ordered by source then destination, computed as it is consumed."""
@@ -200,8 +202,8 @@ class DFA:
             "states": self.states,
             "initial": self.initial,
             "accepting": sorted(self.accepting),
-            "transitions": [{"src": t.src, "dst": t.dst, "guard": t.guard}
-                            for t in self.iter_transitions()],
+            "transitions": [{"src": q, "dst": dst, "guard": guard}
+                            for q, dst, guard in _guards(self).edges()],
         }
         if self.exclusive:
             out["exclusive"] = [sorted(g) for g in self.exclusive]
@@ -226,7 +228,7 @@ class DFA:
 
 # -- guards ---------------------------------------------------------------------------
 
-#: Fewest targets below a dominator for guards to be built on it (see _GuardTable._via).
+#: Fewest targets below a dominator for guards to be built on it (see _GuardTable.piece).
 _HUB = 16
 
 
@@ -246,13 +248,20 @@ class _GuardTable:
         self._cubes: dict[int, dict[int, list[Cube]]] = {}
         self._texts: dict[int, dict[int, list[str]]] = {}
         self._cover_texts: dict[int, list[str]] = {}
-        self._factored: dict[int, list[Cube]] = {}
-        self._factors: dict[int, tuple[int, ...]] = {TRUE: ()}
+        self._factored: dict[tuple[int, ...], list[Cube]] = {}
+        self._factors: dict[int, tuple[int, ...]] = {FALSE: (FALSE,), TRUE: ()}
+        self._factored_upto = 2  # nodes below this one are split (see factors)
+        self._factor_map: dict[int, dict[int, tuple[int, ...]]] = {}
+        self._merge: dict[tuple[int, tuple[int, ...], tuple[int, ...]], tuple[int, ...]] = {}
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
-        self._g_texts: dict[int, list[str]] = {}
+        self._g_texts: dict[tuple[int, ...], Sequence[str]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
+        mk = self.m.mk
+        # Per proposition index: (the BDD of its negative literal, of its positive one).
+        self._literal_bdds = [(mk(v, TRUE, FALSE), mk(v, FALSE, TRUE))
+                              for v in range(len(dfa.props))]
 
     def reach(self, u: int) -> dict[int, int]:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
@@ -266,13 +275,15 @@ class _GuardTable:
                 stack.pop()
                 continue
             var, lo, hi = nodes[n]
-            pending = [c for c in (lo, hi) if c >= 0 and c not in memo]
-            if pending:
-                stack += pending
+            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
+            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
+            if low is None or high is None:
+                if high is None:
+                    stack.append(hi)
+                if low is None:
+                    stack.append(lo)
                 continue
             stack.pop()
-            low = memo[lo] if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
-            high = memo[hi] if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
             # mk(var, g, h), with the unique table's hit (the usual case) inlined;
             # (g == h: no such entry, and mk returns g.)
             out = {t: unique.get((var, g, h)) or mk(var, g, h)
@@ -293,7 +304,8 @@ class _GuardTable:
         if hit is None:
             root = self.dfa.roots[q]
             if self.invalid == FALSE:
-                hit = {leaf_state(t): self.piece(root, t, False) for t in self.targets(root)}
+                hit = {leaf_state(t): list(_prefixed(*self.piece(root, t, False)))
+                       for t in self.targets(root)}
             else:
                 m, invalid = self.m, self.invalid
                 hit = {leaf_state(t): m.isop(u, m.or_(u, invalid))
@@ -313,11 +325,11 @@ class _GuardTable:
         every target below ``d``) times ``d``'s guard of the target (shared by
         every node above ``d``): over disjoint propositions, the product of
         two irredundant prime covers is one.  Only targets without such a
-        node run the full algorithm (on their BDD, memoised in the manager).
+        node are split into factors on the diagram (:meth:`factor_map`).
         """
         if u < 0:
             return () if u == INVALID else (u,)
-        dom, nodes = self._dom, self.dfa.nodes
+        dom, nodes, boths = self._dom, self.dfa.nodes, self._both
         stack = [u]
         while stack:
             n = stack[-1]
@@ -325,89 +337,96 @@ class _GuardTable:
                 stack.pop()
                 continue
             _, lo, hi = nodes[n]
-            pending = [c for c in (lo, hi) if c >= 0 and c not in dom]
-            if pending:
-                stack += pending
+            low = dom.get(lo) if lo >= 0 else (() if lo == INVALID else (lo,))
+            high = dom.get(hi) if hi >= 0 else (() if hi == INVALID else (hi,))
+            if low is None or high is None:
+                if high is None:
+                    stack.append(hi)
+                if low is None:
+                    stack.append(lo)
                 continue
             stack.pop()
-            low = dom[lo] if lo >= 0 else (() if lo == INVALID else (lo,))
-            high = dom[hi] if hi >= 0 else (() if hi == INVALID else (hi,))
             doms = dict.fromkeys(low, lo)
-            both = self._both[n] = set()
+            both = boths[n] = set()
             for t in high:
-                if t in doms:
-                    both.add(t)
-                    doms[t] = self._meet(lo, hi, t)
-                else:
+                if t not in doms:
                     doms[t] = hi
+                    continue
+                both.add(t)
+                # The meet: the highest node on both dominator chains of t, from lo
+                # and from hi (walked level by level), or -1 if they share none.
+                x, y = lo, hi
+                while x >= 0 and y >= 0 and x != y:
+                    vx, vy = nodes[x][0], nodes[y][0]
+                    if vx <= vy:
+                        x = dom[x][t]
+                    if vy <= vx:
+                        y = dom[y][t]
+                doms[t] = x if x == y and x >= 0 else -1
             dom[n] = doms
         return dom[u]
 
-    def piece(self, u: int, t: int, texts: bool) -> list[Any]:
-        """The guard from diagram ref ``u`` to leaf ``t``: cubes, or (``texts``) cube texts.
+    def piece(self, u: int, t: int, texts: bool) -> tuple[Any, Sequence[Any]]:
+        """The guard from diagram ref ``u`` to leaf ``t`` as ``(prefix, base)``.
 
-        Built from memoised pieces as :meth:`targets` describes, so each
-        piece (a cover, a text) is made once however many guards share it,
-        and only the pieces a guard needs: the chain of nodes from ``u``
-        down through the dominators of ``t``.  ``""`` is the empty cube's text.
+        The guard's cubes are ``prefix`` (a conjunction of literals: a cube,
+        or with ``texts`` a cube text) joined with each cube of ``base``; see
+        :func:`_prefixed` and :meth:`text`.  Built from memoised pieces as
+        :meth:`targets` describes, so each piece (a cover, a text) is made
+        once however many guards share it, and only the pieces a guard needs:
+        the chain of nodes from ``u`` down through the dominators of ``t``.
+        A node where ``t`` lies below one branch only adds its literal to the
+        prefix, with no list built, so a chain of ``k`` literals above a
+        cover of ``c`` cubes costs ``k`` short concatenations, not ``k * c``;
+        the cubes are joined to their prefix once, where a product needs them
+        or where the guard is written.  ``""`` is the empty cube's text.
         """
         empty: Any = "" if texts else ()
         if u < 0:
-            return [empty]
+            return empty, (empty,)
         self.targets(u)
         memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
-        nodes, both = self.dfa.nodes, self._both
+        nodes, both, dom, hub = self.dfa.nodes, self._both, self._dom, _HUB
         chain = []
         n = u
-        while n >= 0 and t not in memo.get(n, ()):
-            chain.append(n)
-            n = self._via(n, t)
-        below: list[Any] = memo[n][t] if n >= 0 else [empty]
+        while n >= 0:
+            hit = memo.get(n)
+            if hit is not None and t in hit:
+                break
+            # The node the guard of n -> t is built on (a leaf ref: none).  A
+            # target below both branches uses its dominator only if that node
+            # leads to at least _HUB targets: the letters from n to it are then
+            # shared by that many guards, else they cost more than the guard's
+            # own cover.
+            d = dom[n][t]
+            two = t in both[n]
+            if two and d >= 0 and len(dom[d]) < hub:
+                d = -1
+            chain.append((n, d, two, hit))
+            n = d
+        prefix, base = memo[n][t] if n >= 0 else (empty, (empty,))
         neg, pos = self._lits
-        for n in reversed(chain):
-            d = self._via(n, t)
-            var, lo, _ = nodes[n]
-            if t in both[n]:
-                g = self.reach(n)[t] if d < 0 else self._path(n, d, t)
-                whole: list[Any] = self.cover_texts(g) if texts else self.cover(g)
-                below = whole if d < 0 else [_join(a, b) for a in whole for b in below]
-            elif texts:
-                lit = neg[var] if d == lo else pos[var]
-                below = [lit + " & " + b if b else lit for b in below]
+        for n, d, two, row in reversed(chain):
+            if two:
+                fs = self.factor_map(n)[t] if d < 0 else self.factors(self._path(n, d, t))
+                whole = self.cover_texts(fs) if texts else self.cover(fs)
+                if d < 0:
+                    base = whole
+                else:
+                    below = _prefixed(prefix, base)
+                    base = tuple([_join(a, b) for a in whole for b in below])
+                prefix = empty
             else:
-                cube = ((var, d != lo),)
-                below = [cube + b for b in below]
-            memo.setdefault(n, {})[t] = below
-        return below
-
-    def _via(self, n: int, t: int) -> int:
-        """The node the guard of ``n -> t`` is built on (a leaf ref: none).
-
-        A target below both branches uses its dominator only if that node
-        leads to at least :data:`_HUB` targets: the letters from ``n`` to it
-        are then shared by that many guards, else they cost more than the
-        guard's own cover.
-        """
-        d = self._dom[n][t]
-        if d >= 0 and t in self._both[n] and len(self._dom[d]) < _HUB:
-            return -1
-        return d
-
-    def _meet(self, x: int, y: int, t: int) -> int:
-        """The highest node on both dominator chains of target ``t`` from ``x`` and from ``y``.
-
-        Negative (a leaf) if the chains share no node.
-        """
-        nodes, dom = self.dfa.nodes, self._dom
-        while x >= 0 and y >= 0:
-            if x == y:
-                return x
-            vx, vy = nodes[x][0], nodes[y][0]
-            if vx <= vy:
-                x = dom[x][t]
-            if vy <= vx:
-                y = dom[y][t]
-        return -1
+                var, lo, _ = nodes[n]
+                if texts:
+                    lit = neg[var] if d == lo else pos[var]
+                    prefix = lit + " & " + prefix if prefix else lit
+                else:
+                    prefix = ((var, d != lo),) + prefix
+            if row is None:
+                row = memo[n] = {}
+            row[t] = (prefix, base)
+        return prefix, base
 
     def _path(self, u: int, d: int, t: int) -> int:
         """The BDD of the letters that lead from diagram node ``u`` to node ``d``.
@@ -446,39 +465,40 @@ class _GuardTable:
             stack.pop()
         return memo[(u, d)]
 
-    def cover(self, g: int) -> list[Cube]:
-        """An irredundant prime cover of the BDD ``g`` (no don't-cares).
+    def cover(self, factors: tuple[int, ...]) -> list[Cube]:
+        """An irredundant prime cover (no don't-cares) of the product of ``factors``.
 
-        ``g`` is split into its factors over disjoint sets of propositions
-        (:meth:`factors`, ``g = A & B & ...``, as in "no hazard, and grant 1
-        or no request 1, and ..."); over disjoint variables the product of
-        irredundant prime covers is one, so the cover is the product of the
-        factors' covers, each memoised: a factor shared by many edges is
-        covered once, and a guard with ``k`` two-way factors costs its
-        ``2^k`` cubes, not a cover search over its whole diagram.
+        ``factors`` split a guard over disjoint sets of propositions
+        (:meth:`factors`, :meth:`factor_map`: ``g = A & B & ...``, as in "no
+        hazard, and grant 1 or no request 1, and ..."); over disjoint
+        variables the product of irredundant prime covers is one, so the
+        cover is the product of the factors' covers, each memoised: a factor
+        shared by many edges is covered once, and a guard with ``k`` two-way
+        factors costs its ``2^k`` cubes, not a cover search over its whole
+        diagram.  Memoised per tuple of factors.
         """
-        hit = self._factored.get(g)
+        hit = self._factored.get(factors)
         if hit is not None:
             return hit
         m, memo = self.m, self._factor_cover
         cover: list[Cube] = [()]
-        for f in self.factors(g):
+        for f in factors:
             part = memo.get(f)
             if part is None:
                 part = memo[f] = m.isop(f, f)
             cover = part if cover == [()] else [c + d for c in cover for d in part]
-        self._factored[g] = cover
+        self._factored[factors] = cover
         return cover
 
-    def cover_texts(self, g: int) -> list[str]:
+    def cover_texts(self, factors: tuple[int, ...]) -> Sequence[str]:
         """The cube texts of :meth:`cover` (memoised): each cube the factors' cube texts
         joined, factor by factor, without building or sorting the cubes themselves."""
-        hit = self._g_texts.get(g)
+        hit = self._g_texts.get(factors)
         if hit is not None:
             return hit
         memo = self._factor_texts
         parts = []
-        for f in self.factors(g):
+        for f in factors:
             part = memo.get(f)
             if part is None:
                 cover = self._factor_cover.get(f)
@@ -486,9 +506,103 @@ class _GuardTable:
                     cover = self._factor_cover[f] = self.m.isop(f, f)
                 part = memo[f] = self._texts_of(cover)
             parts.append(part)
-        hit = parts[0] if len(parts) == 1 else [" & ".join(p) for p in itertools.product(*parts)]
-        self._g_texts[g] = hit
+        if len(parts) == 1:
+            hit = parts[0]
+        else:
+            # Runs of one-cube factors (literals, mostly) are joined once, not per cube.
+            groups: list[Sequence[str]] = []
+            run: list[str] = []
+            for part in parts:
+                if len(part) == 1:
+                    run.append(part[0])
+                    continue
+                if run:
+                    groups.append((" & ".join(run),))
+                    run = []
+                groups.append(part)
+            if run:
+                groups.append((" & ".join(run),))
+            hit = (groups[0] if len(groups) == 1
+                   else tuple([" & ".join(p) for p in itertools.product(*groups)]))
+        self._g_texts[factors] = hit
         return hit
+
+    def factor_map(self, u: int) -> dict[int, tuple[int, ...]]:
+        """``{leaf ref: factors(reach(u)[leaf])}``, computed on the diagram itself.
+
+        The guards' BDDs are not built: children first, a target below one
+        branch of node ``n`` only gets ``n``'s literal in front of that
+        branch's factors, a target below both branches with the same factors
+        (the same function: the decomposition is unique) keeps them, and
+        otherwise the two tuples are merged as :meth:`factors` merges the
+        cofactors of a BDD node (:meth:`_merged`, memoised per node variable
+        and pair of tuples).  By induction from the leaves (``()``, true) each
+        tuple is exactly :meth:`factors` of that guard's BDD.  One pass per
+        node over its targets, children first, on an explicit stack: a tuple
+        per (node, target) where the BDD route paid a BDD node and then its
+        split.
+        """
+        if u < 0:
+            return {} if u == INVALID else {u: ()}
+        memo, nodes, literal = self._factor_map, self.dfa.nodes, self._literal_bdds
+        merge = self._merge
+        stack = [u]
+        while stack:
+            n = stack[-1]
+            if n in memo:
+                stack.pop()
+                continue
+            var, lo, hi = nodes[n]
+            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: ()})
+            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: ()})
+            if low is None or high is None:
+                if high is None:
+                    stack.append(hi)
+                if low is None:
+                    stack.append(lo)
+                continue
+            stack.pop()
+            neg, pos = literal[var]
+            out = {}
+            for t, d0 in low.items():
+                d1 = high.get(t)
+                if d1 is None:
+                    out[t] = (neg, *d0)
+                elif d0 == d1:
+                    out[t] = d0
+                else:
+                    key = (var, d0, d1)
+                    f = merge.get(key)
+                    if f is None:
+                        f = merge[key] = self._merged(var, d0, d1)
+                    out[t] = f
+            for t, d1 in high.items():
+                if t not in low:
+                    out[t] = (pos, *d1)
+            memo[n] = out
+        return memo[u]
+
+    def _merged(self, x: int, d0: tuple[int, ...], d1: tuple[int, ...]) -> tuple[int, ...]:
+        """The factors of ``x ? (product of d1) : (product of d0)``, for ``d0 != d1``.
+
+        The same steps as :meth:`factors` on a node whose cofactors split
+        into ``d0`` and ``d1``: the common factors stay, the rest of each
+        side is one factor, ``x`` above it; with none in common, the node
+        itself is the one factor (its BDD built from the two products).
+        """
+        m = self.m
+        and_ = m.and_
+        common = set(d0).intersection(d1)
+        a0, a1 = TRUE, TRUE
+        for f in reversed(d0):  # bottom-up: each conjunction meets disjoint supports
+            if f not in common:
+                a0 = and_(f, a0)
+        for f in reversed(d1):
+            if f not in common:
+                a1 = and_(f, a1)
+        # x is above every variable of a0 and a1.
+        out = (m.mk(x, a0, a1), *[f for f in d0 if f in common])
+        return out
 
     def factors(self, g: int) -> tuple[int, ...]:
         """The finest split of ``g`` into factors over disjoint supports (memoised per node).
@@ -499,8 +613,11 @@ class _GuardTable:
         same BDD node in both: those common factors are factors of ``g``, and
         what is left, ``x ? (the rest of g1) : (the rest of g0)``, is one
         factor (it cannot split further, or the split would be common too).
-        A cofactor ``false`` makes ``x`` a literal factor of its own.  One
-        pass over the nodes, children first, on an explicit stack.
+        A cofactor ``false`` makes ``x`` a literal factor of its own.  A
+        node's children are older than it, so one pass over the manager's
+        nodes in creation order, from where the last call stopped up to
+        ``g``, meets children first: each node is split once, with no stack,
+        and the nodes made meanwhile (the new factors) are newer than ``g``.
         """
         memo = self._factors
         hit = memo.get(g)
@@ -508,22 +625,16 @@ class _GuardTable:
             return hit
         m = self.m
         var, low, high, mk, and_ = m._var, m._lo, m._hi, m.mk, m.and_
-        stack = [g]
-        while stack:
-            n = stack[-1]
+        literal = self._literal_bdds
+        for n in range(self._factored_upto, g + 1):
             if n in memo:
-                stack.pop()
                 continue
             f0, f1 = low[n], high[n]
-            pending = [c for c in (f0, f1) if c > TRUE and c not in memo]
-            if pending:
-                stack += pending
+            if f0 == FALSE:  # a literal factor, and the factors of the other cofactor
+                memo[n] = (literal[var[n]][1], *memo[f1])
                 continue
-            stack.pop()
-            x = var[n]
-            if f0 == FALSE or f1 == FALSE:
-                literal = mk(x, FALSE, TRUE) if f0 == FALSE else mk(x, TRUE, FALSE)
-                memo[n] = (literal, *memo[f1 if f0 == FALSE else f0])
+            if f1 == FALSE:
+                memo[n] = (literal[var[n]][0], *memo[f0])
                 continue
             d0, d1 = memo[f0], memo[f1]
             common = set(d0).intersection(d1)
@@ -538,16 +649,37 @@ class _GuardTable:
                 if f not in common:
                     a1 = and_(f, a1)
             # x is above every variable of a0 and a1.
-            memo[n] = (mk(x, a0, a1), *[f for f in d0 if f in common])
+            memo[n] = (mk(var[n], a0, a1), *[f for f in d0 if f in common])
+        self._factored_upto = g + 1
         return memo[g]
 
+    def edges(self) -> list[tuple[int, int, str]]:
+        """Every ``(src, dst, guard text)``, ordered by source then destination.
+
+        Built with the cyclic garbage collector paused: the tables are
+        thousands of containers that never form a cycle, which the collector
+        would otherwise re-scan as they grow, for nothing (a third of the
+        time on the largest DFAs).  Reference counting frees memory as usual.
+        """
+        with _collector_paused():
+            text = self.text
+            return [(q, dst, text(q, dst)) for q in range(self.dfa.states)
+                    for dst in self.dsts(q)]
+
     def text(self, q: int, dst: int) -> str:
+        """The guard of ``q -> dst`` as text (memoised)."""
         key = (q, dst)
         hit = self._text.get(key)
         if hit is None:
             if self.invalid == FALSE:
-                cubes = self.piece(self.dfa.roots[q], leaf(dst), True)
-                hit = "true" if cubes == [""] else " | ".join(cubes)
+                prefix, base = self.piece(self.dfa.roots[q], leaf(dst), True)
+                if len(base) == 1 and not base[0]:  # the empty cube
+                    hit = prefix or "true"
+                elif prefix:
+                    # The prefix joined with every cube of base, in one join.
+                    hit = prefix + " & " + (" | " + prefix + " & ").join(base)
+                else:
+                    hit = " | ".join(base)
             else:
                 hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
             self._text[key] = hit
@@ -564,11 +696,32 @@ class _GuardTable:
         return hit
 
 
+def _prefixed(prefix: Any, base: Sequence[Any]) -> Sequence[Any]:
+    """The cubes of a piece: ``prefix`` joined with each cube of ``base``."""
+    if not prefix:
+        return base
+    if isinstance(prefix, tuple):
+        return tuple([prefix + b for b in base])
+    return tuple([prefix + " & " + b if b else prefix for b in base])
+
+
 def _join(a: Any, b: Any) -> Any:
     """The product of two cubes: tuples concatenated, or texts joined with ``&``."""
     if isinstance(a, tuple):
         return a + b
     return a + " & " + b if a and b else a or b
+
+
+@contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector for the block (if it was running)."""
+    running = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if running:
+            gc.enable()
 
 
 @lru_cache(maxsize=8)
