@@ -90,11 +90,13 @@ class NeuralRun(RunState):
         return neural_product(c.env, c.spec, c.labeller, c.distance_function, c.state_key,
                               c.env_kwargs, c.agent.max_episode_steps)
 
-    def _coverage_options(self, q: int) -> dict[str, Any]:
-        """Reset options of a coverage start in DFA state ``q`` (and, on a shipped env, at a
-        random point of it)."""
-        return {"dfa_state": q} if is_user_env(self.config.env) else {
-            "random_start": True, "dfa_state": q}
+    def _coverage_options(self, q: int) -> dict[str, Any] | None:
+        """Reset options of a coverage start: a random point of a shipped env in DFA state
+        ``q``; ``None`` for a user's env, which starts as it starts (a DFA state drawn at
+        random could contradict its state: "has the key" without a key)."""
+        if is_user_env(self.config.env):
+            return None
+        return {"random_start": True, "dfa_state": q}
 
     @property
     def agent_steps(self) -> int:

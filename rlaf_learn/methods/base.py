@@ -103,7 +103,7 @@ class Method:
     @classmethod
     def neural_learner(cls, product: gym.Env[Any, Any], settings: Any, *, gamma: float,
                        seed: int, make_product: Callable[[], gym.Env[Any, Any]],
-                       coverage_options: Callable[[int], dict[str, Any]]) -> Any:
+                       coverage_options: Callable[[int], dict[str, Any] | None]) -> Any:
         """A reward learned from data on the neural route (a
         :class:`~rlaf_learn.methods.neural_learned.NeuralLearner`, which imports torch), for
         the run's product env ``product``; ``None`` (the default): the method's reward is

@@ -6,10 +6,10 @@ MLP potential of :mod:`rlaf_learn.feedback.potential_model` from the same
 kind of preferences, and the agent's replay buffer is relabelled with the new
 reward after every fit (its counterfactual copies use it too).
 
-- ``static``: ``n_segments`` coverage segments (a random point of the env, for
-  the shipped envs, and a random live DFA state; then ``segment_length``
-  uniformly random actions, acceptance and sinks absorbing), ranked, one fit,
-  then the agent. Their env steps count on the fair clock (DESIGN 5.2).
+- ``static``: ``n_segments`` coverage segments (on a shipped env a random point
+  and a random live DFA state; a user's env starts as its reset starts it; then
+  ``segment_length`` uniformly random actions, acceptance and sinks absorbing),
+  ranked, one fit, then the agent. Their env steps count on the fair clock (DESIGN 5.2).
 - ``dynamic``: no data of its own. The agent's episodes are cut into windows
   of ``round_length`` steps (a window cut short by acceptance or a sink stays
   there, absorbing; one cut short by the step limit is dropped); every
@@ -77,14 +77,14 @@ class NeuralLearner:
 
     ``product`` is the run's product env (``observation="dict"``); ``make_product``
     makes another copy (static's rollouts); ``coverage_options(q)`` are the reset
-    options of a coverage start in DFA state ``q``.
+    options of a coverage start in DFA state ``q`` (``None``: the env's own start).
     """
 
     settings: LearnedSettings
 
     def __init__(self, product: Any, settings: Any, *, gamma: float, seed: int,
                  make_product: Callable[[], Any],
-                 coverage_options: Callable[[int], dict[str, Any]]) -> None:
+                 coverage_options: Callable[[int], dict[str, Any] | None]) -> None:
         self.settings, self.gamma, self.seed = settings, gamma, seed
         self.dfa = product.dfa
         self.make_product, self.coverage_options = make_product, coverage_options
