@@ -31,8 +31,9 @@ two ends of every segment can only be consistent with a score of both ends).
 
 Units: the network (:class:`PotentialNet`) is ``w_s level(q) + f(s, q)``: the DFA
 gives the level, ``f`` is learned. The hinge fixes ``f``'s order, not its units,
-so after each fit the learned distance to the next subgoal, ``-(a f + b_q)``, is
-calibrated to ``d`` by least squares on the training states; ``phi`` is then
+so after each fit ``f`` is mapped to the distance to the next subgoal by an
+order-preserving (isotonic) fit to ``d`` on each DFA state's training states;
+``phi`` is then
 minus the discounted cost of the steps to go, ``-c (1 - gamma^steps) / (1 -
 gamma)`` with ``steps`` that distance plus a typical subgoal gap per further DFA
 level: the form of the ``online`` value prior
@@ -234,10 +235,15 @@ class PotentialFit:
     seconds: float
     scale: float
     offset: tuple[float, ...]
-    """The learned distance to the next subgoal is ``-(scale f + offset[q])``: ``scale`` the
-    least-squares slope of ``-w_d min(d, cap)`` on ``f`` over the live training states
-    (``> 0``; the hinge fixes ``f``'s order, not its units), ``offset[q]`` the mean
-    remainder in DFA state ``q`` (the level term leaves each state's offset free)."""
+    """Where a DFA state has no calibration knots, the learned distance to the next subgoal
+    is ``-(scale f + offset[q])``: the least-squares slope of ``-w_d min(d, cap)`` on ``f``
+    over the live training states (``> 0``) and the mean remainder in ``q``."""
+    knots: tuple[tuple[tuple[float, ...], tuple[float, ...]] | None, ...]
+    """Per DFA state, ``(f values, -d values)`` of the isotonic (order-preserving) fit of
+    ``-w_d min(d, cap)`` on ``f`` over its live training states: the hinge fixes ``f``'s
+    order, not its units, and the map from one to the other need not be a line (a line
+    left the learned distance 5 steps below 0 at DungeonQuestContinuous' key, a plateau
+    with no slope to it). ``None``: the line above."""
     gap: float
     """Env steps a further progress level is taken to cost (:func:`steps_potential`)."""
 
@@ -305,10 +311,32 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
     rest = target - scale * f
     offset = tuple(float(np.mean(rest[live & (q == k)])) if (live & (q == k)).any()
                    else common for k in range(dfa.states))
+    knots = tuple(_isotonic(f[live & (q == k)], target[live & (q == k)])
+                  if (live & (q == k)).sum() >= 2 else None for k in range(dfa.states))
     phi = sc.w_s * levels + f
     acc = preference_accuracy(disc * phi[segs.n:] - phi[:segs.n], held)
     return PotentialFit(acc, float(total) / max(n, 1), time.perf_counter() - t0, scale,
-                        offset, float(gap))
+                        offset, knots, float(gap))
+
+
+def _isotonic(x: np.ndarray, y: np.ndarray
+              ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The nondecreasing least-squares fit of ``y`` on ``x`` (pool adjacent violators), as
+    knots ``(x, y)``: each pooled block at its mean ``x``, for :func:`numpy.interp`."""
+    order = np.argsort(x, kind="stable")
+    xs: list[float] = []
+    ys: list[float] = []
+    ws: list[float] = []
+    for xi, yi in zip(x[order].tolist(), y[order].tolist(), strict=True):
+        xs.append(xi)
+        ys.append(yi)
+        ws.append(1.0)
+        while len(ys) > 1 and ys[-2] > ys[-1]:
+            w = ws[-2] + ws[-1]
+            ys[-2:] = [(ys[-2] * ws[-2] + ys[-1] * ws[-1]) / w]
+            xs[-2:] = [(xs[-2] * ws[-2] + xs[-1] * ws[-1]) / w]
+            ws[-2:] = [w]
+    return tuple(xs), tuple(ys)
 
 
 def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -357,17 +385,25 @@ def potential_reward(dfa: DFA, phi: Callable[[dict[str, np.ndarray], np.ndarray]
 def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: float,
                     gamma: float) -> Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]:
     """``phi(s, q) = -c (1 - gamma^steps) / (1 - gamma)`` with ``steps`` the learned distance
-    to the next subgoal, ``max(-(scale f(s, q) + offset[q]), 0)``, plus ``gap`` for every progress
+    to the next subgoal (``f`` mapped through the calibration, :attr:`PotentialFit.knots`;
+    at least 0), plus ``gap`` for every progress
     level beyond that subgoal still to go (the ``online`` value prior's form, with the
     learned distance in place of the env's)."""
     c, g = step_cost, gamma
     offset = np.asarray(fit.offset, dtype=np.float64)
+    knots = [None if k is None else (np.asarray(k[0]), np.asarray(k[1])) for k in fit.knots]
     dist = distances(dfa)
     beyond = np.array([max(dist[q] - 1.0, 0.0) if math.isfinite(dist[q]) else 0.0
                        for q in range(dfa.states)])
 
     def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        learned = -(fit.scale * net.values(obs, q) + offset[q])
+        f = net.values(obs, q)
+        learned = -(fit.scale * f + offset[q])
+        for k in np.unique(q).tolist():
+            kn = knots[k]
+            if kn is not None:
+                at = q == k
+                learned[at] = -np.interp(f[at], kn[0], kn[1])
         steps = fit.gap * beyond[q] + np.maximum(learned, 0.0)
         return -c * (1.0 - g ** steps) / (1.0 - g)
 
@@ -376,6 +412,8 @@ def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: f
 
 def check_finite(fit: PotentialFit) -> None:
     """A fit whose map to steps is not finite has diverged."""
-    if not all(math.isfinite(v) for v in (fit.scale, fit.gap, *fit.offset)):
+    values = [fit.scale, fit.gap, *fit.offset]
+    values += [v for k in fit.knots if k is not None for v in (*k[0], *k[1])]
+    if not all(math.isfinite(v) for v in values):
         raise RewardDivergedError("the potential model's values are not finite (it diverged); "
                                   "lower --potential-lr")

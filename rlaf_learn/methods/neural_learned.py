@@ -195,8 +195,11 @@ class NeuralLearner:
                    tensors: dict[str, torch.Tensor]) -> None:
         self.env_steps, self.fits = int(js["env_steps"]), int(js["fits"])
         self.reward_seconds = float(js["reward_seconds"])
-        self.fit = None if js["fit"] is None else PotentialFit(
-            **{**js["fit"], "offset": tuple(js["fit"]["offset"])})
+        fit = js["fit"]
+        self.fit = None if fit is None else PotentialFit(**{
+            **fit, "offset": tuple(fit["offset"]),
+            "knots": tuple(None if k is None else (tuple(k[0]), tuple(k[1]))
+                           for k in fit["knots"])})
         seg = {k[9:]: v for k, v in arrays.items() if k.startswith("segments.")}
         if seg:
             self.segments = EndpointSegments.from_arrays(seg)
