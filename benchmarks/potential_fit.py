@@ -1,0 +1,76 @@
+"""How well the neural route's learned potential knows the distance to the next subgoal.
+
+``static`` on the neural route fits an MLP potential to the DFA's preferences over
+coverage segments (rlaf_learn.feedback.potential_model); this fits it as a run
+would (seed 0, the run's settings) and compares the distance it learned, read back
+from the potential, with the env's own (``ContinuousGridWorld.obs_distances``) on
+a grid of positions, for each DFA state that has a next subgoal: the mean absolute
+error in env steps, the learned distance at the true subgoal, and where each has
+its minimum.
+
+    python benchmarks/potential_fit.py --env rlaf/DungeonQuestContinuous-v0
+    python benchmarks/potential_fit.py --env rlaf/IronSwordContinuous-v0 --segments 500 \\
+        --segment-length 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from rlaf_learn.experiments.config import TrainConfig, resolve
+from rlaf_learn.experiments.neural import NeuralRun
+from rlaf_learn.feedback.potential_model import steps_potential
+from rlaf_learn.methods.rlaf import StaticSettings
+from rlaf_spec.analysis import distances
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="rlaf/IronSwordContinuous-v0")
+    ap.add_argument("--segments", type=int, default=None)
+    ap.add_argument("--segment-length", type=int, default=None)
+    ap.add_argument("--per-cell", type=int, default=4, help="grid points per cell and axis")
+    a = ap.parse_args()
+    config = resolve(TrainConfig(env=a.env, method="static", settings=StaticSettings(
+        n_segments=a.segments, segment_length=a.segment_length)))
+    run = NeuralRun(config)
+    learner = run.learner
+    t0 = time.perf_counter()
+    learner.start(run.rng)
+    fit = learner.fit
+    s = config.method_settings
+    print(f"{a.env}: {s.n_segments} segments of {s.segment_length} steps "
+          f"({learner.env_steps} env steps), fit in {time.perf_counter() - t0:.1f} s, "
+          f"held-out accuracy {fit.heldout_accuracy:.3f}, gap {fit.gap:.1f} steps")
+    env = run.product.unwrapped
+    w, h, k = env.layout.width, env.layout.height, a.per_cell
+    xs = (np.arange(w * k) + 0.5) / k
+    ys = (np.arange(h * k) + 0.5) / k
+    grid = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2).astype(np.float32)
+    phi = steps_potential(learner.net, fit, learner.dfa, 1.0, learner.gamma)
+    beyond = distances(learner.dfa)
+    g = learner.gamma
+    print("| DFA state | next subgoals | mean abs error (steps) | learned at the subgoal "
+          "| true minimum at | learned minimum at |")
+    print("|---|---|---|---|---|---|")
+    for q, goals in enumerate(learner.distance.goals):
+        if not goals:
+            continue
+        qq = np.full(len(grid), q)
+        obs = {"": grid}
+        true = learner.distance(obs, qq)
+        # phi = -(1 - g^steps) / (1 - g) with steps = gap * levels beyond + distance
+        steps = np.log1p(phi(obs, qq) * (1 - g)) / np.log(g)
+        learned = steps - fit.gap * max(beyond[q] - 1, 0)
+        ok = np.isfinite(true)
+        i, j = int(np.argmin(np.where(ok, true, np.inf))), int(np.argmin(learned))
+        print(f"| {q} | {', '.join(goals)} | {np.abs(learned - true)[ok].mean():.2f} | "
+              f"{learned[i]:.2f} | ({grid[i, 0]:.2f}, {grid[i, 1]:.2f}) | "
+              f"({grid[j, 0]:.2f}, {grid[j, 1]:.2f}) |")
+
+
+if __name__ == "__main__":
+    main()
