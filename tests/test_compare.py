@@ -93,7 +93,7 @@ def test_grid_varies_env_method_seed_and_takes_settings_from_the_base() -> None:
     bad: dict[str, Any]
     # A tabular-only method on a continuous env (no table; the neural route lacks it).
     for bad in ({"methods": []}, {"seeds": 0},
-                {"envs": ["rlaf/IronSwordContinuous-v0"], "methods": ["static"]},
+                {"envs": ["rlaf/IronSwordContinuous-v0"], "methods": ["static-pref"]},
                 {"methods": ["nope"]}, {"settings": {"rm": None}}, {"seeds": [1, 1]}):
         with pytest.raises(RlafError):
             grid(base(), **bad)
@@ -251,7 +251,8 @@ def test_compare_cli_turns_every_train_flag_into_the_grid(tmp_path: Path) -> Non
 
 def test_compare_cli_rejects_mistakes(capsys: pytest.CaptureFixture[str],
                                       tmp_path: Path) -> None:
-    for argv in (["--env", "rlaf/IronSwordContinuous-v0"], ["--env", "rlaf/Nope-v0"],
+    for argv in (["--env", "rlaf/IronSwordContinuous-v0", "--methods", "static-pref"],
+                 ["--env", "rlaf/Nope-v0"],
                  ["--env", ENVS[0], "--methods", "known,nope"],
                  ["--env", ENVS[0], "--seeds", "0"], ["--methods", "known"],
                  ["--env", ENVS[0], "--methods", "known,crm", "--segments", "10"],

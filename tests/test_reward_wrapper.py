@@ -106,8 +106,10 @@ def test_step_reward_is_the_neural_routes_reward_of_the_step(mode: str) -> None:
     env.reset(seed=0)
     away = env.step(np.array([1.0, 1.0], np.float32))[1]
     assert towards > away
-    with pytest.raises(RlafError, match="runs on the tabular route only"):
+    with pytest.raises(RlafError, match="it is learned during an rlaf run"):
         step_reward("static", product)
+    with pytest.raises(RlafError, match="it needs the tabular route"):
+        step_reward("static-pref", product)
 
 
 def test_sb3_sac_trains_on_the_online_potential() -> None:
