@@ -42,6 +42,7 @@ from rlaf_learn.feedback.potential_model import (
     PotentialFit,
     PotentialNet,
     check_finite,
+    done_states,
     fit_potential,
     potential_reward,
     relative_scores,
@@ -52,7 +53,6 @@ from rlaf_learn.feedback.reward_config import RewardDivergedError
 from rlaf_learn.feedback.scoring import SubgoalDistance
 from rlaf_learn.methods.rlaf import DynamicSettings, LearnedSettings, StaticSettings, stable
 from rlaf_learn.tasks.task import DISTANCES_INFO
-from rlaf_spec.analysis import rejecting_sinks
 from rlaf_spec.errors import RlafError
 
 __all__ = ["NeuralDynamic", "NeuralLearner", "NeuralStatic", "STEP_COST"]
@@ -223,9 +223,7 @@ class NeuralStatic(NeuralLearner):
     def _rollouts(self, n: int, length: int, rng: np.random.Generator) -> EndpointSegments:
         """``n`` coverage segments of uniformly random actions in a copy of the product."""
         env = self.make_product()
-        done = np.zeros(self.dfa.states, bool)
-        done[list(self.dfa.accepting) + list(rejecting_sinks(self.dfa))] = True
-        live = np.flatnonzero(~done)
+        live = np.flatnonzero(~done_states(self.dfa))
         starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
         d0, d1 = [], []  # the user's distances, where the task has a distance function
         try:
