@@ -131,6 +131,10 @@ def test_the_learned_rewards_train_dqn_on_the_corridor(folder: Path, method: str
     assert s["success_rate"] == 1.0 and s["mean_length"] == 5.0, s
     if method == "static":  # its coverage segments count on the clock
         assert 0 < s["reward_env_steps"] <= 50 * 30 and s["env_steps"] >= 3000
+    else:  # the first round is the agent's random warm-up, then one every 800 steps
+        with open(folder / "run" / "eval.csv") as f:
+            ends = [int(r["env_steps"]) for r in csv.DictReader(f) if r["round_end"] == "1"]
+        assert 500 <= ends[0] < 800 and 800 <= ends[1] < 1600, ends
 
 
 def test_static_scores_its_segments_with_the_users_distance(folder: Path) -> None:

@@ -70,7 +70,8 @@ class NeuralRun(RunState):
         # A learned reward (static, dynamic) or a fixed one (the others).
         self.learner = kind.neural_learner(
             self.product, config.method_settings, gamma=agent_config.gamma, seed=config.seed,
-            make_product=self._product, coverage_options=self._coverage_options)
+            make_product=self._product, coverage_options=self._coverage_options,
+            warmup=agent_config.learning_starts)
         fn = None if self.learner is not None else kind.neural_reward(
             self.product.dfa, self.product.unwrapped, config.method_settings,
             agent_config.gamma)

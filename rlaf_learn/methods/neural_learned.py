@@ -15,8 +15,9 @@ reward after every fit (its counterfactual copies use it too).
   there, absorbing; one cut short by the step limit is dropped); every
   ``round_steps`` agent steps ``round_segments`` windows drawn uniformly from the
   round's are added, ``round_pairs`` new pairs per window are drawn among all windows
-  so far, and the potential is trained further on all pairs. The first round
-  runs on the step cost alone. It stops as the tabular ``dynamic`` does, on
+  so far, and the potential is trained further on all pairs. The first round is
+  the agent's random warm-up (its ``learning_starts`` steps, on the step cost
+  alone). It stops as the tabular ``dynamic`` does, on
   ``patience`` stable round evaluations.
 
 What a learner keeps (the network, the segments, the pairs, the windows not yet
@@ -77,15 +78,17 @@ class NeuralLearner:
 
     ``product`` is the run's product env (``observation="dict"``); ``make_product``
     makes another copy (static's rollouts); ``coverage_options(q)`` are the reset
-    options of a coverage start in DFA state ``q`` (``None``: the env's own start).
+    options of a coverage start in DFA state ``q`` (``None``: the env's own start);
+    ``warmup`` is the agent's uniformly random first steps (its ``learning_starts``).
     """
 
     settings: LearnedSettings
 
     def __init__(self, product: Any, settings: Any, *, gamma: float, seed: int,
                  make_product: Callable[[], Any],
-                 coverage_options: Callable[[int], dict[str, Any] | None]) -> None:
-        self.settings, self.gamma, self.seed = settings, gamma, seed
+                 coverage_options: Callable[[int], dict[str, Any] | None],
+                 warmup: int = 0) -> None:
+        self.settings, self.gamma, self.seed, self.warmup = settings, gamma, seed, warmup
         self.dfa = product.dfa
         self.make_product, self.coverage_options = make_product, coverage_options
         self.action_space = product.action_space
@@ -272,6 +275,11 @@ class NeuralDynamic(NeuralLearner):
         return self.reward()
 
     def round_end(self, agent_steps: int) -> int | None:
+        # The first round ends with the agent's random warm-up: its policy then is the
+        # uniform one, whose windows are the static kind of data (start to end of a random
+        # walk), and the agent's first updates already have a learned reward to follow.
+        if agent_steps < self.warmup:
+            return self.warmup
         r = self.settings.every
         return (agent_steps // r + 1) * r
 
