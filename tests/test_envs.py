@@ -201,3 +201,30 @@ def test_warehouse_job_flags() -> None:
     battery = info["battery"]
     env.step([1.0, 1.0])
     assert env.battery < battery
+
+
+def test_a_warehouse_coverage_start_has_the_flags_of_a_robot_that_got_there() -> None:
+    """A coverage start in a later DFA state of the shipped spec (``subgoals_done``, as
+    :func:`coverage_start` gives it) sees the job flags the robot would have after doing
+    those steps itself, so that a policy trained from such starts meets the same
+    observations from the start state (before, every start had no flags set)."""
+    from rlaf_learn.tasks.product import coverage_start
+    from rlaf_learn.tasks.task import neural_product
+
+    product = neural_product("rlaf/WarehouseRobotics-v0", None, None, None, None, None, None)
+    played = WarehouseRobotics()
+    played.reset(seed=0)
+    stops = [(0.5, 2.5), (0.5, 5.5), (0.5, 2.5), (7.5, 5.5)]  # station, zone, station, item
+    q = product.reset(seed=0)[0]["dfa"]
+    for done in range(5):
+        obs, info = product.reset(seed=done, options=coverage_start(product.dfa, int(q)))
+        assert info["dfa_state"] == q
+        # the flags, held and progress features: those of the robot that played the job
+        np.testing.assert_array_equal(obs["env"][[2, 4, 5, 6, 7, 8]],
+                                      played._obs()[[2, 4, 5, 6, 7, 8]])
+        if done < 4:
+            played.pos = np.array(stops[done])
+            played.step([0.0, 0.0])
+            q = product.dfa.step(int(q), frozenset(played.labels()))
+    with pytest.raises(ValueError, match="subgoals_done"):
+        played.reset(options={"subgoals_done": -1})

@@ -41,7 +41,7 @@ from rlaf_learn.agents.neural_config import MAX_BUFFER_BYTES, OffPolicyConfig
 from rlaf_learn.agents.observations import ObsParts, obs_parts
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, RewardFn, encode_letter
-from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_learn.tasks.product import ProductWrapper, coverage_start
 from rlaf_learn.tasks.task import DISTANCES_INFO
 from rlaf_spec.errors import RlafError
 
@@ -200,11 +200,11 @@ class OffPolicyAgent:
 
     def _start_options(self) -> dict[str, Any] | None:
         """The reset options of a training episode: with ``coverage_starts``, a random
-        point of the env and a random live DFA state."""
+        point of the env and a random live DFA state (:func:`coverage_start`)."""
         if not self.config.coverage_starts:
             return None
         live = self.automaton.live
-        return {"random_start": True, "dfa_state": int(live[self.rng.integers(live.size)])}
+        return coverage_start(self.automaton.dfa, int(live[self.rng.integers(live.size)]))
 
     def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
         """The greedy actions of a batch of observation parts and DFA states."""

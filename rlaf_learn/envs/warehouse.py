@@ -43,6 +43,11 @@ class WarehouseRobotics(ContinuousGridWorld):
     when the robot holds nothing and has not scanned yet; holding it in the
     zone scans; back at the station after scanning it is returned; the item
     is picked up when the robot's hands are free after returning the scanner.
+
+    ``reset(options={"subgoals_done": k})`` starts with the first ``k`` steps of
+    the job done (1: the scanner held, 2: and the zone scanned, 3: the scanner
+    returned, 4 or more: the item picked), so that a coverage start in a later DFA state
+    of the shipped spec sees the flags a robot that got there would have.
     """
 
     def __init__(
@@ -59,10 +64,12 @@ class WarehouseRobotics(ContinuousGridWorld):
         self.observation_space = spaces.Box(0.0, 1.0, shape=(12,), dtype=np.float32)
         self._reset_job()
 
-    def _reset_job(self) -> None:
-        self.held = False
+    def _reset_job(self, done: int = 0) -> None:
+        if done < 0:
+            raise ValueError(f"options['subgoals_done']={done} is negative")
+        self.held = done in (1, 2)  # taken, not yet returned
         self.battery = 1.0
-        self.flags = np.zeros(4, dtype=bool)  # taken, scanned, returned, item
+        self.flags = np.arange(4) < done  # taken, scanned, returned, item
         self.t = 0
 
     def _near_wall(self, margin: float = 0.3) -> bool:
@@ -95,7 +102,7 @@ class WarehouseRobotics(ContinuousGridWorld):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        self._reset_job()
+        self._reset_job(int((options or {}).get("subgoals_done", 0)))
         return super().reset(seed=seed, options=options)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

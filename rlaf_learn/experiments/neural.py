@@ -37,7 +37,7 @@ from rlaf_learn.experiments.checkpoint import Checkpoint
 from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.run_state import RunState
 from rlaf_learn.methods import get_method
-from rlaf_learn.tasks.product import TabularProduct
+from rlaf_learn.tasks.product import TabularProduct, coverage_start
 from rlaf_learn.tasks.solve import optimal_steps
 from rlaf_learn.tasks.task import is_user_env, neural_product
 from rlaf_spec.errors import RlafError
@@ -93,11 +93,12 @@ class NeuralRun(RunState):
 
     def _coverage_options(self, q: int) -> dict[str, Any] | None:
         """Reset options of a coverage start: a random point of a shipped env in DFA state
-        ``q``; ``None`` for a user's env, which starts as it starts (a DFA state drawn at
-        random could contradict its state: "has the key" without a key)."""
+        ``q`` (:func:`~rlaf_learn.tasks.product.coverage_start`); ``None`` for a user's env,
+        which starts as it starts (a DFA state drawn at random could contradict its state:
+        "has the key" without a key)."""
         if is_user_env(self.config.env):
             return None
-        return {"random_start": True, "dfa_state": q}
+        return coverage_start(self.product.dfa, q)
 
     @property
     def agent_steps(self) -> int:

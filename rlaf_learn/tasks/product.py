@@ -37,7 +37,7 @@ from rlaf_spec.analysis import distances, rejecting_sinks
 from rlaf_spec.errors import RlafError
 
 __all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "STOCHASTIC_METHODS",
-           "TabularProduct", "resolve_dfa"]
+           "TabularProduct", "coverage_start", "resolve_dfa"]
 
 #: The methods that train on a stochastic tabular model (a slippery FrozenLake): rewards
 #: keyed by (p, a) are expectations over the next state, segments and Q-learning sample
@@ -49,6 +49,16 @@ Labeller = Callable[[Any, dict[str, Any]], Collection[str]]
 SpecLike = DFA | Spec | str | os.PathLike[str] | None
 
 log = logging.getLogger(__name__)
+
+
+def coverage_start(dfa: DFA, q: int) -> dict[str, Any]:
+    """The reset options of a coverage start (DESIGN 5.1) of a :class:`ProductWrapper`
+    in DFA state ``q``: a random point of the env (``random_start``), the DFA state, and
+    the subgoals ``q`` has achieved (``dist(initial) - dist(q)``), with which an env that
+    keeps a state of its own matches it (the warehouse's job flags); envs that do not
+    know the options ignore them."""
+    d = distances(dfa)
+    return {"random_start": True, "dfa_state": q, "subgoals_done": int(d[dfa.initial] - d[q])}
 
 
 def _info_labels(obs: Any, info: dict[str, Any]) -> Collection[str]:
