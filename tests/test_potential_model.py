@@ -17,11 +17,11 @@ from gymnasium import spaces
 import rlaf_spec
 from rlaf_learn.agents.observations import obs_parts
 from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, encode_letter
+from rlaf_learn.feedback.potential import potential_reward
 from rlaf_learn.feedback.potential_model import (
     EndpointSegments,
     PotentialNet,
     fit_potential,
-    potential_reward,
     relative_scores,
     steps_potential,
 )
@@ -106,7 +106,7 @@ def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
     phi = steps_potential(net, fit, DFA, 1.0, 0.9)
     fn = potential_reward(DFA, phi, 1.0, 0.9)
     steps = DfaStepper(DFA)
-    flat = potential_reward(DFA, lambda obs, q: np.zeros(q.size), 1.0, 0.9)
+    flat = potential_reward(DFA, lambda obs, q, stored: np.zeros(q.size), 1.0, 0.9)
     buf = ReplayBuffer(50, PARTS, (1,), np.float32, steps, flat)
     xs = np.linspace(-0.9, 0.9, 20)
     q = 0

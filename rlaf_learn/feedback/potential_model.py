@@ -39,7 +39,8 @@ gamma)`` with ``steps`` that distance plus a typical subgoal gap per further DFA
 level: the form of the ``online`` value prior
 (:func:`rlaf_learn.methods.online.neural_potential`), with the learned distance
 in place of the env's, so that the reward's scale is that of the step cost
-whatever the margin.
+whatever the margin. The reward of replayed transitions under it is
+:func:`rlaf_learn.feedback.potential.potential_reward`.
 
 Input normalisation: the flat features (:meth:`ObsParts.features
 <rlaf_learn.agents.observations.ObsParts.features>`, bounded boxes already in
@@ -51,7 +52,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,7 +60,13 @@ from torch import nn
 
 from rlaf_learn.agents.encoders import Encoder, mlp
 from rlaf_learn.agents.observations import ObsParts
-from rlaf_learn.agents.replay import Transitions
+from rlaf_learn.feedback.potential import (
+    Potential,
+    done_states,
+    levels_beyond,
+    sink_states,
+    steps_value,
+)
 from rlaf_learn.feedback.preferences import Preferences, split
 from rlaf_learn.feedback.reward_config import PotentialConfig, RewardConfig, RewardDivergedError
 from rlaf_learn.feedback.reward_model import (
@@ -71,10 +77,9 @@ from rlaf_learn.feedback.reward_model import (
 )
 from rlaf_learn.feedback.scoring import level_table
 from rlaf_spec import DFA
-from rlaf_spec.analysis import distances, rejecting_sinks
 
 __all__ = ["EndpointSegments", "PotentialFit", "PotentialNet", "Scores", "check_finite",
-           "fit_potential", "potential_reward", "relative_scores", "steps_potential"]
+           "fit_potential", "relative_scores", "steps_potential"]
 
 @dataclass(frozen=True, eq=False)
 class EndpointSegments:
@@ -146,8 +151,7 @@ def relative_scores(dfa: DFA, segs: EndpointSegments, w_d: float = 1.0) -> Score
     ``w_s = w_d (2 cap + 1)``; a segment's score is ``S(end) - S(start)`` (module doc), so
     one more subgoal outranks any change of distance between the two ends."""
     levels = level_table(dfa)
-    sinks = np.zeros(dfa.states, bool)
-    sinks[list(rejecting_sinks(dfa))] = True
+    sinks = sink_states(dfa)
     d = np.concatenate([segs.start_d, segs.end_d])
     finite = d[np.isfinite(d)]
     cap = float(finite.max()) + 1.0 if finite.size else 1.0
@@ -350,53 +354,19 @@ def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return a, float(np.mean(y) - a * np.mean(x))
 
 
-def done_states(dfa: DFA) -> np.ndarray:
-    """``(Q,)`` bool: accepting or a rejecting sink (an episode ends on entering one)."""
-    done = np.zeros(dfa.states, bool)
-    done[list(dfa.accepting) + list(rejecting_sinks(dfa))] = True
-    return done
-
-
-def potential_reward(dfa: DFA, phi: Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray],
-                     step_cost: float, gamma: float
-                     ) -> Callable[[Transitions], np.ndarray]:
-    """The reward of replayed transitions under the potential ``phi`` (0 is put in done DFA
-    states here): ``-c + gamma phi(s', q') - phi(s, q)``, and ``-c gamma / (1 - gamma)``
-    more on entering a rejecting sink (what staying there for ever would cost)."""
-    c, g = step_cost, gamma
-    done = done_states(dfa)
-    sink = np.zeros(dfa.states, bool)
-    sink[list(rejecting_sinks(dfa))] = True
-
-    def masked(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        out = np.zeros(q.size)
-        live = ~done[q]
-        if live.any():
-            out[live] = phi({k: v[live] for k, v in obs.items()}, q[live])
-        return out
-
-    def reward(t: Transitions) -> np.ndarray:
-        base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
-        return base + g * masked(t.next_obs, t.next_q) - masked(t.obs, t.q)
-
-    return reward
-
-
 def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: float,
-                    gamma: float) -> Callable[[dict[str, np.ndarray], np.ndarray], np.ndarray]:
+                    gamma: float) -> Potential:
     """``phi(s, q) = -c (1 - gamma^steps) / (1 - gamma)`` with ``steps`` the learned distance
     to the next subgoal (``f`` mapped through the calibration, :attr:`PotentialFit.knots`;
-    at least 0), plus ``gap`` for every progress
-    level beyond that subgoal still to go (the ``online`` value prior's form, with the
-    learned distance in place of the env's)."""
-    c, g = step_cost, gamma
+    at least 0), plus ``gap`` for every progress level beyond that subgoal still to go (the
+    ``online`` value prior's form, :mod:`rlaf_learn.feedback.potential`, with the learned
+    distance in place of the env's)."""
     offset = np.asarray(fit.offset, dtype=np.float64)
     knots = [None if k is None else (np.asarray(k[0]), np.asarray(k[1])) for k in fit.knots]
-    dist = distances(dfa)
-    beyond = np.array([max(dist[q] - 1.0, 0.0) if math.isfinite(dist[q]) else 0.0
-                       for q in range(dfa.states)])
+    beyond = levels_beyond(dfa)
 
-    def phi(obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
+    def phi(obs: dict[str, np.ndarray], q: np.ndarray, stored: np.ndarray | None = None
+            ) -> np.ndarray:
         f = net.values(obs, q)
         learned = -(fit.scale * f + offset[q])
         for k in np.unique(q).tolist():
@@ -405,7 +375,7 @@ def steps_potential(net: PotentialNet, fit: PotentialFit, dfa: DFA, step_cost: f
                 at = q == k
                 learned[at] = -np.interp(f[at], kn[0], kn[1])
         steps = fit.gap * beyond[q] + np.maximum(learned, 0.0)
-        return -c * (1.0 - g ** steps) / (1.0 - g)
+        return steps_value(steps, step_cost, gamma)
 
     return phi
 

@@ -59,7 +59,8 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from rlaf_learn.agents.q_learning import QLearner, RewardTable
-from rlaf_learn.agents.replay import RewardFn, Transitions
+from rlaf_learn.agents.replay import RewardFn
+from rlaf_learn.feedback.potential import levels_beyond, potential_reward, steps_value
 from rlaf_learn.feedback.preferences import preferences
 from rlaf_learn.feedback.scoring import (
     ScoreWeights,
@@ -73,7 +74,6 @@ from rlaf_learn.methods.rlaf import check_distance
 from rlaf_learn.settings import require_fields
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
-from rlaf_spec.analysis import distances, rejecting_sinks
 
 if TYPE_CHECKING:
     import torch
@@ -266,15 +266,7 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
     (docs/results.md, the ablation of ``online``).
     """
     c, g = settings.step_cost, gamma
-    n_q = dfa.states
-    dist = distances(dfa)
-    done = np.zeros(n_q, bool)
-    done[list(dfa.accepting)] = True
-    sink = np.zeros(n_q, bool)
-    sink[list(rejecting_sinks(dfa))] = True
-    done |= sink
-    to_go = np.array([max(dist[q] - 1.0, 0.0) if np.isfinite(dist[q]) else 0.0
-                      for q in range(n_q)])
+    to_go = levels_beyond(dfa)
     kind = settings.distance or "graph"
     near = SubgoalDistance(dfa, env, kind)
     gap = float(env.subgoal_gap(kind)) if hasattr(env, "subgoal_gap") else 1.0
@@ -290,13 +282,9 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
             steps = own_gap * to_go[q] + near(obs, q, stored)
         else:
             steps = gap * to_go[q] + near(obs, q)
-        return np.where(done[q], 0.0, -c * (1.0 - g ** steps) / (1.0 - g))
+        return steps_value(steps, c, g)
 
-    def reward(t: Transitions) -> np.ndarray:
-        base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
-        return base + g * phi(t.next_obs, t.next_q, t.next_dist) - phi(t.obs, t.q, t.dist)
-
-    return reward
+    return potential_reward(dfa, phi, c, g)
 
 
 @register_method
