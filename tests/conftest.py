@@ -7,8 +7,11 @@ test that needs another product builds its own ``TabularProduct(model, dfa)``).
 
 from __future__ import annotations
 
+import sys
+import textwrap
 from collections.abc import Callable
 from functools import cache
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
@@ -70,3 +73,22 @@ def layout_bfs() -> Callable[[Layout, str], dict[tuple[int, int], int]]:
     """``layout_bfs(layout, prop)``: ``{(row, col): distance}`` to the nearest ``prop`` cell,
     by an independent breadth-first search on the layout (unreachable cells left out)."""
     return _layout_bfs
+
+
+@pytest.fixture
+def user_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                ) -> Callable[[dict[str, str]], Path]:
+    """``write({name: text})``: a user's files (env modules, specs) in an empty folder that
+    is the working directory and on ``sys.path``, as docs/your-environment.md sets one up;
+    a module of the same name imported by an earlier test is forgotten."""
+
+    def write(files: dict[str, str]) -> Path:
+        for name, text in files.items():
+            (tmp_path / name).write_text(textwrap.dedent(text))
+            if name.endswith(".py"):
+                monkeypatch.delitem(sys.modules, name[:-3], raising=False)
+        monkeypatch.chdir(tmp_path)
+        monkeypatch.syspath_prepend(str(tmp_path))
+        return tmp_path
+
+    return write

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
-import textwrap
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -85,13 +84,8 @@ STEPS_20 = QConfig(max_episode_steps=20)
 
 
 @pytest.fixture
-def folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    (tmp_path / "toys.py").write_text(textwrap.dedent(TOYS))
-    (tmp_path / "goal.ltl").write_text("task reach\nprops goal\nformula F goal\n")
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.delitem(sys.modules, "toys", raising=False)
-    return tmp_path
+def folder(user_folder: Callable[[dict[str, str]], Path]) -> Path:
+    return user_folder({"toys.py": TOYS, "goal.ltl": "task reach\nprops goal\nformula F goal\n"})
 
 
 def _summary(run: Path) -> dict[str, object]:
@@ -242,19 +236,15 @@ MINIGRID = Path(__file__).resolve().parents[1] / "docs" / "examples" / "minigrid
 
 
 @pytest.fixture
-def minigrid_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+def minigrid_folder(user_folder: Callable[[dict[str, str]], Path]) -> Path:
     """The worked example's files (docs/examples/minigrid) in an empty folder."""
     try:
         import minigrid  # noqa: F401
     except ImportError as exc:
         pytest.skip(f"minigrid is not installed (the minigrid extra; make test installs it): "
                     f"{exc}")
-    for name in ("minigrid_labels.py", "doorkey.ltl", "goal.ltl"):
-        (tmp_path / name).write_text((MINIGRID / name).read_text())
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.delitem(sys.modules, "minigrid_labels", raising=False)
-    return tmp_path
+    return user_folder({name: (MINIGRID / name).read_text()
+                        for name in ("minigrid_labels.py", "doorkey.ltl", "goal.ltl")})
 
 
 def test_the_minigrid_labeller_names_key_door_and_goal(minigrid_folder: Path) -> None:

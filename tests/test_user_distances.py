@@ -10,8 +10,7 @@ observations (a fact of the toy, not of the code under test).
 from __future__ import annotations
 
 import json
-import sys
-import textwrap
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -68,12 +67,8 @@ CELLS = {"key": 2, "goal": 5}
 
 
 @pytest.fixture
-def toys(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Any:
-    (tmp_path / "toys.py").write_text(textwrap.dedent(TOYS))
-    (tmp_path / "seq.ltl").write_text("task t\nprops key, goal\nformula seq(key, goal)\n")
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.delitem(sys.modules, "toys", raising=False)
+def toys(user_folder: Callable[[dict[str, str]], Path]) -> Any:
+    user_folder({"toys.py": TOYS, "seq.ltl": "task t\nprops key, goal\nformula seq(key, goal)\n"})
     import toys  # noqa: PLC0415 (written by the fixture)
     return toys
 
