@@ -11,17 +11,25 @@ its minimum.
     python benchmarks/potential_fit.py --env rlaf/DungeonQuestContinuous-v0
     python benchmarks/potential_fit.py --env rlaf/IronSwordContinuous-v0 --segments 500 \\
         --segment-length 30
+
+``--run DIR`` reads the potential of a ``static`` or ``dynamic`` run from its
+checkpoint instead (the last fit of a finished or interrupted run):
+
+    python benchmarks/potential_fit.py --run runs/bbc-dynamic
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
+from rlaf_learn.experiments.checkpoint import load_checkpoint
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.neural import NeuralRun
+from rlaf_learn.experiments.run_folder import read_config
 from rlaf_learn.feedback.potential_model import steps_potential
 from rlaf_learn.methods.rlaf import StaticSettings
 from rlaf_spec.analysis import distances
@@ -33,18 +41,32 @@ def main() -> None:
     ap.add_argument("--segments", type=int, default=None)
     ap.add_argument("--segment-length", type=int, default=None)
     ap.add_argument("--per-cell", type=int, default=4, help="grid points per cell and axis")
+    ap.add_argument("--run", type=Path, default=None,
+                    help="a static or dynamic run folder: its checkpoint's potential")
     a = ap.parse_args()
-    config = resolve(TrainConfig(env=a.env, method="static", settings=StaticSettings(
-        n_segments=a.segments, segment_length=a.segment_length)))
-    run = NeuralRun(config)
-    learner = run.learner
-    t0 = time.perf_counter()
-    learner.start(run.rng)
-    fit = learner.fit
-    s = config.method_settings
-    print(f"{a.env}: {s.n_segments} segments of {s.segment_length} steps "
-          f"({learner.env_steps} env steps), fit in {time.perf_counter() - t0:.1f} s, "
-          f"held-out accuracy {fit.heldout_accuracy:.3f}, gap {fit.gap:.1f} steps")
+    if a.run is not None:
+        config = read_config(a.run, "")
+        run = NeuralRun(config)
+        run.load(load_checkpoint(a.run))
+        learner = run.learner
+        if learner is None or learner.fit is None:
+            raise SystemExit(f"{a.run} is not a static or dynamic run with a fitted potential")
+        fit = learner.fit
+        print(f"{config.env}: {config.method} at {run.env_steps} env steps, "
+              f"{learner.fits} fits of {learner.segments.n} segments, held-out accuracy "
+              f"{fit.heldout_accuracy:.3f}, gap {fit.gap:.1f} steps")
+    else:
+        config = resolve(TrainConfig(env=a.env, method="static", settings=StaticSettings(
+            n_segments=a.segments, segment_length=a.segment_length)))
+        run = NeuralRun(config)
+        learner = run.learner
+        t0 = time.perf_counter()
+        learner.start(run.rng)
+        fit = learner.fit
+        s = config.method_settings
+        print(f"{a.env}: {s.n_segments} segments of {s.segment_length} steps "
+              f"({learner.env_steps} env steps), fit in {time.perf_counter() - t0:.1f} s, "
+              f"held-out accuracy {fit.heldout_accuracy:.3f}, gap {fit.gap:.1f} steps")
     env = run.product.unwrapped
     w, h, k = env.layout.width, env.layout.height, a.per_cell
     xs = (np.arange(w * k) + 0.5) / k
