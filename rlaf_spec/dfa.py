@@ -34,7 +34,7 @@ import gc
 import itertools
 import json
 import math
-from collections.abc import Collection, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -267,32 +267,20 @@ class _GuardTable:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
         if u < 0:
             return {} if u == INVALID else {u: TRUE}
-        memo, nodes, mk, unique = self._reach, self.dfa.nodes, self.m.mk, self.m._unique
-        stack = [u]
-        while stack:
-            n = stack[-1]
-            if n in memo:
-                stack.pop()
-                continue
-            var, lo, hi = nodes[n]
-            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
-            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
-            if low is None or high is None:
-                if high is None:
-                    stack.append(hi)
-                if low is None:
-                    stack.append(lo)
-                continue
-            stack.pop()
-            # mk(var, g, h), with the unique table's hit (the usual case) inlined;
-            # (g == h: no such entry, and mk returns g.)
-            out = {t: unique.get((var, g, h)) or mk(var, g, h)
-                   for t, g in low.items() for h in (high.get(t, FALSE),)}
-            for t, h in high.items():
-                if t not in low:
-                    out[t] = unique.get((var, FALSE, h)) or mk(var, FALSE, h)
-            memo[n] = out
-        return memo[u]
+        return _bottom_up(self.dfa.nodes, self._reach, u, TRUE, self._reach_node)
+
+    def _reach_node(self, n: int, low: dict[int, int], high: dict[int, int]) -> dict[int, int]:
+        """:meth:`reach` of node ``n`` from its children's: ``mk(var, g, h)`` per target."""
+        var = self.dfa.nodes[n][0]
+        mk, unique = self.m.mk, self.m._unique
+        # mk(var, g, h), with the unique table's hit (the usual case) inlined;
+        # (g == h: no such entry, and mk returns g.)
+        out = {t: unique.get((var, g, h)) or mk(var, g, h)
+               for t, g in low.items() for h in (high.get(t, FALSE),)}
+        for t, h in high.items():
+            if t not in low:
+                out[t] = unique.get((var, FALSE, h)) or mk(var, FALSE, h)
+        return out
 
     def dsts(self, q: int) -> list[int]:
         """The states one letter leads to from ``q``, in increasing order."""
@@ -329,42 +317,30 @@ class _GuardTable:
         """
         if u < 0:
             return () if u == INVALID else (u,)
-        dom, nodes, boths = self._dom, self.dfa.nodes, self._both
-        stack = [u]
-        while stack:
-            n = stack[-1]
-            if n in dom:
-                stack.pop()
+        return _bottom_up(self.dfa.nodes, self._dom, u, u, self._dominate_node)
+
+    def _dominate_node(self, n: int, low: dict[int, int], high: dict[int, int]) -> dict[int, int]:
+        """:meth:`targets` of node ``n`` from its children's: each target's dominator."""
+        nodes, dom = self.dfa.nodes, self._dom
+        _, lo, hi = nodes[n]
+        doms = dict.fromkeys(low, lo)
+        both = self._both[n] = set()
+        for t in high:
+            if t not in doms:
+                doms[t] = hi
                 continue
-            _, lo, hi = nodes[n]
-            low = dom.get(lo) if lo >= 0 else (() if lo == INVALID else (lo,))
-            high = dom.get(hi) if hi >= 0 else (() if hi == INVALID else (hi,))
-            if low is None or high is None:
-                if high is None:
-                    stack.append(hi)
-                if low is None:
-                    stack.append(lo)
-                continue
-            stack.pop()
-            doms = dict.fromkeys(low, lo)
-            both = boths[n] = set()
-            for t in high:
-                if t not in doms:
-                    doms[t] = hi
-                    continue
-                both.add(t)
-                # The meet: the highest node on both dominator chains of t, from lo
-                # and from hi (walked level by level), or -1 if they share none.
-                x, y = lo, hi
-                while x >= 0 and y >= 0 and x != y:
-                    vx, vy = nodes[x][0], nodes[y][0]
-                    if vx <= vy:
-                        x = dom[x][t]
-                    if vy <= vx:
-                        y = dom[y][t]
-                doms[t] = x if x == y and x >= 0 else -1
-            dom[n] = doms
-        return dom[u]
+            both.add(t)
+            # The meet: the highest node on both dominator chains of t, from lo
+            # and from hi (walked level by level), or -1 if they share none.
+            x, y = lo, hi
+            while x >= 0 and y >= 0 and x != y:
+                vx, vy = nodes[x][0], nodes[y][0]
+                if vx <= vy:
+                    x = dom[x][t]
+                if vy <= vx:
+                    y = dom[y][t]
+            doms[t] = x if x == y and x >= 0 else -1
+        return doms
 
     def piece(self, u: int, t: int, texts: bool) -> tuple[Any, Sequence[Any]]:
         """The guard from diagram ref ``u`` to leaf ``t`` as ``(prefix, base)``.
@@ -544,43 +520,31 @@ class _GuardTable:
         """
         if u < 0:
             return {} if u == INVALID else {u: ()}
-        memo, nodes, literal = self._factor_map, self.dfa.nodes, self._literal_bdds
+        return _bottom_up(self.dfa.nodes, self._factor_map, u, (), self._split_node)
+
+    def _split_node(self, n: int, low: dict[int, tuple[int, ...]],
+                    high: dict[int, tuple[int, ...]]) -> dict[int, tuple[int, ...]]:
+        """:meth:`factor_map` of node ``n`` from its children's."""
+        var = self.dfa.nodes[n][0]
+        neg, pos = self._literal_bdds[var]
         merge = self._merge
-        stack = [u]
-        while stack:
-            n = stack[-1]
-            if n in memo:
-                stack.pop()
-                continue
-            var, lo, hi = nodes[n]
-            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: ()})
-            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: ()})
-            if low is None or high is None:
-                if high is None:
-                    stack.append(hi)
-                if low is None:
-                    stack.append(lo)
-                continue
-            stack.pop()
-            neg, pos = literal[var]
-            out = {}
-            for t, d0 in low.items():
-                d1 = high.get(t)
-                if d1 is None:
-                    out[t] = (neg, *d0)
-                elif d0 == d1:
-                    out[t] = d0
-                else:
-                    key = (var, d0, d1)
-                    f = merge.get(key)
-                    if f is None:
-                        f = merge[key] = self._merged(var, d0, d1)
-                    out[t] = f
-            for t, d1 in high.items():
-                if t not in low:
-                    out[t] = (pos, *d1)
-            memo[n] = out
-        return memo[u]
+        out = {}
+        for t, d0 in low.items():
+            d1 = high.get(t)
+            if d1 is None:
+                out[t] = (neg, *d0)
+            elif d0 == d1:
+                out[t] = d0
+            else:
+                key = (var, d0, d1)
+                f = merge.get(key)
+                if f is None:
+                    f = merge[key] = self._merged(var, d0, d1)
+                out[t] = f
+        for t, d1 in high.items():
+            if t not in low:
+                out[t] = (pos, *d1)
+        return out
 
     def _merged(self, x: int, d0: tuple[int, ...], d1: tuple[int, ...]) -> tuple[int, ...]:
         """The factors of ``x ? (product of d1) : (product of d0)``, for ``d0 != d1``.
@@ -710,6 +674,34 @@ def _join(a: Any, b: Any) -> Any:
     if isinstance(a, tuple):
         return a + b
     return a + " & " + b if a and b else a or b
+
+
+def _bottom_up(nodes: Sequence[Node], memo: dict[int, Any], u: int, unit: Any,
+               combine: Callable[[int, Any, Any], Any]) -> Any:
+    """``memo[u]`` for diagram node ``u``, the nodes below it first (an explicit stack).
+
+    The one post-order walk of the guard tables: a node's value is
+    ``combine(n, low, high)`` of its children's, a leaf's ``{leaf: unit}``
+    (``{}`` for INVALID); every node's value is memoised in ``memo``.
+    """
+    stack = [u]
+    while stack:
+        n = stack[-1]
+        if n in memo:
+            stack.pop()
+            continue
+        _, lo, hi = nodes[n]
+        low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: unit})
+        high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: unit})
+        if low is None or high is None:
+            if high is None:
+                stack.append(hi)
+            if low is None:
+                stack.append(lo)
+            continue
+        stack.pop()
+        memo[n] = combine(n, low, high)
+    return memo[u]
 
 
 @contextmanager
