@@ -624,11 +624,28 @@ class _GuardTable:
         thousands of containers that never form a cycle, which the collector
         would otherwise re-scan as they grow, for nothing (a third of the
         time on the largest DFAs).  Reference counting frees memory as usual.
+        Once every text is memoised, the scratch tables that built them are
+        dropped (:meth:`_drop_scratch`), before the collector runs again.
         """
         with _collector_paused():
             text = self.text
-            return [(q, dst, text(q, dst)) for q in range(self.dfa.states)
-                    for dst in self.dsts(q)]
+            out = [(q, dst, text(q, dst)) for q in range(self.dfa.states)
+                   for dst in self.dsts(q)]
+            self._drop_scratch()
+            return out
+
+    def _drop_scratch(self) -> None:
+        """Empty the memos of pieces, factor sets and their texts, per (node, target).
+
+        They only serve to build the texts of :meth:`text`, now all memoised,
+        and on the largest DFAs they are a million tuples (746,372 factor
+        sets on respavoid_8), which the collector's first passes after the
+        pause would traverse for nothing: freeing them is cheaper.  A later
+        :meth:`covers` rebuilds what it needs; ``_factor_cover`` stays (the
+        keys of ``_cover_texts`` are the ids of its lists).
+        """
+        for memo in (self._factor_map, self._merge, self._texts, self._g_texts, self._paths):
+            memo.clear()
 
     def text(self, q: int, dst: int) -> str:
         """The guard of ``q -> dst`` as text (memoised)."""
