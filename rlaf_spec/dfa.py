@@ -258,6 +258,7 @@ class _GuardTable:
         self._g_texts: dict[tuple[int, ...], Sequence[str]] = {}
         self._text: dict[tuple[int, int], str] = {}
         self._lits = literals(dfa.props)
+        self._shared = _entered_twice(dfa.nodes, dfa.roots)
         mk = self.m.mk
         # Per proposition index: (the BDD of its negative literal, of its positive one).
         self._literal_bdds = [(mk(v, TRUE, FALSE), mk(v, FALSE, TRUE))
@@ -356,13 +357,18 @@ class _GuardTable:
         cover of ``c`` cubes costs ``k`` short concatenations, not ``k * c``;
         the cubes are joined to their prefix once, where a product needs them
         or where the guard is written.  ``""`` is the empty cube's text.
+        Pieces are memoised only on the nodes that two paths enter
+        (``_shared``): a node with one parent is reached through it alone, so
+        a second guard to the same target stops at a memoised piece above.
         """
         empty: Any = "" if texts else ()
         if u < 0:
             return empty, (empty,)
-        self.targets(u)
-        memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
         nodes, both, dom, hub = self.dfa.nodes, self._both, self._dom, _HUB
+        if u not in dom:
+            self.targets(u)
+        memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
+        shared = self._shared
         chain = []
         n = u
         while n >= 0:
@@ -384,8 +390,12 @@ class _GuardTable:
         neg, pos = self._lits
         for n, d, two, row in reversed(chain):
             if two:
-                fs = self.factor_map(n)[t] if d < 0 else self.factors(self._path(n, d, t))
-                whole = self.cover_texts(fs) if texts else self.cover(fs)
+                if d < 0:
+                    fs = (self._factor_map.get(n) or self.factor_map(n))[t]
+                else:
+                    fs = self.factors(self._path(n, d, t))
+                whole = ((self._g_texts.get(fs) or self.cover_texts(fs)) if texts
+                         else self.cover(fs))
                 if d < 0:
                     base = whole
                 else:
@@ -399,9 +409,10 @@ class _GuardTable:
                     prefix = lit + " & " + prefix if prefix else lit
                 else:
                     prefix = ((var, d != lo),) + prefix
-            if row is None:
-                row = memo[n] = {}
-            row[t] = (prefix, base)
+            if row is not None:
+                row[t] = (prefix, base)
+            elif n in shared:
+                memo[n] = {t: (prefix, base)}
         return prefix, base
 
     def _path(self, u: int, d: int, t: int) -> int:
@@ -472,36 +483,33 @@ class _GuardTable:
         hit = self._g_texts.get(factors)
         if hit is not None:
             return hit
-        memo = self._factor_texts
-        parts = []
+        memo, factor_texts = self._factor_texts, self._factor_texts_of
+        # Runs of one-cube factors (literals, mostly) are joined once, not per cube.
+        groups: list[Sequence[str]] = []
+        run: list[str] = []
         for f in factors:
-            part = memo.get(f)
-            if part is None:
-                cover = self._factor_cover.get(f)
-                if cover is None:
-                    cover = self._factor_cover[f] = self.m.isop(f, f)
-                part = memo[f] = self._texts_of(cover)
-            parts.append(part)
-        if len(parts) == 1:
-            hit = parts[0]
-        else:
-            # Runs of one-cube factors (literals, mostly) are joined once, not per cube.
-            groups: list[Sequence[str]] = []
-            run: list[str] = []
-            for part in parts:
-                if len(part) == 1:
-                    run.append(part[0])
-                    continue
-                if run:
-                    groups.append((" & ".join(run),))
-                    run = []
-                groups.append(part)
+            part = memo.get(f) or factor_texts(f)
+            if len(part) == 1:
+                run.append(part[0])
+                continue
             if run:
                 groups.append((" & ".join(run),))
-            hit = (groups[0] if len(groups) == 1
-                   else tuple([" & ".join(p) for p in itertools.product(*groups)]))
+                run = []
+            groups.append(part)
+        if run:
+            groups.append((" & ".join(run),))
+        hit = (groups[0] if len(groups) == 1
+               else tuple([" & ".join(p) for p in itertools.product(*groups)]))
         self._g_texts[factors] = hit
         return hit
+
+    def _factor_texts_of(self, f: int) -> list[str]:
+        """The cube texts of factor ``f``'s cover (memoised, as is the cover)."""
+        cover = self._factor_cover.get(f)
+        if cover is None:
+            cover = self._factor_cover[f] = self.m.isop(f, f)
+        out = self._factor_texts[f] = self._texts_of(cover)
+        return out
 
     def factor_map(self, u: int) -> dict[int, tuple[int, ...]]:
         """``{leaf ref: factors(reach(u)[leaf])}``, computed on the diagram itself.
@@ -691,6 +699,17 @@ def _join(a: Any, b: Any) -> Any:
     if isinstance(a, tuple):
         return a + b
     return a + " & " + b if a and b else a or b
+
+
+def _entered_twice(nodes: Sequence[Node], roots: Sequence[int]) -> set[int]:
+    """The diagram nodes with two or more entries: parents' branches and states' roots."""
+    once: set[int] = set()
+    twice: set[int] = set()
+    for u in itertools.chain(roots, itertools.chain.from_iterable(
+            (lo, hi) for _, lo, hi in nodes)):
+        if u >= 0:
+            (twice if u in once else once).add(u)
+    return twice
 
 
 def _bottom_up(nodes: Sequence[Node], memo: dict[int, Any], u: int, unit: Any,
