@@ -202,8 +202,7 @@ class DFA:
             "states": self.states,
             "initial": self.initial,
             "accepting": sorted(self.accepting),
-            "transitions": [{"src": q, "dst": dst, "guard": guard}
-                            for q, dst, guard in _guards(self).edges()],
+            "transitions": _transition_dicts(_guards(self)),
         }
         if self.exclusive:
             out["exclusive"] = [sorted(g) for g in self.exclusive]
@@ -243,7 +242,9 @@ class _GuardTable:
         self._reach: dict[int, dict[int, int]] = {}
         self._covers: dict[int, dict[int, list[Cube]]] = {}
         self._dom: dict[int, dict[int, int]] = {}  # node -> {target: dominator node or leaf}
-        self._both: dict[int, set[int]] = {}  # node -> targets below both branches
+        # node -> targets below both branches (as dict keys: a dict of ints, unlike a
+        # set, is not tracked by the garbage collector; nor are _text's rows).
+        self._both: dict[int, dict[int, None]] = {}
         self._paths: dict[tuple[int, int], int] = {}
         self._cubes: dict[int, dict[int, list[Cube]]] = {}
         self._texts: dict[int, dict[int, list[str]]] = {}
@@ -256,7 +257,7 @@ class _GuardTable:
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
         self._g_texts: dict[tuple[int, ...], Sequence[str]] = {}
-        self._text: dict[tuple[int, int], str] = {}
+        self._text: dict[int, dict[int, str]] = {}  # q -> {dst: guard text}
         self._lits = literals(dfa.props)
         self._shared = _entered_twice(dfa.nodes, dfa.roots)
         mk = self.m.mk
@@ -325,12 +326,13 @@ class _GuardTable:
         nodes, dom = self.dfa.nodes, self._dom
         _, lo, hi = nodes[n]
         doms = dict.fromkeys(low, lo)
-        both = self._both[n] = set()
+        both: dict[int, None] = {}
+        self._both[n] = both
         for t in high:
             if t not in doms:
                 doms[t] = hi
                 continue
-            both.add(t)
+            both[t] = None
             # The meet: the highest node on both dominator chains of t, from lo
             # and from hi (walked level by level), or -1 if they share none.
             x, y = lo, hi
@@ -657,8 +659,10 @@ class _GuardTable:
 
     def text(self, q: int, dst: int) -> str:
         """The guard of ``q -> dst`` as text (memoised)."""
-        key = (q, dst)
-        hit = self._text.get(key)
+        row = self._text.get(q)
+        if row is None:
+            row = self._text[q] = {}
+        hit = row.get(dst)
         if hit is None:
             if self.invalid == FALSE:
                 prefix, base = self.piece(self.dfa.roots[q], leaf(dst), True)
@@ -671,7 +675,7 @@ class _GuardTable:
                     hit = " | ".join(base)
             else:
                 hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
-            self._text[key] = hit
+            row[dst] = hit
         return hit
 
     def _texts_of(self, cover: list[Cube]) -> list[str]:
@@ -750,6 +754,12 @@ def _collector_paused() -> Iterator[None]:
     finally:
         if running:
             gc.enable()
+
+
+def _transition_dicts(table: _GuardTable) -> list[dict[str, Any]]:
+    """``to_json``'s transitions, built in the collector pause of the edges (see edges)."""
+    with _collector_paused():
+        return [{"src": q, "dst": dst, "guard": guard} for q, dst, guard in table.edges()]
 
 
 @lru_cache(maxsize=8)
