@@ -264,6 +264,8 @@ class _GuardTable:
         # Per proposition index: (the BDD of its negative literal, of its positive one).
         self._literal_bdds = [(mk(v, TRUE, FALSE), mk(v, FALSE, TRUE))
                               for v in range(len(dfa.props))]
+        # The same as one-factor tuples, to put in front of a branch's factors.
+        self._literal_factor = [((f0,), (f1,)) for f0, f1 in self._literal_bdds]
 
     def reach(self, u: int) -> dict[int, int]:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
@@ -536,13 +538,13 @@ class _GuardTable:
                     high: dict[int, tuple[int, ...]]) -> dict[int, tuple[int, ...]]:
         """:meth:`factor_map` of node ``n`` from its children's."""
         var = self.dfa.nodes[n][0]
-        neg, pos = self._literal_bdds[var]
+        neg, pos = self._literal_factor[var]
         merge = self._merge
         out = {}
         for t, d0 in low.items():
             d1 = high.get(t)
             if d1 is None:
-                out[t] = (neg, *d0)
+                out[t] = neg + d0
             elif d0 == d1:
                 out[t] = d0
             else:
@@ -553,7 +555,7 @@ class _GuardTable:
                 out[t] = f
         for t, d1 in high.items():
             if t not in low:
-                out[t] = (pos, *d1)
+                out[t] = pos + d1
         return out
 
     def _merged(self, x: int, d0: tuple[int, ...], d1: tuple[int, ...]) -> tuple[int, ...]:
