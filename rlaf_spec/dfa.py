@@ -260,6 +260,7 @@ class _GuardTable:
         self._text: dict[int, dict[int, str]] = {}  # q -> {dst: guard text}
         self._lits = literals(dfa.props)
         self._shared = _entered_twice(dfa.nodes, dfa.roots)
+        self._levels = [var for var, _, _ in dfa.nodes]  # per node: its proposition index
         mk = self.m.mk
         # Per proposition index: (the BDD of its negative literal, of its positive one).
         self._literal_bdds = [(mk(v, TRUE, FALSE), mk(v, FALSE, TRUE))
@@ -325,8 +326,8 @@ class _GuardTable:
 
     def _dominate_node(self, n: int, low: dict[int, int], high: dict[int, int]) -> dict[int, int]:
         """:meth:`targets` of node ``n`` from its children's: each target's dominator."""
-        nodes, dom = self.dfa.nodes, self._dom
-        _, lo, hi = nodes[n]
+        level, dom = self._levels, self._dom
+        _, lo, hi = self.dfa.nodes[n]
         doms = dict.fromkeys(low, lo)
         both: dict[int, None] = {}
         self._both[n] = both
@@ -339,7 +340,7 @@ class _GuardTable:
             # and from hi (walked level by level), or -1 if they share none.
             x, y = lo, hi
             while x >= 0 and y >= 0 and x != y:
-                vx, vy = nodes[x][0], nodes[y][0]
+                vx, vy = level[x], level[y]
                 if vx <= vy:
                     x = dom[x][t]
                 if vy <= vx:
