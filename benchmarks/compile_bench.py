@@ -31,6 +31,13 @@ Usage::
     .venv/bin/python benchmarks/compile_bench.py [--quick] [--timeout 60] [--runs 5]
         [--mona-timeout 30] [--scale-only] [--no-reference] [--markdown docs/benchmarks-compile.md]
     .venv/bin/python benchmarks/compile_bench.py --fuzz 2000
+    .venv/bin/python benchmarks/compile_bench.py --json-digests before.json  # then after.json
+
+``--json-digests FILE`` writes the SHA-256 of ``json.dumps(dfa.to_json())``
+for each DFA of a fixed set (the public and scale formulas, our families,
+the shipped specs, 400 fuzz formulas and 100 with exclusive letters): run it
+on two checkouts and compare the files to show a serialiser change leaves
+the JSON byte-identical.
 
 The scale section gives wall and CPU times side by side (ours: this
 process's CPU time; MONA: its process's, from ``getrusage``): on shared
@@ -41,6 +48,8 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
+import json
 import math
 import os
 import platform
@@ -351,9 +360,14 @@ def main() -> int:
     ap.add_argument("--fuzz", type=int, metavar="N",
                     help="instead: compile N generated formulas (every operator, nesting "
                          "up to 20,000 deep, repeat counts up to 1,000) and report outcomes")
+    ap.add_argument("--json-digests", type=Path, metavar="FILE",
+                    help="instead: write the SHA-256 of each DFA's to_json (a fixed set of "
+                         "formulas, specs and fuzz formulas) to FILE, to compare checkouts")
     args = ap.parse_args()
     if args.fuzz:
         return fuzz(args.fuzz)
+    if args.json_digests:
+        return json_digests(args.json_digests)
 
     ref: Reference | None = None
     ref_note = ""
@@ -724,6 +738,54 @@ def fuzz(n: int) -> int:
     for line in bad:
         print("  FAILED", line)
     return 1 if bad else 0
+
+
+
+# -- JSON digests (--json-digests FILE): is a serialiser change byte-identical? ------
+
+JSON_DIGEST_MAX_EDGES = 300_000
+
+
+def _digest_members() -> list[tuple[str, Callable[[], rlaf_spec.DFA]]]:
+    """(id, how to build the DFA) for the DFAs whose JSON ``--json-digests`` hashes."""
+    members: list[tuple[str, Callable[[], rlaf_spec.DFA]]] = []
+    for tsv in (PUBLIC, SCALE_TSV):
+        with tsv.open(newline="") as fh:
+            members += [(r["id"], partial(rlaf_spec.compile, r["formula"]))
+                        for r in csv.DictReader(fh, delimiter="\t")]
+    members += [(ident, partial(rlaf_spec.compile, text)) for _, ident, text, _ in own_families()]
+    for path in sorted((ROOT / "specs").glob("*.ltl")):
+        members.append((f"spec {path.stem}", partial(_spec_dfa, path)))
+    members += [(f"fuzz {seed}", partial(rlaf_spec.compile, fuzz_formula(seed), max_states=5000))
+                for seed in range(400)]
+    members += [(f"fuzz {seed} exclusive", partial(
+        rlaf_spec.compile, fuzz_formula(seed), props=_PROPS + ["e"], max_states=5000,
+        exclusive=[_PROPS[:2] if seed % 2 else _PROPS[2:]])) for seed in range(1000, 1100)]
+    return members
+
+
+def json_digests(out: Path) -> int:
+    """Write ``{id: SHA-256 of json.dumps(to_json(), sort_keys=True)}`` for the digest set.
+
+    DFAs past 300,000 edges and formulas the compiler refuses are left out
+    (the same ones on any checkout).
+    """
+    from rlaf_spec import dfa as dfa_module
+
+    digests = {}
+    for ident, build in _digest_members():
+        try:
+            dfa = build()
+        except rlaf_spec.SpecError:
+            continue
+        if dfa.edge_count() > JSON_DIGEST_MAX_EDGES:
+            continue
+        text = json.dumps(dfa.to_json(), sort_keys=True)
+        dfa_module._guards.cache_clear()  # the tables of the large DFAs are big
+        digests[ident] = hashlib.sha256(text.encode()).hexdigest()
+    out.write_text(json.dumps(digests, indent=0, sort_keys=True) + "\n")
+    print(f"{len(digests)} DFAs' JSON digests written to {out}")
+    return 0
 
 
 if __name__ == "__main__":
