@@ -648,11 +648,11 @@ class _GuardTable:
             return out
 
     def _drop_scratch(self) -> None:
-        """Empty the memos of pieces, factor sets and their texts, per (node, target).
+        """Empty the memos of pieces, factor tuples and their texts, per (node, target).
 
         They only serve to build the texts of :meth:`text`, now all memoised,
         and on the largest DFAs they are a million tuples (746,372 factor
-        sets on respavoid_8), which the collector's first passes after the
+        tuples on respavoid_8), which the collector's first passes after the
         pause would traverse for nothing: freeing them is cheaper.  A later
         :meth:`covers` rebuilds what it needs; ``_factor_cover`` stays (the
         keys of ``_cover_texts`` are the ids of its lists).
