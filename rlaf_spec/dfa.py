@@ -34,7 +34,7 @@ import gc
 import itertools
 import json
 import math
-from collections.abc import Collection, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -202,8 +202,7 @@ class DFA:
             "states": self.states,
             "initial": self.initial,
             "accepting": sorted(self.accepting),
-            "transitions": [{"src": q, "dst": dst, "guard": guard}
-                            for q, dst, guard in _guards(self).edges()],
+            "transitions": _transition_dicts(_guards(self)),
         }
         if self.exclusive:
             out["exclusive"] = [sorted(g) for g in self.exclusive]
@@ -243,7 +242,9 @@ class _GuardTable:
         self._reach: dict[int, dict[int, int]] = {}
         self._covers: dict[int, dict[int, list[Cube]]] = {}
         self._dom: dict[int, dict[int, int]] = {}  # node -> {target: dominator node or leaf}
-        self._both: dict[int, set[int]] = {}  # node -> targets below both branches
+        # node -> targets below both branches (as dict keys: a dict of ints, unlike a
+        # set, is not tracked by the garbage collector; nor are _text's rows).
+        self._both: dict[int, dict[int, None]] = {}
         self._paths: dict[tuple[int, int], int] = {}
         self._cubes: dict[int, dict[int, list[Cube]]] = {}
         self._texts: dict[int, dict[int, list[str]]] = {}
@@ -256,43 +257,35 @@ class _GuardTable:
         self._factor_cover: dict[int, list[Cube]] = {}
         self._factor_texts: dict[int, list[str]] = {}
         self._g_texts: dict[tuple[int, ...], Sequence[str]] = {}
-        self._text: dict[tuple[int, int], str] = {}
+        self._text: dict[int, dict[int, str]] = {}  # q -> {dst: guard text}
         self._lits = literals(dfa.props)
+        self._shared = _entered_twice(dfa.nodes, dfa.roots)
+        self._levels = [var for var, _, _ in dfa.nodes]  # per node: its proposition index
         mk = self.m.mk
         # Per proposition index: (the BDD of its negative literal, of its positive one).
         self._literal_bdds = [(mk(v, TRUE, FALSE), mk(v, FALSE, TRUE))
                               for v in range(len(dfa.props))]
+        # The same as one-factor tuples, to put in front of a branch's factors.
+        self._literal_factor = [((f0,), (f1,)) for f0, f1 in self._literal_bdds]
 
     def reach(self, u: int) -> dict[int, int]:
         """``{leaf ref: BDD of the letters that lead from diagram ref u to it}``."""
         if u < 0:
             return {} if u == INVALID else {u: TRUE}
-        memo, nodes, mk, unique = self._reach, self.dfa.nodes, self.m.mk, self.m._unique
-        stack = [u]
-        while stack:
-            n = stack[-1]
-            if n in memo:
-                stack.pop()
-                continue
-            var, lo, hi = nodes[n]
-            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: TRUE})
-            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: TRUE})
-            if low is None or high is None:
-                if high is None:
-                    stack.append(hi)
-                if low is None:
-                    stack.append(lo)
-                continue
-            stack.pop()
-            # mk(var, g, h), with the unique table's hit (the usual case) inlined;
-            # (g == h: no such entry, and mk returns g.)
-            out = {t: unique.get((var, g, h)) or mk(var, g, h)
-                   for t, g in low.items() for h in (high.get(t, FALSE),)}
-            for t, h in high.items():
-                if t not in low:
-                    out[t] = unique.get((var, FALSE, h)) or mk(var, FALSE, h)
-            memo[n] = out
-        return memo[u]
+        return _bottom_up(self.dfa.nodes, self._reach, u, TRUE, self._reach_node)
+
+    def _reach_node(self, n: int, low: dict[int, int], high: dict[int, int]) -> dict[int, int]:
+        """:meth:`reach` of node ``n`` from its children's: ``mk(var, g, h)`` per target."""
+        var = self.dfa.nodes[n][0]
+        mk, unique = self.m.mk, self.m._unique
+        # mk(var, g, h), with the unique table's hit (the usual case) inlined;
+        # (g == h: no such entry, and mk returns g.)
+        out = {t: unique.get((var, g, h)) or mk(var, g, h)
+               for t, g in low.items() for h in (high.get(t, FALSE),)}
+        for t, h in high.items():
+            if t not in low:
+                out[t] = unique.get((var, FALSE, h)) or mk(var, FALSE, h)
+        return out
 
     def dsts(self, q: int) -> list[int]:
         """The states one letter leads to from ``q``, in increasing order."""
@@ -329,42 +322,31 @@ class _GuardTable:
         """
         if u < 0:
             return () if u == INVALID else (u,)
-        dom, nodes, boths = self._dom, self.dfa.nodes, self._both
-        stack = [u]
-        while stack:
-            n = stack[-1]
-            if n in dom:
-                stack.pop()
+        return _bottom_up(self.dfa.nodes, self._dom, u, u, self._dominate_node)
+
+    def _dominate_node(self, n: int, low: dict[int, int], high: dict[int, int]) -> dict[int, int]:
+        """:meth:`targets` of node ``n`` from its children's: each target's dominator."""
+        level, dom = self._levels, self._dom
+        _, lo, hi = self.dfa.nodes[n]
+        doms = dict.fromkeys(low, lo)
+        both: dict[int, None] = {}
+        self._both[n] = both
+        for t in high:
+            if t not in doms:
+                doms[t] = hi
                 continue
-            _, lo, hi = nodes[n]
-            low = dom.get(lo) if lo >= 0 else (() if lo == INVALID else (lo,))
-            high = dom.get(hi) if hi >= 0 else (() if hi == INVALID else (hi,))
-            if low is None or high is None:
-                if high is None:
-                    stack.append(hi)
-                if low is None:
-                    stack.append(lo)
-                continue
-            stack.pop()
-            doms = dict.fromkeys(low, lo)
-            both = boths[n] = set()
-            for t in high:
-                if t not in doms:
-                    doms[t] = hi
-                    continue
-                both.add(t)
-                # The meet: the highest node on both dominator chains of t, from lo
-                # and from hi (walked level by level), or -1 if they share none.
-                x, y = lo, hi
-                while x >= 0 and y >= 0 and x != y:
-                    vx, vy = nodes[x][0], nodes[y][0]
-                    if vx <= vy:
-                        x = dom[x][t]
-                    if vy <= vx:
-                        y = dom[y][t]
-                doms[t] = x if x == y and x >= 0 else -1
-            dom[n] = doms
-        return dom[u]
+            both[t] = None
+            # The meet: the highest node on both dominator chains of t, from lo
+            # and from hi (walked level by level), or -1 if they share none.
+            x, y = lo, hi
+            while x >= 0 and y >= 0 and x != y:
+                vx, vy = level[x], level[y]
+                if vx <= vy:
+                    x = dom[x][t]
+                if vy <= vx:
+                    y = dom[y][t]
+            doms[t] = x if x == y and x >= 0 else -1
+        return doms
 
     def piece(self, u: int, t: int, texts: bool) -> tuple[Any, Sequence[Any]]:
         """The guard from diagram ref ``u`` to leaf ``t`` as ``(prefix, base)``.
@@ -380,13 +362,18 @@ class _GuardTable:
         cover of ``c`` cubes costs ``k`` short concatenations, not ``k * c``;
         the cubes are joined to their prefix once, where a product needs them
         or where the guard is written.  ``""`` is the empty cube's text.
+        Pieces are memoised only on the nodes that two paths enter
+        (``_shared``): a node with one parent is reached through it alone, so
+        a second guard to the same target stops at a memoised piece above.
         """
         empty: Any = "" if texts else ()
         if u < 0:
             return empty, (empty,)
-        self.targets(u)
-        memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
         nodes, both, dom, hub = self.dfa.nodes, self._both, self._dom, _HUB
+        if u not in dom:
+            self.targets(u)
+        memo: dict[int, dict[int, Any]] = self._texts if texts else self._cubes
+        shared = self._shared
         chain = []
         n = u
         while n >= 0:
@@ -408,8 +395,12 @@ class _GuardTable:
         neg, pos = self._lits
         for n, d, two, row in reversed(chain):
             if two:
-                fs = self.factor_map(n)[t] if d < 0 else self.factors(self._path(n, d, t))
-                whole = self.cover_texts(fs) if texts else self.cover(fs)
+                if d < 0:
+                    fs = (self._factor_map.get(n) or self.factor_map(n))[t]
+                else:
+                    fs = self.factors(self._path(n, d, t))
+                whole = ((self._g_texts.get(fs) or self.cover_texts(fs)) if texts
+                         else self.cover(fs))
                 if d < 0:
                     base = whole
                 else:
@@ -423,9 +414,10 @@ class _GuardTable:
                     prefix = lit + " & " + prefix if prefix else lit
                 else:
                     prefix = ((var, d != lo),) + prefix
-            if row is None:
-                row = memo[n] = {}
-            row[t] = (prefix, base)
+            if row is not None:
+                row[t] = (prefix, base)
+            elif n in shared:
+                memo[n] = {t: (prefix, base)}
         return prefix, base
 
     def _path(self, u: int, d: int, t: int) -> int:
@@ -496,36 +488,33 @@ class _GuardTable:
         hit = self._g_texts.get(factors)
         if hit is not None:
             return hit
-        memo = self._factor_texts
-        parts = []
+        memo, factor_texts = self._factor_texts, self._factor_texts_of
+        # Runs of one-cube factors (literals, mostly) are joined once, not per cube.
+        groups: list[Sequence[str]] = []
+        run: list[str] = []
         for f in factors:
-            part = memo.get(f)
-            if part is None:
-                cover = self._factor_cover.get(f)
-                if cover is None:
-                    cover = self._factor_cover[f] = self.m.isop(f, f)
-                part = memo[f] = self._texts_of(cover)
-            parts.append(part)
-        if len(parts) == 1:
-            hit = parts[0]
-        else:
-            # Runs of one-cube factors (literals, mostly) are joined once, not per cube.
-            groups: list[Sequence[str]] = []
-            run: list[str] = []
-            for part in parts:
-                if len(part) == 1:
-                    run.append(part[0])
-                    continue
-                if run:
-                    groups.append((" & ".join(run),))
-                    run = []
-                groups.append(part)
+            part = memo.get(f) or factor_texts(f)
+            if len(part) == 1:
+                run.append(part[0])
+                continue
             if run:
                 groups.append((" & ".join(run),))
-            hit = (groups[0] if len(groups) == 1
-                   else tuple([" & ".join(p) for p in itertools.product(*groups)]))
+                run = []
+            groups.append(part)
+        if run:
+            groups.append((" & ".join(run),))
+        hit = (groups[0] if len(groups) == 1
+               else tuple([" & ".join(p) for p in itertools.product(*groups)]))
         self._g_texts[factors] = hit
         return hit
+
+    def _factor_texts_of(self, f: int) -> list[str]:
+        """The cube texts of factor ``f``'s cover (memoised, as is the cover)."""
+        cover = self._factor_cover.get(f)
+        if cover is None:
+            cover = self._factor_cover[f] = self.m.isop(f, f)
+        out = self._factor_texts[f] = self._texts_of(cover)
+        return out
 
     def factor_map(self, u: int) -> dict[int, tuple[int, ...]]:
         """``{leaf ref: factors(reach(u)[leaf])}``, computed on the diagram itself.
@@ -544,43 +533,31 @@ class _GuardTable:
         """
         if u < 0:
             return {} if u == INVALID else {u: ()}
-        memo, nodes, literal = self._factor_map, self.dfa.nodes, self._literal_bdds
+        return _bottom_up(self.dfa.nodes, self._factor_map, u, (), self._split_node)
+
+    def _split_node(self, n: int, low: dict[int, tuple[int, ...]],
+                    high: dict[int, tuple[int, ...]]) -> dict[int, tuple[int, ...]]:
+        """:meth:`factor_map` of node ``n`` from its children's."""
+        var = self.dfa.nodes[n][0]
+        neg, pos = self._literal_factor[var]
         merge = self._merge
-        stack = [u]
-        while stack:
-            n = stack[-1]
-            if n in memo:
-                stack.pop()
-                continue
-            var, lo, hi = nodes[n]
-            low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: ()})
-            high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: ()})
-            if low is None or high is None:
-                if high is None:
-                    stack.append(hi)
-                if low is None:
-                    stack.append(lo)
-                continue
-            stack.pop()
-            neg, pos = literal[var]
-            out = {}
-            for t, d0 in low.items():
-                d1 = high.get(t)
-                if d1 is None:
-                    out[t] = (neg, *d0)
-                elif d0 == d1:
-                    out[t] = d0
-                else:
-                    key = (var, d0, d1)
-                    f = merge.get(key)
-                    if f is None:
-                        f = merge[key] = self._merged(var, d0, d1)
-                    out[t] = f
-            for t, d1 in high.items():
-                if t not in low:
-                    out[t] = (pos, *d1)
-            memo[n] = out
-        return memo[u]
+        out = {}
+        for t, d0 in low.items():
+            d1 = high.get(t)
+            if d1 is None:
+                out[t] = neg + d0
+            elif d0 == d1:
+                out[t] = d0
+            else:
+                key = (var, d0, d1)
+                f = merge.get(key)
+                if f is None:
+                    f = merge[key] = self._merged(var, d0, d1)
+                out[t] = f
+        for t, d1 in high.items():
+            if t not in low:
+                out[t] = pos + d1
+        return out
 
     def _merged(self, x: int, d0: tuple[int, ...], d1: tuple[int, ...]) -> tuple[int, ...]:
         """The factors of ``x ? (product of d1) : (product of d0)``, for ``d0 != d1``.
@@ -660,16 +637,35 @@ class _GuardTable:
         thousands of containers that never form a cycle, which the collector
         would otherwise re-scan as they grow, for nothing (a third of the
         time on the largest DFAs).  Reference counting frees memory as usual.
+        Once every text is memoised, the scratch tables that built them are
+        dropped (:meth:`_drop_scratch`), before the collector runs again.
         """
         with _collector_paused():
             text = self.text
-            return [(q, dst, text(q, dst)) for q in range(self.dfa.states)
-                    for dst in self.dsts(q)]
+            out = [(q, dst, text(q, dst)) for q in range(self.dfa.states)
+                   for dst in self.dsts(q)]
+            self._drop_scratch()
+            return out
+
+    def _drop_scratch(self) -> None:
+        """Empty the memos of pieces, factor tuples and their texts, per (node, target).
+
+        They only serve to build the texts of :meth:`text`, now all memoised,
+        and on the largest DFAs they are a million tuples (746,372 factor
+        tuples on respavoid_8), which the collector's first passes after the
+        pause would traverse for nothing: freeing them is cheaper.  A later
+        :meth:`covers` rebuilds what it needs; ``_factor_cover`` stays (the
+        keys of ``_cover_texts`` are the ids of its lists).
+        """
+        for memo in (self._factor_map, self._merge, self._texts, self._g_texts, self._paths):
+            memo.clear()
 
     def text(self, q: int, dst: int) -> str:
         """The guard of ``q -> dst`` as text (memoised)."""
-        key = (q, dst)
-        hit = self._text.get(key)
+        row = self._text.get(q)
+        if row is None:
+            row = self._text[q] = {}
+        hit = row.get(dst)
         if hit is None:
             if self.invalid == FALSE:
                 prefix, base = self.piece(self.dfa.roots[q], leaf(dst), True)
@@ -682,7 +678,7 @@ class _GuardTable:
                     hit = " | ".join(base)
             else:
                 hit = show_cover(self.dfa.props, self.covers(q)[dst], self._lits)
-            self._text[key] = hit
+            row[dst] = hit
         return hit
 
     def _texts_of(self, cover: list[Cube]) -> list[str]:
@@ -712,6 +708,45 @@ def _join(a: Any, b: Any) -> Any:
     return a + " & " + b if a and b else a or b
 
 
+def _entered_twice(nodes: Sequence[Node], roots: Sequence[int]) -> set[int]:
+    """The diagram nodes with two or more entries: parents' branches and states' roots."""
+    once: set[int] = set()
+    twice: set[int] = set()
+    for u in itertools.chain(roots, itertools.chain.from_iterable(
+            (lo, hi) for _, lo, hi in nodes)):
+        if u >= 0:
+            (twice if u in once else once).add(u)
+    return twice
+
+
+def _bottom_up(nodes: Sequence[Node], memo: dict[int, Any], u: int, unit: Any,
+               combine: Callable[[int, Any, Any], Any]) -> Any:
+    """``memo[u]`` for diagram node ``u``, the nodes below it first (an explicit stack).
+
+    The one post-order walk of the guard tables: a node's value is
+    ``combine(n, low, high)`` of its children's, a leaf's ``{leaf: unit}``
+    (``{}`` for INVALID); every node's value is memoised in ``memo``.
+    """
+    stack = [u]
+    while stack:
+        n = stack[-1]
+        if n in memo:
+            stack.pop()
+            continue
+        _, lo, hi = nodes[n]
+        low = memo.get(lo) if lo >= 0 else ({} if lo == INVALID else {lo: unit})
+        high = memo.get(hi) if hi >= 0 else ({} if hi == INVALID else {hi: unit})
+        if low is None or high is None:
+            if high is None:
+                stack.append(hi)
+            if low is None:
+                stack.append(lo)
+            continue
+        stack.pop()
+        memo[n] = combine(n, low, high)
+    return memo[u]
+
+
 @contextmanager
 def _collector_paused() -> Iterator[None]:
     """Pause Python's cyclic garbage collector for the block (if it was running)."""
@@ -722,6 +757,12 @@ def _collector_paused() -> Iterator[None]:
     finally:
         if running:
             gc.enable()
+
+
+def _transition_dicts(table: _GuardTable) -> list[dict[str, Any]]:
+    """``to_json``'s transitions, built in the collector pause of the edges (see edges)."""
+    with _collector_paused():
+        return [{"src": q, "dst": dst, "guard": guard} for q, dst, guard in table.edges()]
 
 
 @lru_cache(maxsize=8)
