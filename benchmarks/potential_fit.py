@@ -16,6 +16,15 @@ its minimum.
 checkpoint instead (the last fit of a finished or interrupted run):
 
     python benchmarks/potential_fit.py --run runs/bbc-dynamic
+
+``--line X0,Y0,X1,Y1 --state Q`` prints the learned and the true distance at 11
+points of a straight line instead (where a greedy policy stopped, towards its
+subgoal, say):
+
+    python benchmarks/potential_fit.py --run runs/bbc-dynamic --state 0 \\
+        --line 0.11,0.71,0.6,0.45
+
+The observations are positions: the four continuous grid worlds.
 """
 
 from __future__ import annotations
@@ -43,6 +52,9 @@ def main() -> None:
     ap.add_argument("--per-cell", type=int, default=4, help="grid points per cell and axis")
     ap.add_argument("--run", type=Path, default=None,
                     help="a static or dynamic run folder: its checkpoint's potential")
+    ap.add_argument("--line", default=None, metavar="X0,Y0,X1,Y1",
+                    help="the distances along this line instead of the grid (with --state)")
+    ap.add_argument("--state", type=int, default=0, help="the DFA state of --line")
     a = ap.parse_args()
     if a.run is not None:
         config = read_config(a.run, "")
@@ -75,18 +87,33 @@ def main() -> None:
     phi = steps_potential(learner.net, fit, learner.dfa, 1.0, learner.gamma)
     beyond = distances(learner.dfa)
     g = learner.gamma
+
+    def learned_steps(obs: dict[str, np.ndarray], q: int) -> np.ndarray:
+        # phi = -(1 - g^steps) / (1 - g) with steps = gap * levels beyond + distance
+        qq = np.full(len(obs[""]), q)
+        steps = np.log1p(phi(obs, qq) * (1 - g)) / np.log(g)
+        return steps - fit.gap * max(beyond[q] - 1, 0)
+
+    if a.line is not None:
+        x0, y0, x1, y1 = (float(v) for v in a.line.split(","))
+        t = np.linspace(0.0, 1.0, 11)
+        pts = np.stack([x0 + t * (x1 - x0), y0 + t * (y1 - y0)], -1).astype(np.float32)
+        obs = {"": pts}
+        true = learner.distance(obs, np.full(len(pts), a.state))
+        print(f"| position | learned distance, DFA state {a.state} (steps) | true (steps) |")
+        print("|---|---|---|")
+        for p, lv, tv in zip(pts, learned_steps(obs, a.state), true, strict=True):
+            print(f"| ({p[0]:.2f}, {p[1]:.2f}) | {lv:.2f} | {tv:.2f} |")
+        return
     print("| DFA state | next subgoals | mean abs error (steps) | learned at the subgoal "
           "| true minimum at | learned minimum at |")
     print("|---|---|---|---|---|---|")
     for q, goals in enumerate(learner.distance.goals):
         if not goals:
             continue
-        qq = np.full(len(grid), q)
         obs = {"": grid}
-        true = learner.distance(obs, qq)
-        # phi = -(1 - g^steps) / (1 - g) with steps = gap * levels beyond + distance
-        steps = np.log1p(phi(obs, qq) * (1 - g)) / np.log(g)
-        learned = steps - fit.gap * max(beyond[q] - 1, 0)
+        true = learner.distance(obs, np.full(len(grid), q))
+        learned = learned_steps(obs, q)
         ok = np.isfinite(true)
         i, j = int(np.argmin(np.where(ok, true, np.inf))), int(np.argmin(learned))
         print(f"| {q} | {', '.join(goals)} | {np.abs(learned - true)[ok].mean():.2f} | "
