@@ -140,14 +140,18 @@ class TD3Config(OffPolicyConfig):
     """Bound of the target policy smoothing noise, in normalised action units."""
     exploration_noise: float = 0.1
     """Std of the Gaussian exploration noise, in normalised action units."""
-    pre_activation_weight: float = 0.03
+    pre_activation_weight: float = 0.003
     """Weight of a penalty on the squared pre-tanh action in the actor loss (as rlkit's
     policy_pre_activation_weight; 0 is the paper's TD3). With a sparse automaton reward
     the critics' first estimates have a random slope in the action; an actor that follows
     it saturates its tanh within a few hundred updates, where its gradient vanishes and it
-    stays put. On the 1-D toy of tests/test_neural_agents.py, 3000 env steps: 3 of 4
-    seeds optimal with 0.03 or 0.1, 0 to 2 of 6 without (a tenth of the actor rate did
-    not help either)."""
+    stays put. Where the critics' slope is small the penalty pulls the action to 0 instead,
+    and a greedy robot stops for good (benchmarks/greedy_trace.py shows where). Measured
+    (docs/results.md, "Second runs"): on the continuous grid worlds, seed 0 unless said,
+    100,000 env steps, 5 of 8 runs (crm on Building Bridge, Dungeon Quest seeds 0 and 1 and
+    the warehouse, static on Building Bridge) ended at greedy success 1.00 with 0.003 and 2
+    of 8 with 0.03; on the 1-D toy of tests/test_neural_agents.py (3000 env steps, seeds
+    0-5) 2 of 6 reached the optimum with 0.003, 5 of 6 with 0.03, none without."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
