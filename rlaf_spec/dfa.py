@@ -601,7 +601,7 @@ class _GuardTable:
         if hit is not None:
             return hit
         m = self.m
-        var, low, high, mk, and_ = m._var, m._lo, m._hi, m.mk, m.and_
+        var, low, high = m._var, m._lo, m._hi
         literal = self._literal_bdds
         for n in range(self._factored_upto, g + 1):
             if n in memo:
@@ -614,19 +614,9 @@ class _GuardTable:
                 memo[n] = (literal[var[n]][0], *memo[f0])
                 continue
             d0, d1 = memo[f0], memo[f1]
-            common = set(d0).intersection(d1)
-            if not common:
-                memo[n] = (n,)
-                continue
-            a0, a1 = TRUE, TRUE
-            for f in reversed(d0):  # bottom-up: each conjunction meets disjoint supports
-                if f not in common:
-                    a0 = and_(f, a0)
-            for f in reversed(d1):
-                if f not in common:
-                    a1 = and_(f, a1)
-            # x is above every variable of a0 and a1.
-            memo[n] = (mk(var[n], a0, a1), *[f for f in d0 if f in common])
+            # With no factor in common the node is its own one factor (what _merged would
+            # rebuild from the two products: the same node).
+            memo[n] = self._merged(var[n], d0, d1) if set(d0).intersection(d1) else (n,)
         self._factored_upto = g + 1
         return memo[g]
 
