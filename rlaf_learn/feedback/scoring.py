@@ -51,10 +51,11 @@ from typing import Any
 
 import numpy as np
 
+from rlaf_learn.feedback.potential import done_states
 from rlaf_learn.feedback.trajectories import Segments
 from rlaf_learn.tasks.product import TabularProduct
 from rlaf_spec import DFA
-from rlaf_spec.analysis import next_subgoals, progress_level, rejecting_sinks
+from rlaf_spec.analysis import next_subgoals, progress_level
 from rlaf_spec.errors import RlafError
 
 __all__ = [
@@ -262,9 +263,8 @@ class SubgoalDistance:
     def __init__(self, dfa: DFA, env: Any, kind: str) -> None:
         self.kind = kind
         self.measure = getattr(env, "obs_distances", None) if kind != "none" else None
-        sinks = rejecting_sinks(dfa)
-        self.goals = [sorted(next_subgoals(dfa, q))
-                      if q not in dfa.accepting and q not in sinks else []
+        done = done_states(dfa)
+        self.goals = [[] if done[q] else sorted(next_subgoals(dfa, q))
                       for q in range(dfa.states)]
         column = {p: i for i, p in enumerate(dfa.props)}
         self.goal_columns = [[column[p] for p in g if p in column] for g in self.goals]

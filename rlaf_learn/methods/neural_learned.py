@@ -169,12 +169,6 @@ class NeuralLearner:
         d = d[np.isfinite(d) & (d > 0)]
         return max(1.0, float(d.mean())) if d.size else 1.0
 
-    def _ends(self, obs: dict[str, np.ndarray], q: np.ndarray,
-              stored: np.ndarray | None = None) -> np.ndarray:
-        """The distance to the next subgoal at segment ends (``stored``: the user's distance
-        function's, one column per ``dfa.props``, where the task has one)."""
-        return self.distance(obs, q, stored)
-
     # ---- reporting and checkpoints
     def info(self) -> dict[str, Any]:
         acc = self.fit.heldout_accuracy if self.fit else math.nan
@@ -253,8 +247,8 @@ class NeuralStatic(NeuralLearner):
         end = {k: np.stack([o[k] for o in ends]) for k in ends[0]}
         s0 = np.stack(d0) if n and d0[0] is not None else None
         s1 = np.stack(d1) if n and d1[0] is not None else None
-        return EndpointSegments(start, q0, self._ends(start, q0, s0), end, q1,
-                                self._ends(end, q1, s1), length)
+        return EndpointSegments(start, q0, self.distance(start, q0, s0), end, q1,
+                                self.distance(end, q1, s1), length)
 
 
 class NeuralDynamic(NeuralLearner):
@@ -313,8 +307,8 @@ class NeuralDynamic(NeuralLearner):
         q0, q1 = ta.q[keep], tb.next_q[keep]
         s0 = ta.dist[keep] if ta.dist is not None else None
         s1 = tb.next_dist[keep] if tb.next_dist is not None else None
-        self._pending.append(EndpointSegments(start, q0, self._ends(start, q0, s0), end, q1,
-                                              self._ends(end, q1, s1), t))
+        self._pending.append(EndpointSegments(start, q0, self.distance(start, q0, s0), end,
+                                              q1, self.distance(end, q1, s1), t))
 
     def update(self, rng: np.random.Generator) -> RewardFn | None:
         if not self._pending:
