@@ -15,6 +15,7 @@ from rlaf_spec.dfa import equivalent
 from rlaf_spec.formula import atoms
 from rlaf_spec.minimise import minimise
 from rlaf_spec.semantics import holds
+from tests.guard_hub import hub_size
 from tests.strategies import formulas, traces
 
 PROPS = ("a", "b", "c", "d", "e")
@@ -114,12 +115,8 @@ def test_guards_built_on_dominators_partition_the_alphabet(f):
     # Every dominator used, however few targets it leads to: the product
     # of covers (letters to the dominator, times its own guard) is checked
     # on every letter, and its text parses back to the same letters.
-    saved = dfa_module._HUB
-    dfa_module._HUB = 1
-    try:
+    with hub_size(1):
         _check_guards(compile(f, props=("a", "b", "c", "d")), str(f))
-    finally:
-        dfa_module._HUB = saved
 
 
 def _check_guards(dfa, what):
@@ -175,13 +172,9 @@ def test_guards_of_a_shared_hub_are_right():
     # products over that node; at the default size, the full covers.
     text = " & ".join([f"G(X a{i} -> b{i})" for i in range(1, 4)]
                       + [f"G(!(X a{i} & X a{j}))" for i in range(1, 4) for j in range(i + 1, 4)])
-    saved = dfa_module._HUB
-    try:
-        for hub in (8, saved):
-            dfa_module._HUB = hub
+    for hub in (8, dfa_module._HUB):
+        with hub_size(hub):
             _check_guards(compile(text), text)
-    finally:
-        dfa_module._HUB = saved
 
 
 def test_guards_are_short_dnf_not_letter_lists():

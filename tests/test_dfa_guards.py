@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, given, settings
 
 from rlaf_spec import compile
 from rlaf_spec import dfa as dfa_module
+from tests.guard_hub import hub_size
 from tests.strategies import formulas
 
 SOME = settings(max_examples=150, deadline=None,
@@ -79,12 +80,8 @@ def test_guard_texts_are_the_definitions(f):
 @SOME
 @given(formulas(props=("a", "b", "c", "d"), max_depth=4))
 def test_guard_texts_built_on_every_dominator_are_the_definitions(f):
-    saved = dfa_module._HUB
-    dfa_module._HUB = 1
-    try:
+    with hub_size(1):
         _check_texts(compile(f, props=("a", "b", "c", "d")), str(f))
-    finally:
-        dfa_module._HUB = saved
 
 
 def test_guard_texts_of_the_scale_shapes_are_the_definitions():
@@ -101,10 +98,6 @@ def test_guard_texts_of_the_scale_shapes_are_the_definitions():
                       for j in range(i + 1, n + 1)]),
         "seq(all(p1, p2, p3, p4, p5), z)",
     ]
-    saved = dfa_module._HUB
-    try:
-        for hub in (4, saved):
-            dfa_module._HUB = hub
+    for hub in (4, dfa_module._HUB):
+        with hub_size(hub):
             assert sum(_check_texts(compile(text), text) for text in texts) > 500
-    finally:
-        dfa_module._HUB = saved
