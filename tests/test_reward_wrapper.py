@@ -106,7 +106,8 @@ def test_step_reward_is_the_neural_routes_reward_of_the_step(mode: str) -> None:
     env.reset(seed=0)
     away = env.step(np.array([1.0, 1.0], np.float32))[1]
     assert towards > away
-    with pytest.raises(RlafError, match="it is learned during an rlaf run"):
+    with pytest.raises(RlafError, match="it is learned during an rlaf run .* choose one of "
+                       "known, shaping, rm, crm, lpopl, online$"):
         step_reward("static", product)
     with pytest.raises(RlafError, match="it needs the tabular route"):
         step_reward("static-pref", product)

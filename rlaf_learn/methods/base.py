@@ -199,9 +199,8 @@ def step_reward(method: str, product: Any, settings: Any = None, gamma: float = 
     dfa = product.dfa
     fn = kind.neural_reward(dfa, product.unwrapped, settings or kind.Settings(), gamma)
     if fn is None:
-        base = getattr(Method.neural_learner, "__func__", None)
-        fixed = [m for m, k in METHODS.items()
-                 if k.neural and getattr(k.neural_learner, "__func__", None) is base]
+        fixed = [m for m, k in METHODS.items() if k.neural and k.neural_reward(
+            dfa, product.unwrapped, k.Settings(), gamma) is not None]
         where = ("is learned during an rlaf run (rlaf train --agent dqn|td3)" if kind.neural
                  else "needs the tabular route")
         raise RlafError(f"method {method!r} has no fixed reward: it {where}; for a gymnasium "

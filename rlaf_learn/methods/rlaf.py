@@ -158,7 +158,8 @@ class StaticSettings(LearnedSettings):
 
     n_segments: int | None = field(default=None, metadata={"flag": "--segments"})
     """Coverage segments the reward is learned from; None: 3000, or more on the larger
-    envs (rlaf_learn.methods.rlaf.SEGMENTS_BY_ENV); 500 on the neural route."""
+    envs (rlaf_learn.methods.rlaf.SEGMENTS_BY_ENV); NEURAL_SEGMENTS (1500) on the neural
+    route."""
     segment_length: int | None = None
     """Steps per segment; None: 30 on the tabular route, 10 on the neural one."""
     pairs_per_segment: int = 10
