@@ -43,8 +43,7 @@ def main() -> None:
 
     print(f"start {where()}DFA state {q}")
     for t in range(1, 100_000):
-        action = agent._greedy_batch({k: v[None] for k, v in agent.parts.split(obs["env"]).items()},
-                                     np.array([obs["dfa"]]))[0]
+        action = agent.act(obs)  # greedy: the action the evaluations take
         obs, _, terminated, truncated, info = product.step(action)
         moved = info["dfa_state"] != q
         if moved or t % a.every == 0 or terminated or truncated:

@@ -5,8 +5,11 @@ coverage segments (rlaf_learn.feedback.potential_model); this fits it as a run
 would (seed 0, the run's settings) and compares the distance it learned, read back
 from the potential, with the env's own (``ContinuousGridWorld.obs_distances``) on
 a grid of positions, for each DFA state that has a next subgoal: the mean absolute
-error in env steps, the learned distance at the true subgoal, and where each has
-its minimum.
+error in env steps, the learned distance at the true subgoal, where each has its
+minimum, and the *trapped share*: the share of the grid's free points from which
+steepest descent on the learned distance (moves to one of the eight neighbouring
+grid points) ends at a local minimum more than one step from the subgoal, where
+a policy that follows the potential would stop (0 for the env's own distance).
 
     python benchmarks/potential_fit.py --env rlaf/DungeonQuestContinuous-v0
     python benchmarks/potential_fit.py --env rlaf/IronSwordContinuous-v0 --segments 500 \\
@@ -105,9 +108,10 @@ def main() -> None:
         for p, lv, tv in zip(pts, learned_steps(obs, a.state), true, strict=True):
             print(f"| ({p[0]:.2f}, {p[1]:.2f}) | {lv:.2f} | {tv:.2f} |")
         return
+    free = np.array([not env._blocked(float(x), float(y)) for x, y in grid])
     print("| DFA state | next subgoals | mean abs error (steps) | learned at the subgoal "
-          "| true minimum at | learned minimum at |")
-    print("|---|---|---|---|---|---|")
+          "| true minimum at | learned minimum at | trapped share |")
+    print("|---|---|---|---|---|---|---|")
     for q, goals in enumerate(learner.distance.goals):
         if not goals:
             continue
@@ -118,7 +122,39 @@ def main() -> None:
         i, j = int(np.argmin(np.where(ok, true, np.inf))), int(np.argmin(learned))
         print(f"| {q} | {', '.join(goals)} | {np.abs(learned - true)[ok].mean():.2f} | "
               f"{learned[i]:.2f} | ({grid[i, 0]:.2f}, {grid[i, 1]:.2f}) | "
-              f"({grid[j, 0]:.2f}, {grid[j, 1]:.2f}) |")
+              f"({grid[j, 0]:.2f}, {grid[j, 1]:.2f}) | "
+              f"{trapped_share(learned, true, free, (h * k, w * k)):.2f} |")
+
+
+def trapped_share(values: np.ndarray, true: np.ndarray, free: np.ndarray,
+                  shape: tuple[int, int]) -> float:
+    """The share of the free points of a grid (row-major, ``shape``) with a finite true
+    distance from which steepest descent on ``values`` (each move to the lowest of the
+    eight neighbours, while it is lower) ends more than one step from the subgoal."""
+    rows, cols = shape
+    v = np.where(free, values, np.inf).reshape(rows, cols)
+    index = np.arange(rows * cols).reshape(rows, cols)
+    best, step = v.copy(), index.copy()
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == dc == 0:
+                continue
+            src = (slice(max(dr, 0), rows + min(dr, 0)), slice(max(dc, 0), cols + min(dc, 0)))
+            dst = (slice(max(-dr, 0), rows + min(-dr, 0)),
+                   slice(max(-dc, 0), cols + min(-dc, 0)))
+            nv = np.full((rows, cols), np.inf)
+            ni = index.copy()
+            nv[dst], ni[dst] = v[src], index[src]
+            lower = nv < best
+            best, step = np.where(lower, nv, best), np.where(lower, ni, step)
+    end = step.ravel()
+    while True:  # follow the moves to their fixed points (each strictly lowers the value)
+        nxt = end[end]
+        if np.array_equal(nxt, end):
+            break
+        end = nxt
+    ok = free & np.isfinite(true)
+    return float((true[end] > 1.0)[ok].mean()) if ok.any() else float("nan")
 
 
 if __name__ == "__main__":
