@@ -115,7 +115,8 @@ def test_auto_picks_dqn_and_crm_learns_the_corridor(folder: Path,
 def test_the_learned_rewards_train_dqn_on_the_corridor(folder: Path, method: str) -> None:
     """static and dynamic on the neural route: their potential (levels alone here: the
     toy gives no distance) on a step cost; the agent reaches the optimum."""
-    settings = {"static": ["--segments", "50"], "dynamic": ["--round-steps", "800"]}[method]
+    settings = {"static": ["--segments", "50"],
+                "dynamic": ["--round-steps", "800", "--first-round", "600"]}[method]
     settings += ["--potential-epochs", "20"]
     assert main(["train", *CORRIDOR, "--method", method, *settings, "--steps", "3000",
                  "--dqn-learning-starts", "500", "--dqn-epsilon-decay-steps", "1000",
@@ -125,10 +126,11 @@ def test_the_learned_rewards_train_dqn_on_the_corridor(folder: Path, method: str
     assert s["success_rate"] == 1.0 and s["mean_length"] == 5.0, s
     if method == "static":  # its coverage segments count on the clock
         assert 0 < s["reward_env_steps"] <= 50 * 30 and s["env_steps"] >= 3000
-    else:  # the first round is the agent's random warm-up, then one every 800 steps
+    else:  # the first round is the agent's random warm-up, raised from 500 to 600 steps,
+        # then one every 800 steps
         with open(folder / "run" / "eval.csv") as f:
             ends = [int(r["env_steps"]) for r in csv.DictReader(f) if r["round_end"] == "1"]
-        assert 500 <= ends[0] < 800 and 800 <= ends[1] < 1600, ends
+        assert 600 <= ends[0] < 800 and 800 <= ends[1] < 1600, ends
 
 
 def test_static_scores_its_segments_with_the_users_distance(folder: Path) -> None:
@@ -164,7 +166,8 @@ def test_td3_learns_the_line(folder: Path) -> None:
 #: dynamic's rounds of 600 agent steps (so the interrupt falls between fits).
 QUICK = PotentialConfig(epochs=10)
 LEARNED = {"rm": NoSettings(), "static": StaticSettings(n_segments=20, potential=QUICK),
-           "dynamic": DynamicSettings(round_steps=600, round_length=10, potential=QUICK)}
+           "dynamic": DynamicSettings(round_steps=600, round_length=10, first_round=0,
+                                      potential=QUICK)}
 
 
 @pytest.mark.parametrize("method", list(LEARNED))

@@ -62,6 +62,9 @@ class NeuralRun(RunState):
         # counterfactual replay, not in 9,600 without).
         if (kind.counterfactual or kind.learned) and not agent_config.counterfactual:
             agent_config = replace(agent_config, counterfactual=True)
+        warmup = kind.neural_warmup(config.method_settings)  # dynamic's random first round
+        if warmup > agent_config.learning_starts:
+            agent_config = replace(agent_config, learning_starts=warmup)
         self.agent_config = agent_config
         self.product = self._product()
         # Evaluation episodes run side by side in copies of the product (one network call

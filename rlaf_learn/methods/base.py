@@ -112,6 +112,12 @@ class Method:
         return None
 
     @classmethod
+    def neural_warmup(cls, settings: Any) -> int:
+        """Agent steps of uniformly random actions the method needs at the start of a
+        neural-route run (the agent's ``learning_starts`` is raised to it); 0: none."""
+        return 0
+
+    @classmethod
     def automaton_reward(cls, dfa: DFA, gamma: float
                          ) -> Callable[[int, Collection[str], int], float] | None:
         """The method's reward as ``f(q, letter, q')`` of the DFA step alone, which the

@@ -16,9 +16,10 @@ reward after every fit (its counterfactual copies use it too).
   ``round_steps`` agent steps ``round_segments`` windows drawn uniformly from the
   round's are added, ``round_pairs`` new pairs per window are drawn among all windows
   so far, and the potential is trained further on all pairs. The first round is
-  the agent's random warm-up (its ``learning_starts`` steps, on the step cost
-  alone). It stops as the tabular ``dynamic`` does, on
-  ``patience`` stable round evaluations.
+  the agent's random warm-up (its ``learning_starts`` steps, raised to
+  ``first_round``, 10,000 by default: the windows of a random walk, as static's
+  segments are, and 10,000 env steps against static's 15,000). It stops as the
+  tabular ``dynamic`` does, on ``patience`` stable round evaluations.
 
 What a learner keeps (the network, the segments, the pairs, the windows not yet
 used) is in its checkpoint, so a resumed run continues the uninterrupted one.
@@ -320,13 +321,13 @@ class NeuralDynamic(NeuralLearner):
         # A uniform sample of the round's windows: on the neural route training episodes
         # start anywhere (coverage starts), and the newest windows alone would cover the
         # last few episodes' corner of the env.
-        k = min(self.settings.round_segments, new.n)
+        k = min(self.settings.segments, new.n)
         keep = np.sort(rng.choice(new.n, k, replace=False))
         new = EndpointSegments({k: v[keep] for k, v in new.start.items()}, new.start_q[keep],
                                new.start_d[keep], {k: v[keep] for k, v in new.end.items()},
                                new.end_q[keep], new.end_d[keep], new.length)
         self.rounds += 1
-        return self._refit(new, self.settings.round_pairs * new.n, rng)
+        return self._refit(new, self.settings.pairs * new.n, rng)
 
     def finished(self, evals: list[dict[str, float]]) -> bool:
         s = self.settings

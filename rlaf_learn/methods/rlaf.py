@@ -130,10 +130,18 @@ SEGMENTS_BY_ENV: dict[str, int] = {
 #: (by DFA state) with 1500 of 10, 1.5-4.5 with 500 of 30, 0.9-3.7 with 3000 of 5.
 NEURAL_SEGMENTS = 1500
 
-#: Per-route defaults of the settings that are None until resolved.
+#: Per-route defaults of the settings that are None until resolved. ``dynamic`` on the
+#: neural route keeps every window of a round (1,000 of 10 steps in 10,000 agent steps)
+#: with 2 pairs each, and its first round is 10,000 uniformly random agent steps: with
+#: 300 windows of 4 pairs a round and a first round of the agent's 1,000-step warm-up it
+#: had no greedy success in 100,000 env steps on Building Bridge, Dungeon Quest or the
+#: warehouse (seed 0); with these it ended at 1.00 on Building Bridge and Dungeon Quest
+#: (docs/results.md, "Third runs").
 ROUTE_DEFAULTS: dict[str, dict[str, int]] = {
-    "tabular": {"segment_length": 30, "round_length": 60, "round_steps": 51_200},
-    "neural": {"segment_length": 10, "round_length": 10, "round_steps": 10_000},
+    "tabular": {"segment_length": 30, "round_length": 60, "round_steps": 51_200,
+                "round_segments": 300, "round_pairs": 4, "first_round": 0},
+    "neural": {"segment_length": 10, "round_length": 10, "round_steps": 10_000,
+               "round_segments": 1_000, "round_pairs": 2, "first_round": 10_000},
 }
 
 
@@ -197,16 +205,24 @@ class DynamicSettings(LearnedSettings):
     """Where a round's segments come from: the agent's own training episodes (their first
     round_length steps; no env step spent on reward data), or separate epsilon-greedy
     rollouts of the current policy (round_segments of them, counted as env steps)."""
-    round_segments: int = 300
-    """Start-state segments per round (the newest of the agent's episodes, or rollouts)."""
+    round_segments: int | None = None
+    """Segments per round: on the tabular route the newest start-state segments of the
+    agent's episodes (or rollouts), 300; on the neural one windows drawn uniformly from the
+    round's, 1,000 (every window of a default round)."""
     round_length: int | None = None
     """Steps per segment; None: 60 on the tabular route, 10 on the neural one (windows of
     the agent's episodes)."""
     round_steps: int | None = None
     """Agent env steps of learning between rounds (rounded up to whole batches); None:
     51,200 on the tabular route, 10,000 on the neural one."""
-    round_pairs: int = 4
-    """New preference pairs per segment rolled out in a round."""
+    round_pairs: int | None = None
+    """New preference pairs per segment of a round; None: 4 on the tabular route, 2 on the
+    neural one."""
+    first_round: int | None = None
+    """Neural route: agent steps of the first round, taken with uniformly random actions
+    (the agent's warm-up, ``--td3-learning-starts``/``--dqn-learning-starts``, is raised to
+    it), so that the first fit has the windows of a random walk, as ``static``'s coverage
+    segments are; None: 10,000. The tabular route has no first round of its own."""
     collect_epsilon: float | None = 0.3
     """Exploration of separate rollouts around the greedy policy (collect=rollouts); None:
     the agent's current epsilon. Rollouts too close to greedy are near-copies whose pairs
@@ -220,12 +236,16 @@ class DynamicSettings(LearnedSettings):
         super().__post_init__()
         require_fields(self, {
             "collect": (self.collect in ("own", "rollouts"), "must be 'own' or 'rollouts'"),
-            "round_segments": (1 <= self.round_segments <= 10**7, "must be in [1, 10**7]"),
+            "round_segments": (self.round_segments is None
+                               or 1 <= self.round_segments <= 10**7, "must be in [1, 10**7]"),
             "round_length": (self.round_length is None or 1 <= self.round_length <= 100_000,
                              "must be in [1, 100000]"),
             "round_steps": (self.round_steps is None or 1 <= self.round_steps <= 10**12,
                             "must be in [1, 10**12]"),
-            "round_pairs": (1 <= self.round_pairs <= 10_000, "must be in [1, 10000]"),
+            "round_pairs": (self.round_pairs is None or 1 <= self.round_pairs <= 10_000,
+                            "must be in [1, 10000]"),
+            "first_round": (self.first_round is None or 0 <= self.first_round <= 10**12,
+                            "must be in [0, 10**12]"),
             "collect_epsilon": (self.collect_epsilon is None
                                 or 0.0 <= self.collect_epsilon <= 1.0, "must be in [0, 1]"),
             "patience": (self.patience >= 1, "must be >= 1"),
@@ -242,9 +262,25 @@ class DynamicSettings(LearnedSettings):
         """``round_steps``, resolved."""
         return _resolved(self, "round_steps")
 
+    @property
+    def segments(self) -> int:
+        """``round_segments``, resolved."""
+        return _resolved(self, "round_segments")
+
+    @property
+    def pairs(self) -> int:
+        """``round_pairs``, resolved."""
+        return _resolved(self, "round_pairs")
+
+    @property
+    def warmup(self) -> int:
+        """``first_round``, resolved."""
+        return _resolved(self, "first_round")
+
     def resolve(self, env_id: str, neural: bool = False) -> DynamicSettings:
         return _route_defaults(super().resolve(env_id, neural), neural,
-                               ("round_length", "round_steps"))
+                               ("round_length", "round_steps", "round_segments",
+                                "round_pairs", "first_round"))
 
 
 def stable(evals: list[dict[str, float]], patience: int, stop_success: float) -> bool:
@@ -386,6 +422,10 @@ class DynamicMethod(_Learned):
 
         return NeuralDynamic(product, settings, **kwargs)
 
+    @classmethod
+    def neural_warmup(cls, settings: Any) -> int:
+        return int(settings.warmup)  # the first round: a random walk (DynamicSettings)
+
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
         super().__init__(product, settings, gamma=gamma, seed=seed)
@@ -404,7 +444,7 @@ class DynamicMethod(_Learned):
 
     def min_budget(self) -> int:
         s = self.settings
-        return s.round_segments * s.length if s.collect == "rollouts" else 0
+        return s.segments * s.length if s.collect == "rollouts" else 0
 
     # ---- the agent's own episodes
     def _observe(self, p: np.ndarray, a: np.ndarray, p2: np.ndarray, end: np.ndarray) -> None:
@@ -433,7 +473,7 @@ class DynamicMethod(_Learned):
 
     def _own_segments(self) -> Segments | None:
         """The newest ``round_segments`` of this round's episode starts (then forgotten)."""
-        rows = np.concatenate(self._new)[-self.settings.round_segments:] if self._new \
+        rows = np.concatenate(self._new)[-self.settings.segments:] if self._new \
             else np.zeros((0, self._width), dtype=np.int64)
         self._new = []
         if rows.shape[0] == 0:
@@ -453,7 +493,7 @@ class DynamicMethod(_Learned):
         segments = new if self.segments is None else concat(self.segments, new)
         scores = self.score(segments)
         # New pairs are drawn among all segments so far, so old and new get compared.
-        fresh = preferences(scores, s.round_pairs * new.n, rng)
+        fresh = preferences(scores, s.pairs * new.n, rng)
         prefs = fresh if self.prefs is None else Preferences(
             *(np.concatenate([getattr(self.prefs, f), getattr(fresh, f)])
               for f in ("first", "second", "label")))
@@ -468,8 +508,8 @@ class DynamicMethod(_Learned):
     def _rollouts(self, rng: np.random.Generator, policy: np.ndarray | None,
                   epsilon: float) -> Segments:
         s = self.settings
-        self.env_steps += s.round_segments * s.length
-        return rollout_segments(self.product, s.round_segments, s.length, rng,
+        self.env_steps += s.segments * s.length
+        return rollout_segments(self.product, s.segments, s.length, rng,
                                 policy=policy, coverage=False, epsilon=epsilon)
 
     def start(self, rng: np.random.Generator) -> RewardTable:

@@ -95,6 +95,7 @@ def steps_to_acceptance(product: TabularProduct) -> np.ndarray:
     """
     accepting = product.flat_accepting
     d = np.where(accepting, 0.0, np.inf)
+    never: np.ndarray
     if product.stochastic:
         nxt = product.flat_outcomes.reshape(product.flat_outcomes.shape[0], -1)
         never = (product.flat_probs <= 0).reshape(nxt.shape)
