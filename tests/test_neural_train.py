@@ -152,6 +152,35 @@ def test_static_scores_its_segments_with_the_users_distance(folder: Path) -> Non
     assert np.all(segs.end_d[~live] == 0)  # accepted: no subgoal left
 
 
+@pytest.mark.parametrize("replay", [True, False])
+def test_statics_segments_go_into_the_agents_replay_buffer(folder: Path, replay: bool) -> None:
+    """On the neural route static's coverage moves are the agent's first replay data (with
+    the user's distances and the fitted reward), unless replay_segments is off."""
+    from rlaf_learn.experiments.neural import NeuralRun
+
+    config = resolve(TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal",
+                                 spec="goal.ltl", distance_function="toys:corridor_distance",
+                                 method="static", agent_type="dqn", agent=STEPS_20,
+                                 settings=StaticSettings(n_segments=30, potential=QUICK,
+                                                         replay_segments=replay)))
+    run = NeuralRun(config)
+    run.start()
+    assert run.agent is not None and run.learner is not None
+    buf = run.agent.buffer
+    if not replay:
+        assert len(buf) == 0
+        return
+    assert 0 < len(buf) == run.learner.env_steps <= 30 * 10
+    t = buf.stored(np.arange(len(buf)))
+    assert np.allclose(t.reward, run.learner.reward()(t), atol=1e-5)  # float32 nets
+    x, x2 = np.rint(t.obs[""][:, 0] * 5), np.rint(t.next_obs[""][:, 0] * 5)
+    assert np.all(np.abs(x2 - x) <= 1)  # moves of the corridor, one cell at most
+    assert t.dist is not None and np.array_equal(t.dist[:, 0], 5 - x)
+    # the first move of each segment starts where a segment starts
+    starts = run.learner.segments.start[""][:, 0]
+    assert set(np.rint(starts * 5)) <= set(x)
+
+
 def test_td3_learns_the_line(folder: Path) -> None:
     config = resolve(TrainConfig(env="toys:Line", labeller="toys:line_goal", spec="goal.ltl",
                                  method="known", steps=3000, agent_type="td3",

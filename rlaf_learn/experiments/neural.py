@@ -119,6 +119,9 @@ class NeuralRun(RunState):
     def start(self) -> None:
         fn = self.learner.start(self.rng) if self.learner is not None else self.reward_fn
         self._make_agent(fn)
+        if self.learner is not None:  # static's segments, replayed by the agent
+            assert self.agent is not None
+            self.learner.fill(self.agent.buffer)
 
     def _make_agent(self, fn: Any) -> None:
         cls = DQN if self.config.agent_type == "dqn" else TD3

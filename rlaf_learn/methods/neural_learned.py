@@ -38,7 +38,7 @@ from gymnasium import spaces
 
 from rlaf_learn.agents.observations import obs_parts
 from rlaf_learn.agents.q_learning import EpisodeBatch
-from rlaf_learn.agents.replay import ReplayBuffer, RewardFn
+from rlaf_learn.agents.replay import ReplayBuffer, RewardFn, encode_letter
 from rlaf_learn.feedback.potential import done_states, potential_reward
 from rlaf_learn.feedback.potential_model import (
     EndpointSegments,
@@ -117,6 +117,10 @@ class NeuralLearner:
 
     def observe(self, buffer: ReplayBuffer, batch: EpisodeBatch) -> None:
         """The episodes of the last chunk, whose transitions are the newest in ``buffer``."""
+
+    def fill(self, buffer: ReplayBuffer) -> None:
+        """Put the learner's own transitions (static's segments) into the agent's new
+        ``buffer``, once, after :meth:`start`."""
 
     def update(self, rng: np.random.Generator) -> RewardFn | None:
         """The end of a round: a new reward, or ``None``."""
@@ -210,6 +214,11 @@ class NeuralStatic(NeuralLearner):
 
     settings: StaticSettings
 
+    def __init__(self, product: Any, settings: Any, **kwargs: Any) -> None:
+        super().__init__(product, settings, **kwargs)
+        #: The segments' transitions, as ReplayBuffer.add's arguments, until :meth:`fill`.
+        self._moves: list[tuple[Any, ...]] = []
+
     def start(self, rng: np.random.Generator) -> RewardFn:
         t0 = time.perf_counter()
         s = self.settings
@@ -217,12 +226,23 @@ class NeuralStatic(NeuralLearner):
         self.reward_seconds += time.perf_counter() - t0
         return self._refit(segs, s.pairs_per_segment * segs.n, rng)
 
+    def fill(self, buffer: ReplayBuffer) -> None:
+        # Each move as the agent's run stores its own (with the distances where the
+        # buffer keeps them), rewarded by the buffer's reward, the fitted potential.
+        keep = buffer.dist is not None
+        for parts, q, a, parts2, q2, letter, env_term, dist, dist2 in self._moves:
+            buffer.add(parts, q, a, parts2, q2, letter, env_term,
+                       dist if keep else None, dist2 if keep else None)
+        self._moves = []
+
     def _rollouts(self, n: int, length: int, rng: np.random.Generator) -> EndpointSegments:
-        """``n`` coverage segments of uniformly random actions in a copy of the product."""
+        """``n`` coverage segments of uniformly random actions in a copy of the product
+        (their moves kept for :meth:`fill` with ``replay_segments``)."""
         env = self.make_product()
         live = np.flatnonzero(~done_states(self.dfa))
         starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
         d0, d1 = [], []  # the user's distances, where the task has a distance function
+        keep = self.settings.replay_segments
         try:
             for i in range(n):
                 q = int(live[rng.integers(live.size)])
@@ -235,10 +255,18 @@ class NeuralStatic(NeuralLearner):
                 for _ in range(length):
                     if ended:
                         break
-                    obs, _, terminated, truncated, info = env.step(
-                        random_action(self.action_space, rng))
+                    a = random_action(self.action_space, rng)
+                    obs2, _, terminated, truncated, info2 = env.step(a)
                     self.env_steps += 1
                     ended = terminated or truncated
+                    if keep:
+                        env_term = terminated and not (info2["accepted"] or info2["rejected"])
+                        self._moves.append((
+                            self.parts.split(obs["env"]), int(obs["dfa"]), a,
+                            self.parts.split(obs2["env"]), int(obs2["dfa"]),
+                            encode_letter(self.dfa, info2["labels"]), env_term,
+                            info.get(DISTANCES_INFO), info2.get(DISTANCES_INFO)))
+                    obs, info = obs2, info2
                 ends.append(self.parts.split(obs["env"]))
                 q1[i] = int(obs["dfa"])
                 d1.append(info.get(DISTANCES_INFO))

@@ -172,6 +172,9 @@ class StaticSettings(LearnedSettings):
     """Steps per segment; None: 30 on the tabular route, 10 on the neural one."""
     pairs_per_segment: int = 10
     """Preference pairs drawn per segment."""
+    replay_segments: bool = True
+    """Neural route: the coverage segments' transitions also go into the agent's replay
+    buffer (off-policy data whose env steps the clock has counted already)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
