@@ -337,3 +337,25 @@ def test_a_dqn_teacher_on_a_grid_distils_like_a_tabular_one(tmp_path: Path) -> N
     assert run.agent is not None and run.agent.act(obs) == int(row.argmax())
     tv = distil_teacher(teacher, DistilSettings(experience_rollouts=20, experience_levels=2), 0)
     assert tv.to_json()["source"]["method"] == "crm"
+
+
+def test_a_run_folder_saved_before_a_setting_existed_resumes(folder: Path) -> None:
+    """A config.json without a setting added since (dynamic's first_round) resumes with
+    that setting's default, not an error."""
+    config = TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal", spec="goal.ltl",
+                         method="dynamic", steps=1200, agent_type="dqn", agent=STEPS_20,
+                         checkpoint_seconds=1e9, settings=LEARNED["dynamic"])
+    calls = []
+
+    def stop() -> bool:
+        calls.append(1)
+        return len(calls) == 2
+
+    with pytest.raises(TrainingInterrupted):
+        train(config, folder / "run", should_stop=stop)
+    path = folder / "run" / "config.json"
+    saved = json.loads(path.read_text())
+    del saved["settings"]["first_round"]
+    path.write_text(json.dumps(saved))
+    resume(folder / "run")
+    assert _summary(folder / "run")["env_steps"] >= 1200

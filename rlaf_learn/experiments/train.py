@@ -343,6 +343,9 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
     with lock_folder(out):
         config = read_config(out, "the run cannot be resumed; start it over with the "
                                    "original `rlaf train` command and --overwrite")
+        # Resolved when it was saved; resolving again fills a setting added since (a run
+        # folder of an earlier version) with its default instead of failing on it.
+        config = resolve(config)
         run = make_run(config)
         refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
         sweep(out)
