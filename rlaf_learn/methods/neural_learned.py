@@ -9,7 +9,8 @@ reward after every fit (its counterfactual copies use it too).
 - ``static``: ``n_segments`` coverage segments (on a shipped env a random point
   and a random live DFA state; a user's env starts as its reset starts it; then
   ``segment_length`` uniformly random actions, acceptance and sinks absorbing),
-  ranked, one fit, then the agent. Their env steps count on the fair clock (DESIGN 5.2).
+  ranked, one fit, then the agent, whose replay buffer starts with the segments'
+  moves (``replay_segments``). Their env steps count on the fair clock (DESIGN 5.2).
 - ``dynamic``: no data of its own. The agent's episodes are cut into windows
   of ``round_length`` steps (a window cut short by acceptance or a sink stays
   there, absorbing; one cut short by the step limit is dropped); every
