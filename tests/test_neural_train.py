@@ -23,6 +23,7 @@ from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
 from rlaf_learn.feedback.reward_config import PotentialConfig
 from rlaf_learn.methods.base import NoSettings
 from rlaf_learn.methods.rlaf import DynamicSettings, StaticSettings
+from tests.interrupt import stop_at_second_check
 
 TOYS = '''
 import gymnasium as gym
@@ -206,12 +207,7 @@ def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path
                          method=method, steps=2600, agent_type="dqn", agent=STEPS_20,
                          checkpoint_seconds=1e9, settings=LEARNED[method])
     train(config, folder / "whole")
-    calls = []
-
-    def stop() -> bool:
-        calls.append(1)
-        return len(calls) == 2
-
+    stop = stop_at_second_check()
     with pytest.raises(TrainingInterrupted):
         train(config, folder / "part", should_stop=stop)
     assert not (folder / "part" / "summary.json").exists()
@@ -345,12 +341,7 @@ def test_a_run_folder_saved_before_a_setting_existed_resumes(folder: Path) -> No
     config = TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal", spec="goal.ltl",
                          method="dynamic", steps=1200, agent_type="dqn", agent=STEPS_20,
                          checkpoint_seconds=1e9, settings=LEARNED["dynamic"])
-    calls = []
-
-    def stop() -> bool:
-        calls.append(1)
-        return len(calls) == 2
-
+    stop = stop_at_second_check()
     with pytest.raises(TrainingInterrupted):
         train(config, folder / "run", should_stop=stop)
     path = folder / "run" / "config.json"

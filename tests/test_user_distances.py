@@ -27,6 +27,7 @@ from rlaf_learn.methods.online import OnlineSettings, neural_potential
 from rlaf_learn.tasks.task import DISTANCES_INFO, Task
 from rlaf_spec import compile
 from rlaf_spec.errors import RlafError
+from tests.interrupt import stop_at_second_check
 
 TOYS = '''
 import gymnasium as gym
@@ -210,12 +211,7 @@ def test_an_online_run_with_distances_resumes_exactly(toys: Any, tmp_path: Path)
                          agent=QConfig(max_episode_steps=20),
                          dqn=DQNConfig(learning_starts=200, epsilon_decay_steps=600))
     whole = train(config, tmp_path / "whole")
-    calls = []
-
-    def stop() -> bool:
-        calls.append(1)
-        return len(calls) == 2
-
+    stop = stop_at_second_check()
     with pytest.raises(TrainingInterrupted):
         train(config, tmp_path / "part", should_stop=stop)
     resume(tmp_path / "part")
