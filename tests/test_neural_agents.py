@@ -222,6 +222,7 @@ def _fill(buf: ReplayBuffer, n: int, rng: np.random.Generator) -> None:
 def test_relabel_changes_exactly_the_stored_rewards() -> None:
     buf = seq_buffer(capacity=64)
     _fill(buf, 80, np.random.default_rng(1))  # wraps around: 64 stored, pos 16
+    assert not np.isnan(buf.reward[:len(buf)]).any()  # reading them computes them
     before = {k: v.copy() for k, v in buf.arrays().items()}
 
     def learned(t: Transitions) -> np.ndarray:  # reads obs, action and both DFA states
@@ -242,6 +243,31 @@ def test_relabel_changes_exactly_the_stored_rewards() -> None:
     _fill(buf, 1, np.random.default_rng(2))
     i = (buf.pos - 1) % buf.capacity
     assert buf.reward[i] == learned(buf.stored(np.array([i])))[0]
+
+
+def test_rewards_are_computed_when_first_read_in_one_call() -> None:
+    calls: list[int] = []
+
+    def counted(t: Transitions) -> np.ndarray:
+        calls.append(len(t))
+        return (t.obs[""][:, 0] + 10 * t.q + t.next_q).astype(np.float64)
+
+    buf = seq_buffer(counted, capacity=8)
+    _fill(buf, 11, np.random.default_rng(3))  # wraps: the 8 newest are stored, none rewarded
+    assert calls == []
+    saved = {k: v.copy() for k, v in buf.arrays().items()}
+    assert int(saved["pending"]) == 8 and np.isnan(saved["reward"]).all()
+    b = buf.sample(5, np.random.default_rng(4), counterfactual=True)
+    assert calls == [8 + 5]  # the stored ones and the batch in one call
+    assert np.array_equal(b.reward, counted(b))
+    every = buf.stored(np.arange(8))
+    assert np.array_equal(every.reward, counted(every))
+    # A checkpoint taken before the rewards were read computes them after a resume.
+    again = seq_buffer(counted, capacity=8)
+    again.load_arrays(saved)
+    assert np.array_equal(again.reward, buf.reward)
+    _fill(buf, 1, np.random.default_rng(5))  # a non-counterfactual sample reads it too
+    assert len(buf.sample(3, np.random.default_rng(6)).reward) == 3 and calls[-1] == 1
 
 
 # -- observations and encoders --------------------------------------------------------

@@ -23,6 +23,10 @@ What is a reward and what is a DFA step are functions passed in: a
 :data:`RewardFn` maps a batch of :class:`Transitions` to rewards, and an
 :class:`Automaton` steps DFA states on stored letters (:class:`DfaStepper`
 does it for an :class:`rlaf_spec.DFA`, memoising one column per letter seen).
+A transition's reward is computed when it is first read, not when it is added:
+the rewards of the newest transitions in one call of ``reward_fn``, and, when
+a counterfactual batch is sampled, in the same call as the batch (a learned
+potential's network is then called once per agent update, not twice).
 Arrays are numpy, preallocated, and come out and back in through
 :meth:`ReplayBuffer.arrays` / :meth:`ReplayBuffer.load_arrays` for exact
 resume; the random draws come from the caller's generator.
@@ -35,8 +39,9 @@ resume; the random draws come from the caller's generator.
 >>> buf = ReplayBuffer(10, obs_parts(spaces.Discrete(4)), (), np.int64, steps,
 ...                    letter_reward(dfa, lambda q, letter, q2: float(q2 in dfa.accepting)))
 >>> a = encode_letter(dfa, {"a"})
->>> buf.add({"": 0}, 0, 1, {"": 1}, steps.step_one(0, a), a, False)   # its reward
-0.0
+>>> buf.add({"": 0}, 0, 1, {"": 1}, steps.step_one(0, a), a, False)
+>>> buf.stored(np.array([0])).reward.tolist()   # its reward
+[0.0]
 >>> ex = buf.expand(np.array([0]))       # the move that read {a}, from each live DFA state
 >>> ex.q.tolist(), ex.next_q.tolist(), ex.reward.tolist()
 ([0, 1], [1, 1], [0.0, 0.0])
@@ -240,7 +245,8 @@ class ReplayBuffer:
         self.action = np.zeros((n, *action_shape), action_dtype)
         self.letter = np.zeros(n, np.int64)
         self.env_terminated = np.zeros(n, bool)
-        self.reward = np.zeros(n, np.float64)
+        self._reward = np.zeros(n, np.float64)
+        self._pending = 0  # the newest transitions, whose reward is not computed yet
         self.dist = np.zeros((n, n_distances), np.float64) if n_distances else None
         self.next_dist = np.zeros((n, n_distances), np.float64) if n_distances else None
         self.pos = 0
@@ -249,12 +255,18 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
+    @property
+    def reward(self) -> np.ndarray:
+        """``(capacity,)``: the stored rewards, those of the newest transitions computed now."""
+        self._flush()
+        return self._reward
+
     def add(self, obs: dict[str, np.ndarray], q: int, action: Any, next_obs: dict[str, np.ndarray],
             next_q: int, letter: int, env_terminated: bool, dist: np.ndarray | None = None,
-            next_dist: np.ndarray | None = None) -> float:
-        """Store one transition (overwriting the oldest when full); returns its reward.
-        ``dist``/``next_dist``: the distances of both sides, exactly when the buffer
-        stores them."""
+            next_dist: np.ndarray | None = None) -> None:
+        """Store one transition (overwriting the oldest when full); its reward is computed
+        when first read (module doc). ``dist``/``next_dist``: the distances of both sides,
+        exactly when the buffer stores them."""
         i = self.pos
         if self.dist is not None and self.next_dist is not None:
             if dist is None or next_dist is None:
@@ -268,12 +280,24 @@ class ReplayBuffer:
             self.next_obs[k][i] = v
         self.q[i], self.next_q[i], self.action[i] = q, next_q, action
         self.letter[i], self.env_terminated[i] = letter, env_terminated
-        idx = np.array([i])
-        r = float(self.reward_fn(self._view(idx, self.q[idx], self.next_q[idx]))[0])
-        self.reward[i] = r
+        self._reward[i] = np.nan
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
-        return r
+        self._pending = min(self._pending + 1, self.capacity)
+
+    def _pending_idx(self) -> np.ndarray:
+        """The slots of the transitions whose reward is not computed yet, oldest first."""
+        return (self.pos - self._pending + np.arange(self._pending)) % self.capacity
+
+    def _rewards(self, t: Transitions) -> np.ndarray:
+        return np.asarray(self.reward_fn(t), dtype=np.float64)
+
+    def _flush(self) -> None:
+        """Compute the rewards not computed yet, in one call of ``reward_fn``."""
+        if self._pending:
+            idx = self._pending_idx()
+            self._reward[idx] = self._rewards(self._view(idx, self.q[idx], self.next_q[idx]))
+            self._pending = 0
 
     def _view(self, idx: np.ndarray, q: np.ndarray, next_q: np.ndarray,
               reward: np.ndarray | None = None) -> Transitions:
@@ -288,7 +312,7 @@ class ReplayBuffer:
 
     def _relabelled(self, idx: np.ndarray, q: np.ndarray) -> Transitions:
         t = self._view(idx, q, self.automaton.step(q, self.letter[idx]))
-        return replace(t, reward=np.asarray(self.reward_fn(t), dtype=np.float64))
+        return replace(t, reward=self._rewards(t))
 
     def stored(self, idx: np.ndarray) -> Transitions:
         """The stored transitions at ``idx``, with their stored rewards."""
@@ -320,7 +344,18 @@ class ReplayBuffer:
         if not counterfactual:
             return self.stored(idx)
         live = self.automaton.live
-        return self._relabelled(idx, live[rng.integers(0, live.size, n)])
+        q = live[rng.integers(0, live.size, n)]
+        next_q = self.automaton.step(q, self.letter[idx])
+        if not self._pending:
+            t = self._view(idx, q, next_q)
+            return replace(t, reward=self._rewards(t))
+        # The newest transitions' rewards in the same call as the batch's.
+        new = self._pending_idx()
+        r = self._rewards(self._view(np.concatenate([new, idx]), np.concatenate([self.q[new], q]),
+                                     np.concatenate([self.next_q[new], next_q])))
+        self._reward[new] = r[:new.size]
+        self._pending = 0
+        return self._view(idx, q, next_q, r[new.size:])
 
     def relabel(self, reward_fn: RewardFn | None = None, chunk: int = 65_536) -> None:
         """Use ``reward_fn`` from now on (if given) and recompute every stored reward."""
@@ -328,17 +363,20 @@ class ReplayBuffer:
             self.reward_fn = reward_fn
         for start in range(0, self.size, chunk):
             idx = np.arange(start, min(start + chunk, self.size))
-            t = self._view(idx, self.q[idx], self.next_q[idx])
-            self.reward[idx] = np.asarray(self.reward_fn(t), dtype=np.float64)
+            self._reward[idx] = self._rewards(self._view(idx, self.q[idx], self.next_q[idx]))
+        self._pending = 0
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The filled part as named arrays (for a checkpoint; no pickle needed)."""
+        """The filled part as named arrays (for a checkpoint; no pickle needed). Rewards not
+        computed yet stay so (NaN, and their count), so that a resumed run computes them in
+        the same calls as the uninterrupted one."""
         n = self.size
         out = {f"obs[{k}]": v[:n] for k, v in self.obs.items()}
         out |= {f"next_obs[{k}]": v[:n] for k, v in self.next_obs.items()}
         out |= {"q": self.q[:n], "next_q": self.next_q[:n], "action": self.action[:n],
                 "letter": self.letter[:n], "env_terminated": self.env_terminated[:n],
-                "reward": self.reward[:n], "pos": np.array(self.pos)}
+                "reward": self._reward[:n], "pos": np.array(self.pos),
+                "pending": np.array(self._pending)}
         if self.dist is not None and self.next_dist is not None:
             out |= {"dist": self.dist[:n], "next_dist": self.next_dist[:n]}
         return out
@@ -352,7 +390,7 @@ class ReplayBuffer:
                    | {f"next_obs[{k}]": v for k, v in self.next_obs.items()}
                    | {"q": self.q, "next_q": self.next_q, "action": self.action,
                       "letter": self.letter, "env_terminated": self.env_terminated,
-                      "reward": self.reward})
+                      "reward": self._reward})
         if self.dist is not None and self.next_dist is not None:
             targets |= {"dist": self.dist, "next_dist": self.next_dist}
         elif "dist" in arrays:
@@ -366,3 +404,5 @@ class ReplayBuffer:
                                  f"(n, {', '.join(map(str, target.shape[1:]))})")
             target[:n] = arrays[k]
         self.size, self.pos = n, int(arrays["pos"])
+        # a checkpoint saved before rewards were computed lazily holds none pending
+        self._pending = int(arrays["pending"]) if "pending" in arrays else 0

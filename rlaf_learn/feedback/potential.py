@@ -75,8 +75,13 @@ def potential_reward(dfa: DFA, phi: Potential, step_cost: float, gamma: float
         return out
 
     def reward(t: Transitions) -> np.ndarray:
+        # both sides in one call of phi (one network call for a learned potential)
+        n = len(t)
+        stored = None if t.dist is None or t.next_dist is None else np.concatenate(
+            [t.dist, t.next_dist])
+        both = masked({k: np.concatenate([v, t.next_obs[k]]) for k, v in t.obs.items()},
+                      np.concatenate([t.q, t.next_q]), stored)
         base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
-        return (base + g * masked(t.next_obs, t.next_q, t.next_dist)
-                - masked(t.obs, t.q, t.dist))
+        return base + g * both[n:] - both[:n]
 
     return reward
