@@ -266,9 +266,11 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
     train, held = split(prefs, reward.holdout, np.random.default_rng(seed))
     if reward.loss == "hinge":
         train = train[train.strict]
-    x0, img0, q0 = net.inputs(segs.start, segs.start_q)
-    x1, img1, q1 = net.inputs(segs.end, segs.end_q)
-    net.normalise(torch.cat([x0, x1]))
+    # The segments' starts, then their ends (row i + segs.n is the end of segment i).
+    both = {k: np.concatenate([v, segs.end[k]]) for k, v in segs.start.items()}
+    q = np.concatenate([segs.start_q, segs.end_q])
+    x, img, q_in = net.inputs(both, q)
+    net.normalise(x)
     # Undiscounted: the score ranks S(end) - S(start), which a potential's return matches
     # only so; discounted, ``gamma^T phi(end) - phi(start)`` would charge a segment that
     # stays at a high level ``(1 - gamma^T) w_s level`` and the fit would flatten the levels.
@@ -277,9 +279,12 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
     label = torch.from_numpy(train.label).float()
     gen = torch.Generator().manual_seed(seed)
 
-    def returns(idx: torch.Tensor) -> torch.Tensor:
-        return (disc * net(x1[idx], {k: v[idx] for k, v in img1.items()}, q1[idx])
-                - net(x0[idx], {k: v[idx] for k, v in img0.items()}, q0[idx]))
+    def returns(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The returns of segments ``a`` and of segments ``b``, in one call of the net."""
+        idx = torch.cat([a, b, a + segs.n, b + segs.n])
+        v = net(x[idx], {k: t[idx] for k, t in img.items()}, q_in[idx])
+        r = disc * v[2 * a.numel():] - v[:2 * a.numel()]
+        return r[:a.numel()], r[a.numel():]
 
     def loss_of(r1: torch.Tensor, r2: torch.Tensor, lab: torch.Tensor) -> torch.Tensor:
         if reward.loss == "hinge":
@@ -295,7 +300,7 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
             total = torch.zeros(())
             for b in range(0, n, config.batch_size):
                 pick = order[b:b + config.batch_size]
-                loss = loss_of(returns(first[pick]), returns(second[pick]), label[pick])
+                loss = loss_of(*returns(first[pick], second[pick]), label[pick])
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -304,8 +309,7 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
                 raise RewardDivergedError(
                     f"the potential model's {reward.loss} loss became non-finite in epoch "
                     f"{epoch + 1} (lr={config.lr}); lower --potential-lr")
-        q = np.concatenate([segs.start_q, segs.end_q])
-        f = net.values({k: np.concatenate([segs.start[k], segs.end[k]]) for k in segs.start}, q)
+        f = net.values(both, q)
     # f is in S's units by construction (the level term; the margin, one step): its offset
     # to S's distance term is the mean difference on the live training states.
     levels = net.levels.double().numpy()[q]
