@@ -1,13 +1,14 @@
 """The replay buffer's reward cost per TD3 step with static's learned potential.
 
 Each env step of a TD3 run stores one transition and samples one counterfactual
-batch (``rlaf_learn.agents.replay``). The buffer computes a reward when it is
-first read: the newest transition's in the same call of the reward as the
-sampled batch's. The baseline, in the same process on the same buffer, reads
-each stored reward at once (one call of the potential's network for it, as the
-buffer did before), then samples. Both run over the same stored data, from the
-same random state, with a real fit: ``static``'s potential as a run fits it
-(seed 0, the default settings, its coverage segments in the buffer).
+batch (``rlaf_learn.agents.replay``). The buffer keeps a potential-shaped
+reward's potential per stored move and live DFA state and reads the rewards of
+a batch off that table. The baseline, in the same process on the same buffer, is
+the buffer as it was before: the reward a plain function (so no table), each
+stored reward computed at once (one call of the potential's network for it),
+and the batch's rewards by one more call (2 x batch rows). Both run over the
+same data from the same random state, with a real fit: ``static``'s potential as
+a run fits it (seed 0, the default settings, its coverage segments in the buffer).
 
     python benchmarks/replay_bench.py
     python benchmarks/replay_bench.py --env rlaf/WarehouseRobotics-v0 --steps 3000
@@ -23,15 +24,17 @@ import time
 
 import numpy as np
 
-from rlaf_learn.agents.replay import ReplayBuffer
+from rlaf_learn.agents.replay import ReplayBuffer, RewardFn, Transitions
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.neural import NeuralRun
 
 
-def steps(buffer: ReplayBuffer, moves: list[tuple], batch: int, rng: np.random.Generator,
-          eager: bool) -> float:
+def steps(buffer: ReplayBuffer, reward: RewardFn, moves: list[tuple], batch: int,
+          rng: np.random.Generator, eager: bool) -> float:
     """Milliseconds per step of storing ``moves`` one at a time with a counterfactual
-    batch sampled after each (``eager``: each stored reward read before the sample)."""
+    batch sampled after each, under ``reward`` (``eager``: each stored reward read
+    before the sample)."""
+    buffer.relabel(reward)  # not timed: a run does it once per fit
     t0 = time.perf_counter()
     for move in moves:
         buffer.add(*move)
@@ -63,11 +66,16 @@ def main() -> None:
               stored.dist[i] if keep and stored.dist is not None else None,
               stored.next_dist[i] if keep and stored.next_dist is not None else None)
              for i in range(args.steps)]
-    print("round | computed on arrival (ms/step) | computed when read (ms/step) | ratio")
+    table = buffer.reward_fn
+
+    def plain(t: Transitions) -> np.ndarray:  # the same reward, not PotentialShaped
+        return table(t)
+
+    print("round | before: on arrival, no table (ms/step) | now: the table (ms/step) | ratio")
     for r in range(args.rounds):
-        eager = steps(buffer, moves, batch, np.random.default_rng(r), eager=True)
-        lazy = steps(buffer, moves, batch, np.random.default_rng(r), eager=False)
-        print(f"{r + 1} | {eager:.3f} | {lazy:.3f} | {eager / lazy:.2f}x")
+        before = steps(buffer, plain, moves, batch, np.random.default_rng(r), eager=True)
+        now = steps(buffer, table, moves, batch, np.random.default_rng(r), eager=False)
+        print(f"{r + 1} | {before:.3f} | {now:.3f} | {before / now:.2f}x")
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ from gymnasium import spaces
 import rlaf_spec
 from rlaf_learn.agents.observations import obs_parts
 from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, encode_letter
-from rlaf_learn.feedback.potential import potential_reward
+from rlaf_learn.feedback.potential import PotentialReward
 from rlaf_learn.feedback.potential_model import (
     EndpointSegments,
     PotentialNet,
@@ -104,9 +104,9 @@ def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
     fit = fit_potential(net, segs, prefs, DFA, RewardConfig(), PotentialConfig(epochs=5),
                         gamma=0.9, seed=0, gap=16.0)
     phi = steps_potential(net, fit, DFA, 1.0, 0.9)
-    fn = potential_reward(DFA, phi, 1.0, 0.9)
+    fn = PotentialReward(DFA, phi, 1.0, 0.9)
     steps = DfaStepper(DFA)
-    flat = potential_reward(DFA, lambda obs, q, stored: np.zeros(q.size), 1.0, 0.9)
+    flat = PotentialReward(DFA, lambda obs, q, stored: np.zeros(q.size), 1.0, 0.9)
     buf = ReplayBuffer(50, PARTS, (1,), np.float32, steps, flat)
     xs = np.linspace(-0.9, 0.9, 20)
     q = 0
@@ -123,6 +123,59 @@ def test_the_potential_reward_is_zero_sum_shaping_on_a_step_cost() -> None:
     p1 = np.where(t.next_q == 2, 0.0, phi(t.next_obs, t.next_q))
     assert np.allclose(buf.reward[:len(buf)], -1.0 + 0.9 * p1 - p0)
     assert (p0 <= 0).all() and (p0 >= -1.0 / (1 - 0.9) - 1e-9).all()
+
+
+def test_the_buffer_reads_a_potential_reward_off_its_table() -> None:
+    """A potential-shaped reward's phi is computed once per stored move and live DFA state
+    (both sides, one call per batch of new moves), and every reward read off the table is
+    the one the reward computes itself: stored, counterfactual, after a relabel, after a
+    checkpoint's round trip."""
+    calls: list[int] = []
+
+    def phi(obs: dict[str, np.ndarray], q: np.ndarray, stored: np.ndarray | None
+            ) -> np.ndarray:
+        calls.append(q.size)
+        return -np.abs(obs[""][:, 0].astype(np.float64) - 0.3 * q) * 5.0
+
+    fn = PotentialReward(DFA, phi, 1.0, 0.9)
+    steps = DfaStepper(DFA)
+    live = steps.live.size  # seq(a, b): 2 live states
+    rng = np.random.default_rng(5)
+
+    def fill(buf: ReplayBuffer, n: int) -> None:
+        for _ in range(n):
+            x, x2 = rng.uniform(-1, 1, 2)
+            q = int(rng.integers(live))
+            letter = encode_letter(DFA, _letter(float(x2)))
+            buf.add({"": np.array([x], np.float32)}, q, np.zeros(1, np.float32),
+                    {"": np.array([x2], np.float32)}, steps.step_one(q, letter), letter, False)
+
+    buf = ReplayBuffer(40, PARTS, (1,), np.float32, steps, fn)
+    fill(buf, 30)
+    assert calls == []
+    b = buf.sample(64, rng, counterfactual=True)
+    assert calls == [2 * live * 30]  # the table's new rows; the batch is read off it
+    assert np.allclose(b.reward, fn(b), rtol=0, atol=1e-12)
+    calls.clear()
+    stored = buf.sample(64, rng)
+    every = buf.expand(np.arange(30))
+    assert calls == []  # neither needs the potential again
+    assert np.allclose(stored.reward, fn(stored), rtol=0, atol=1e-12)
+    assert np.allclose(every.reward, fn(every), rtol=0, atol=1e-12)
+    # A relabel with another potential rebuilds the table.
+    fn2 = PotentialReward(DFA, lambda obs, q, stored: 0.5 * phi(obs, q, stored), 1.0, 0.9)
+    buf.relabel(fn2)
+    t = buf.stored(np.arange(30))
+    assert np.allclose(t.reward, fn2(t), rtol=0, atol=1e-12)
+    # The table is in the checkpoint, with the rewards not computed yet.
+    fill(buf, 15)  # wraps
+    saved = buf.arrays()
+    again = ReplayBuffer(40, PARTS, (1,), np.float32, steps, fn2)
+    again.load_arrays(saved)
+    c = again.sample(32, np.random.default_rng(6), counterfactual=True)
+    assert np.array_equal(c.reward, buf.sample(32, np.random.default_rng(6),
+                                               counterfactual=True).reward)
+    assert np.allclose(c.reward, fn2(c), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("field", ["start", "end"])

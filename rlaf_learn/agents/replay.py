@@ -24,9 +24,14 @@ What is a reward and what is a DFA step are functions passed in: a
 :class:`Automaton` steps DFA states on stored letters (:class:`DfaStepper`
 does it for an :class:`rlaf_spec.DFA`, memoising one column per letter seen).
 A transition's reward is computed when it is first read, not when it is added:
-the rewards of the newest transitions in one call of ``reward_fn``, and, when
-a counterfactual batch is sampled, in the same call as the batch (a learned
-potential's network is then called once per agent update, not twice).
+when a batch holds one whose reward is not computed yet, the rewards of all the
+transitions added since are computed in one call of ``reward_fn``.
+A potential-shaped reward (:class:`PotentialShaped`, ``base + gamma phi(s', q')
+- phi(s, q)``: ``online``'s and the learned potentials) has its potential
+computed once per stored env move and live DFA state, on both sides, and kept in
+a table beside the buffer, so that the reward of a sampled batch, counterfactual
+or not, is read off it: a learned potential's network sees each stored
+transition once (and each again after a refit), not 2 x 256 rows each update.
 Arrays are numpy, preallocated, and come out and back in through
 :meth:`ReplayBuffer.arrays` / :meth:`ReplayBuffer.load_arrays` for exact
 resume; the random draws come from the caller's generator.
@@ -51,7 +56,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Collection
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -60,8 +65,8 @@ from rlaf_spec import DFA
 from rlaf_spec.analysis import rejecting_sinks
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Automaton", "DfaStepper", "ReplayBuffer", "RewardFn", "Transitions",
-           "decode_letter", "encode_letter", "letter_reward"]
+__all__ = ["Automaton", "DfaStepper", "PotentialShaped", "ReplayBuffer", "RewardFn",
+           "Transitions", "decode_letter", "encode_letter", "letter_reward"]
 
 #: Letters are bitmasks in an int64: bit i is ``dfa.props[i]``.
 MAX_PROPS = 63
@@ -199,6 +204,25 @@ class Transitions:
 RewardFn = Callable[[Transitions], np.ndarray]
 
 
+@runtime_checkable
+class PotentialShaped(Protocol):
+    """A :data:`RewardFn` of the form ``base(t) + gamma phi(s', q') - phi(s, q)``, whose
+    potential a buffer may compute once per stored move and DFA state and keep
+    (:class:`rlaf_learn.feedback.potential.PotentialReward` is one)."""
+
+    def __call__(self, t: Transitions) -> np.ndarray: ...
+
+    def potential(self, obs: dict[str, np.ndarray], q: np.ndarray,
+                  stored: np.ndarray | None) -> np.ndarray:
+        """``phi`` of a batch of observations, DFA states and stored distances (or
+        ``None``); 0 in done DFA states."""
+        ...
+
+    def shaped(self, t: Transitions, phi: np.ndarray, next_phi: np.ndarray) -> np.ndarray:
+        """The rewards of ``t`` given ``phi(s, q)`` and ``phi(s', q')`` of each row."""
+        ...
+
+
 def letter_reward(dfa: DFA, fn: Callable[[int, frozenset[str], int], float]) -> RewardFn:
     """A :data:`RewardFn` from ``fn(q, letter, q')`` (an automaton reward), memoised by
     ``(q, letter)``: the form of every DFA baseline reward, keyed by the letter read,
@@ -236,7 +260,6 @@ class ReplayBuffer:
         if n_distances < 0:
             raise ValueError(f"n_distances={n_distances} must be >= 0")
         self.capacity, self.parts, self.automaton = capacity, parts, automaton
-        self.reward_fn = reward_fn
         n = capacity
         self.obs = {p.path: np.zeros((n, *p.shape), p.dtype) for p in parts.parts}
         self.next_obs = {p.path: np.zeros((n, *p.shape), p.dtype) for p in parts.parts}
@@ -247,6 +270,11 @@ class ReplayBuffer:
         self.env_terminated = np.zeros(n, bool)
         self._reward = np.zeros(n, np.float64)
         self._pending = 0  # the newest transitions, whose reward is not computed yet
+        # A potential-shaped reward's phi(obs, q) and phi(next_obs, q) of every stored move
+        # for every DFA state (0 in done ones), made on the first such reward.
+        self._phi: np.ndarray | None = None
+        self._next_phi: np.ndarray | None = None
+        self._use(reward_fn)
         self.dist = np.zeros((n, n_distances), np.float64) if n_distances else None
         self.next_dist = np.zeros((n, n_distances), np.float64) if n_distances else None
         self.pos = 0
@@ -285,19 +313,57 @@ class ReplayBuffer:
         self.size = min(self.size + 1, self.capacity)
         self._pending = min(self._pending + 1, self.capacity)
 
+    def _use(self, reward_fn: RewardFn) -> None:
+        self.reward_fn = reward_fn
+        self._shaped = reward_fn if isinstance(reward_fn, PotentialShaped) else None
+        if self._shaped is not None and self._phi is None:
+            self._phi = np.zeros((self.capacity, self.automaton.n_states), np.float64)
+            self._next_phi = np.zeros_like(self._phi)
+
     def _pending_idx(self) -> np.ndarray:
         """The slots of the transitions whose reward is not computed yet, oldest first."""
         return (self.pos - self._pending + np.arange(self._pending)) % self.capacity
 
-    def _rewards(self, t: Transitions) -> np.ndarray:
-        return np.asarray(self.reward_fn(t), dtype=np.float64)
+    def _potentials(self, idx: np.ndarray) -> None:
+        """Fill the potential table's rows ``idx``: both sides, every live DFA state, in one
+        call of the reward's potential."""
+        assert self._shaped is not None and self._phi is not None and self._next_phi is not None
+        live = self.automaton.live
+        rows, q = np.repeat(idx, live.size), np.tile(live, idx.size)
+        dist = None if self.dist is None or self.next_dist is None else np.concatenate(
+            [self.dist[rows], self.next_dist[rows]])
+        phi = self._shaped.potential(
+            {k: np.concatenate([v[rows], self.next_obs[k][rows]]) for k, v in self.obs.items()},
+            np.concatenate([q, q]), dist)
+        self._phi[rows, q], self._next_phi[rows, q] = phi[:rows.size], phi[rows.size:]
+
+    def _rewards(self, t: Transitions, idx: np.ndarray) -> np.ndarray:
+        """The rewards of ``t``, the moves stored at ``idx`` (from any DFA states); a
+        potential-shaped reward reads the table, whose rows ``idx`` are filled."""
+        if self._shaped is None:
+            return np.asarray(self.reward_fn(t), dtype=np.float64)
+        assert self._phi is not None and self._next_phi is not None
+        return np.asarray(self._shaped.shaped(t, self._phi[idx, t.q],
+                                              self._next_phi[idx, t.next_q]), dtype=np.float64)
+
+    def _compute(self, idx: np.ndarray) -> None:
+        """Compute the stored rewards (and potentials) of the slots ``idx``."""
+        if self._shaped is not None:
+            self._potentials(idx)
+        self._reward[idx] = self._rewards(self._view(idx, self.q[idx], self.next_q[idx]), idx)
 
     def _flush(self) -> None:
-        """Compute the rewards not computed yet, in one call of ``reward_fn``."""
+        """Compute the rewards not computed yet, in one call of the reward."""
         if self._pending:
-            idx = self._pending_idx()
-            self._reward[idx] = self._rewards(self._view(idx, self.q[idx], self.next_q[idx]))
+            self._compute(self._pending_idx())
             self._pending = 0
+
+    def _ready(self, idx: np.ndarray) -> None:
+        """Make the rewards (and potentials) of the slots ``idx`` computed: all those not
+        computed yet, in one call, if ``idx`` holds one of them (a uniform batch from a
+        full buffer seldom does, so the newest moves are computed a few dozen at a time)."""
+        if self._pending and bool(((self.pos - 1 - idx) % self.capacity < self._pending).any()):
+            self._flush()
 
     def _view(self, idx: np.ndarray, q: np.ndarray, next_q: np.ndarray,
               reward: np.ndarray | None = None) -> Transitions:
@@ -311,13 +377,15 @@ class ReplayBuffer:
             None if self.next_dist is None else self.next_dist[idx])
 
     def _relabelled(self, idx: np.ndarray, q: np.ndarray) -> Transitions:
+        self._ready(idx)  # the potentials of those moves
         t = self._view(idx, q, self.automaton.step(q, self.letter[idx]))
-        return replace(t, reward=self._rewards(t))
+        return replace(t, reward=self._rewards(t, idx))
 
     def stored(self, idx: np.ndarray) -> Transitions:
         """The stored transitions at ``idx``, with their stored rewards."""
         idx = np.asarray(idx, dtype=np.int64)
-        return self._view(idx, self.q[idx], self.next_q[idx], self.reward[idx])
+        self._ready(idx)
+        return self._view(idx, self.q[idx], self.next_q[idx], self._reward[idx])
 
     def expand(self, idx: np.ndarray) -> Transitions:
         """Each stored env move at ``idx`` replayed from every live DFA state.
@@ -344,26 +412,16 @@ class ReplayBuffer:
         if not counterfactual:
             return self.stored(idx)
         live = self.automaton.live
-        q = live[rng.integers(0, live.size, n)]
-        next_q = self.automaton.step(q, self.letter[idx])
-        if not self._pending:
-            t = self._view(idx, q, next_q)
-            return replace(t, reward=self._rewards(t))
-        # The newest transitions' rewards in the same call as the batch's.
-        new = self._pending_idx()
-        r = self._rewards(self._view(np.concatenate([new, idx]), np.concatenate([self.q[new], q]),
-                                     np.concatenate([self.next_q[new], next_q])))
-        self._reward[new] = r[:new.size]
-        self._pending = 0
-        return self._view(idx, q, next_q, r[new.size:])
+        return self._relabelled(idx, live[rng.integers(0, live.size, n)])
 
     def relabel(self, reward_fn: RewardFn | None = None, chunk: int = 65_536) -> None:
         """Use ``reward_fn`` from now on (if given) and recompute every stored reward."""
         if reward_fn is not None:
-            self.reward_fn = reward_fn
+            self._use(reward_fn)
+        if self._shaped is not None:  # rows of the potential's call: 2 x live states each
+            chunk = max(1, chunk // (2 * self.automaton.live.size))
         for start in range(0, self.size, chunk):
-            idx = np.arange(start, min(start + chunk, self.size))
-            self._reward[idx] = self._rewards(self._view(idx, self.q[idx], self.next_q[idx]))
+            self._compute(np.arange(start, min(start + chunk, self.size)))
         self._pending = 0
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -379,6 +437,8 @@ class ReplayBuffer:
                 "pending": np.array(self._pending)}
         if self.dist is not None and self.next_dist is not None:
             out |= {"dist": self.dist[:n], "next_dist": self.next_dist[:n]}
+        if self._shaped is not None and self._phi is not None and self._next_phi is not None:
+            out |= {"phi": self._phi[:n], "next_phi": self._next_phi[:n]}
         return out
 
     def load_arrays(self, arrays: dict[str, np.ndarray]) -> None:
@@ -406,3 +466,9 @@ class ReplayBuffer:
         self.size, self.pos = n, int(arrays["pos"])
         # a checkpoint saved before rewards were computed lazily holds none pending
         self._pending = int(arrays["pending"]) if "pending" in arrays else 0
+        if self._phi is not None and self._next_phi is not None:
+            if "phi" in arrays:
+                self._phi[:n], self._next_phi[:n] = arrays["phi"], arrays["next_phi"]
+            else:  # saved before the buffer kept potentials (and so with none pending)
+                for start in range(0, n, 8192):
+                    self._potentials(np.arange(start, min(start + 8192, n)))

@@ -22,7 +22,7 @@ from rlaf_learn.agents.replay import Transitions
 from rlaf_spec import DFA
 from rlaf_spec.analysis import distances, rejecting_sinks
 
-__all__ = ["Potential", "done_states", "levels_beyond", "potential_reward", "sink_states",
+__all__ = ["Potential", "PotentialReward", "done_states", "levels_beyond", "sink_states",
            "steps_value"]
 
 #: ``phi(obs, q, stored)`` of a batch of live product states: ``obs`` the observation
@@ -58,30 +58,35 @@ def steps_value(steps: np.ndarray, step_cost: float, gamma: float) -> np.ndarray
     return -step_cost * (1.0 - gamma ** steps) / (1.0 - gamma)
 
 
-def potential_reward(dfa: DFA, phi: Potential, step_cost: float, gamma: float
-                     ) -> Callable[[Transitions], np.ndarray]:
-    """The reward of replayed transitions under the potential ``phi`` (module doc); ``phi``
-    is called on the live rows only (0 is put in done DFA states here)."""
-    c, g = step_cost, gamma
-    done, sink = done_states(dfa), sink_states(dfa)
+class PotentialReward:
+    """The reward of replayed transitions under the potential ``phi`` (module doc), a
+    :class:`~rlaf_learn.agents.replay.PotentialShaped` reward: the replay buffer keeps
+    its potential per stored move and DFA state. ``phi`` is called on live rows only (0
+    is put in done DFA states here)."""
 
-    def masked(obs: dict[str, np.ndarray], q: np.ndarray, stored: np.ndarray | None
-               ) -> np.ndarray:
+    def __init__(self, dfa: DFA, phi: Potential, step_cost: float, gamma: float) -> None:
+        self.phi, self.step_cost, self.gamma = phi, step_cost, gamma
+        self.done, self.sink = done_states(dfa), sink_states(dfa)
+
+    def potential(self, obs: dict[str, np.ndarray], q: np.ndarray, stored: np.ndarray | None
+                  ) -> np.ndarray:
         out = np.zeros(q.size)
-        live = ~done[q]
+        live = ~self.done[q]
         if live.any():
-            out[live] = phi({k: v[live] for k, v in obs.items()}, q[live],
-                            None if stored is None else stored[live])
+            out[live] = self.phi({k: v[live] for k, v in obs.items()}, q[live],
+                                 None if stored is None else stored[live])
         return out
 
-    def reward(t: Transitions) -> np.ndarray:
+    def shaped(self, t: Transitions, phi: np.ndarray, next_phi: np.ndarray) -> np.ndarray:
+        c, g = self.step_cost, self.gamma
+        return -c - np.where(self.sink[t.next_q], c * g / (1.0 - g), 0.0) + g * next_phi - phi
+
+    def __call__(self, t: Transitions) -> np.ndarray:
         # both sides in one call of phi (one network call for a learned potential)
         n = len(t)
         stored = None if t.dist is None or t.next_dist is None else np.concatenate(
             [t.dist, t.next_dist])
-        both = masked({k: np.concatenate([v, t.next_obs[k]]) for k, v in t.obs.items()},
-                      np.concatenate([t.q, t.next_q]), stored)
-        base = -c - np.where(sink[t.next_q], c * g / (1.0 - g), 0.0)
-        return base + g * both[n:] - both[:n]
+        both = self.potential({k: np.concatenate([v, t.next_obs[k]]) for k, v in t.obs.items()},
+                              np.concatenate([t.q, t.next_q]), stored)
+        return self.shaped(t, both[:n], both[n:])
 
-    return reward

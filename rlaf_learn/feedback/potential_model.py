@@ -40,7 +40,7 @@ level: the form of the ``online`` value prior
 (:func:`rlaf_learn.methods.online.neural_potential`), with the learned distance
 in place of the env's, so that the reward's scale is that of the step cost
 whatever the margin. The reward of replayed transitions under it is
-:func:`rlaf_learn.feedback.potential.potential_reward`.
+:class:`rlaf_learn.feedback.potential.PotentialReward`.
 
 Input normalisation: the flat features (:meth:`ObsParts.features
 <rlaf_learn.agents.observations.ObsParts.features>`, bounded boxes already in

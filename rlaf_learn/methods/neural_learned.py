@@ -40,7 +40,7 @@ from gymnasium import spaces
 from rlaf_learn.agents.observations import obs_parts
 from rlaf_learn.agents.q_learning import EpisodeBatch
 from rlaf_learn.agents.replay import ReplayBuffer, RewardFn, encode_letter
-from rlaf_learn.feedback.potential import done_states, potential_reward
+from rlaf_learn.feedback.potential import PotentialReward, done_states
 from rlaf_learn.feedback.potential_model import (
     EndpointSegments,
     PotentialFit,
@@ -133,11 +133,11 @@ class NeuralLearner:
     def reward(self) -> RewardFn:
         """The current reward: the step cost alone before the first fit."""
         if self.fit is None:
-            return potential_reward(self.dfa, lambda obs, q, stored: np.zeros(q.size),
-                                    STEP_COST, self.gamma)
-        return potential_reward(self.dfa, steps_potential(self.net, self.fit, self.dfa,
-                                                          STEP_COST, self.gamma),
-                                STEP_COST, self.gamma)
+            return PotentialReward(self.dfa, lambda obs, q, stored: np.zeros(q.size),
+                                   STEP_COST, self.gamma)
+        return PotentialReward(self.dfa, steps_potential(self.net, self.fit, self.dfa,
+                                                         STEP_COST, self.gamma),
+                               STEP_COST, self.gamma)
 
     # ---- fitting
     def _refit(self, new: EndpointSegments, n_pairs: int, rng: np.random.Generator

@@ -60,7 +60,7 @@ import numpy as np
 
 from rlaf_learn.agents.q_learning import QLearner, RewardTable
 from rlaf_learn.agents.replay import RewardFn
-from rlaf_learn.feedback.potential import levels_beyond, potential_reward, steps_value
+from rlaf_learn.feedback.potential import PotentialReward, levels_beyond, steps_value
 from rlaf_learn.feedback.preferences import preferences
 from rlaf_learn.feedback.scoring import (
     ScoreWeights,
@@ -284,7 +284,7 @@ def neural_potential(dfa: DFA, env: Any, settings: OnlineSettings, gamma: float)
             steps = gap * to_go[q] + near(obs, q)
         return steps_value(steps, c, g)
 
-    return potential_reward(dfa, phi, c, g)
+    return PotentialReward(dfa, phi, c, g)
 
 
 @register_method
