@@ -176,6 +176,13 @@ def test_the_buffer_reads_a_potential_reward_off_its_table() -> None:
     assert np.array_equal(c.reward, buf.sample(32, np.random.default_rng(6),
                                                counterfactual=True).reward)
     assert np.allclose(c.reward, fn2(c), rtol=0, atol=1e-12)
+    # The table grows with the buffer (it starts at 1,024 rows): rows beyond it are right.
+    big = ReplayBuffer(5000, PARTS, (1,), np.float32, steps, fn)
+    fill(big, 1500)
+    big.sample(8, rng, counterfactual=True)
+    fill(big, 1500)
+    late = big.expand(np.arange(1000, 3000))
+    assert np.allclose(late.reward, fn(late), rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("field", ["start", "end"])

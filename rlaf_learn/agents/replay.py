@@ -271,9 +271,10 @@ class ReplayBuffer:
         self._reward = np.zeros(n, np.float64)
         self._pending = 0  # the newest transitions, whose reward is not computed yet
         # A potential-shaped reward's phi(obs, q) and phi(next_obs, q) of every stored move
-        # for every DFA state (0 in done ones), made on the first such reward.
-        self._phi: np.ndarray | None = None
-        self._next_phi: np.ndarray | None = None
+        # for every DFA state (0 in done ones): rows for the slots filled so far, made on
+        # the first such reward and grown with the buffer.
+        self._phi = np.zeros((0, automaton.n_states), np.float64)
+        self._next_phi = np.zeros_like(self._phi)
         self._use(reward_fn)
         self.dist = np.zeros((n, n_distances), np.float64) if n_distances else None
         self.next_dist = np.zeros((n, n_distances), np.float64) if n_distances else None
@@ -316,9 +317,16 @@ class ReplayBuffer:
     def _use(self, reward_fn: RewardFn) -> None:
         self.reward_fn = reward_fn
         self._shaped = reward_fn if isinstance(reward_fn, PotentialShaped) else None
-        if self._shaped is not None and self._phi is None:
-            self._phi = np.zeros((self.capacity, self.automaton.n_states), np.float64)
-            self._next_phi = np.zeros_like(self._phi)
+
+    def _table_rows(self, n: int) -> None:
+        """Grow the potential table to at least ``n`` rows (doubling, up to the capacity)."""
+        have = self._phi.shape[0]
+        if n > have:
+            rows = min(self.capacity, max(n, 2 * have, 1024))
+            grown = np.zeros((rows, self._phi.shape[1]), np.float64)
+            grown_next = grown.copy()
+            grown[:have], grown_next[:have] = self._phi, self._next_phi
+            self._phi, self._next_phi = grown, grown_next
 
     def _pending_idx(self) -> np.ndarray:
         """The slots of the transitions whose reward is not computed yet, oldest first."""
@@ -327,7 +335,9 @@ class ReplayBuffer:
     def _potentials(self, idx: np.ndarray) -> None:
         """Fill the potential table's rows ``idx``: both sides, every live DFA state, in one
         call of the reward's potential."""
-        assert self._shaped is not None and self._phi is not None and self._next_phi is not None
+        assert self._shaped is not None
+        if idx.size:
+            self._table_rows(int(idx.max()) + 1)
         live = self.automaton.live
         rows, q = np.repeat(idx, live.size), np.tile(live, idx.size)
         dist = None if self.dist is None or self.next_dist is None else np.concatenate(
@@ -342,7 +352,6 @@ class ReplayBuffer:
         potential-shaped reward reads the table, whose rows ``idx`` are filled."""
         if self._shaped is None:
             return np.asarray(self.reward_fn(t), dtype=np.float64)
-        assert self._phi is not None and self._next_phi is not None
         return np.asarray(self._shaped.shaped(t, self._phi[idx, t.q],
                                               self._next_phi[idx, t.next_q]), dtype=np.float64)
 
@@ -437,7 +446,7 @@ class ReplayBuffer:
                 "pending": np.array(self._pending)}
         if self.dist is not None and self.next_dist is not None:
             out |= {"dist": self.dist[:n], "next_dist": self.next_dist[:n]}
-        if self._shaped is not None and self._phi is not None and self._next_phi is not None:
+        if self._shaped is not None:
             out |= {"phi": self._phi[:n], "next_phi": self._next_phi[:n]}
         return out
 
@@ -466,9 +475,10 @@ class ReplayBuffer:
         self.size, self.pos = n, int(arrays["pos"])
         # a checkpoint saved before rewards were computed lazily holds none pending
         self._pending = int(arrays["pending"]) if "pending" in arrays else 0
-        if self._phi is not None and self._next_phi is not None:
+        if self._shaped is not None:
             if "phi" in arrays:
+                self._table_rows(n)
                 self._phi[:n], self._next_phi[:n] = arrays["phi"], arrays["next_phi"]
-            else:  # saved before the buffer kept potentials (and so with none pending)
+            else:  # saved before the buffer kept potentials: make them
                 for start in range(0, n, 8192):
                     self._potentials(np.arange(start, min(start + 8192, n)))
