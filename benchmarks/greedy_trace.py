@@ -20,7 +20,7 @@ import numpy as np
 
 from rlaf_learn.experiments.checkpoint import load_checkpoint
 from rlaf_learn.experiments.neural import NeuralRun
-from rlaf_learn.experiments.run_folder import read_config
+from rlaf_learn.experiments.run_folder import read_run_config
 
 
 def main() -> None:
@@ -29,7 +29,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the episode's reset seed")
     ap.add_argument("--every", type=int, default=50, help="print every N steps too")
     a = ap.parse_args()
-    run = NeuralRun(read_config(a.run, ""))
+    run = NeuralRun(read_run_config(a.run, ""))
     run.load(load_checkpoint(a.run))
     product, agent = run.product, run.agent
     assert agent is not None

@@ -41,7 +41,7 @@ import numpy as np
 from rlaf_learn.experiments.checkpoint import load_checkpoint
 from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.neural import NeuralRun
-from rlaf_learn.experiments.run_folder import read_config
+from rlaf_learn.experiments.run_folder import read_run_config
 from rlaf_learn.feedback.potential_model import steps_potential
 from rlaf_learn.methods.rlaf import StaticSettings
 from rlaf_spec.analysis import distances
@@ -60,7 +60,7 @@ def main() -> None:
     ap.add_argument("--state", type=int, default=0, help="the DFA state of --line")
     a = ap.parse_args()
     if a.run is not None:
-        config = read_config(a.run, "")
+        config = read_run_config(a.run, "")
         run = NeuralRun(config)
         run.load(load_checkpoint(a.run))
         learner = run.learner

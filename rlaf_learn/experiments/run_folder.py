@@ -16,12 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from rlaf_learn.experiments.checkpoint import CHECKPOINT_DIRS, foreign_files, remove_checkpoint
-from rlaf_learn.experiments.config import TrainConfig
+from rlaf_learn.experiments.config import TrainConfig, resolve
 from rlaf_learn.experiments.run_files import LOCK_FILE, is_temp_file, read_json
 from rlaf_spec.errors import RlafError
 
 __all__ = ["CONFIG_FILE", "CURVE_FILE", "EVAL_FILE", "METRICS_FILE", "RUN_FILES", "SUMMARY_FILE",
-           "claim", "read_config", "read_summary", "refuse_foreign", "sweep"]
+           "claim", "read_config", "read_run_config", "read_summary", "refuse_foreign", "sweep"]
 
 log = logging.getLogger(__name__)
 
@@ -93,6 +93,13 @@ def read_config(out: Path, fix: str) -> TrainConfig:
     except RlafError as exc:
         raise RlafError(f"{path} does not hold a valid run configuration ({exc}); "
                         f"{fix}") from None
+
+
+def read_run_config(out: Path, fix: str) -> TrainConfig:
+    """:func:`read_config`, resolved again: what resuming, inspecting or re-evaluating a run
+    folder needs. It was resolved when saved; resolving again gives a setting added since
+    (a folder of an earlier version) its default instead of failing on it."""
+    return resolve(read_config(out, fix))
 
 
 def read_summary(out: Path) -> dict[str, Any] | None:

@@ -63,7 +63,7 @@ from rlaf_learn.experiments.run_folder import (
     METRICS_FILE,
     SUMMARY_FILE,
     claim,
-    read_config,
+    read_run_config,
     read_summary,
     refuse_foreign,
     sweep,
@@ -341,11 +341,8 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
         raise RlafError(f"{out} {what}; --resume takes the --out folder of an earlier "
                         "`rlaf train`")
     with lock_folder(out):
-        config = read_config(out, "the run cannot be resumed; start it over with the "
-                                   "original `rlaf train` command and --overwrite")
-        # Resolved when it was saved; resolving again fills a setting added since (a run
-        # folder of an earlier version) with its default instead of failing on it.
-        config = resolve(config)
+        config = read_run_config(out, "the run cannot be resumed; start it over with the "
+                                      "original `rlaf train` command and --overwrite")
         run = make_run(config)
         refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
         sweep(out)
