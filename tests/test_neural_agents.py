@@ -266,8 +266,13 @@ def test_rewards_are_computed_when_first_read_in_one_call() -> None:
     again = seq_buffer(counted, capacity=8)
     again.load_arrays(saved)
     assert np.array_equal(again.reward, buf.reward)
-    _fill(buf, 1, np.random.default_rng(5))  # a non-counterfactual sample reads it too
-    assert len(buf.sample(3, np.random.default_rng(6)).reward) == 3 and calls[-1] == 1
+    # Reading a slot whose reward is computed computes nothing; reading the newest does.
+    _fill(buf, 1, np.random.default_rng(5))
+    n = len(calls)
+    buf.stored(np.array([(buf.pos - 2) % buf.capacity]))
+    assert len(calls) == n
+    buf.stored(np.array([(buf.pos - 1) % buf.capacity]))
+    assert calls[n:] == [1]
 
 
 # -- observations and encoders --------------------------------------------------------
