@@ -135,9 +135,9 @@ NEURAL_SEGMENTS = 1500
 #: with 2 pairs each, and its first round is 10,000 uniformly random agent steps: with
 #: 300 windows of 4 pairs a round and a first round of the agent's 1,000-step warm-up it
 #: had no greedy success in 100,000 env steps on Building Bridge, Dungeon Quest or the
-#: warehouse (seed 0); with these it ended at 1.00 in 5 of 6 runs (seeds 0 and 1 of the
-#: three; not the warehouse's seed 1: docs/results.md, "Third runs"). The two changes
-#: were run together, not apart.
+#: warehouse (seed 0); with these, over seeds 0-4, it ended at 1.00 in 5 of 5 runs on
+#: Building Bridge, 4 of 5 on Dungeon Quest and 1 of 5 on the warehouse (docs/results.md,
+#: "Third runs" and "Fourth runs"). The two changes were run together, not apart.
 ROUTE_DEFAULTS: dict[str, dict[str, int]] = {
     "tabular": {"segment_length": 30, "round_length": 60, "round_steps": 51_200,
                 "round_segments": 300, "round_pairs": 4, "first_round": 0},
@@ -176,9 +176,9 @@ class StaticSettings(LearnedSettings):
     replay_segments: bool = True
     """Neural route: the coverage segments' transitions also go into the agent's replay
     buffer (off-policy data whose env steps the clock has counted already). With TD3
-    (docs/results.md, "Third runs"): Dungeon Quest seed 0 ended at greedy success 1.00
-    with them, 0.00 without; Building Bridge seed 1 was first solved at 22,607 env steps
-    against 43,545."""
+    (docs/results.md, "Second runs" to "Fourth runs"): 14 of 15 runs ended at greedy
+    success 1.00 with them (seeds 0-4 of Building Bridge, Dungeon Quest and the
+    warehouse), 1 of 6 without (Dungeon Quest and the warehouse, seeds 0 and 1)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
