@@ -59,12 +59,11 @@ def main() -> None:
           f"{len(buffer)} transitions stored, batch {batch}")
     # The moves to store: the stored ones again (the same observations a run stores).
     stored = buffer.stored(np.arange(args.steps) % len(buffer))
-    keep = buffer.dist is not None
     moves = [({k: v[i] for k, v in stored.obs.items()}, int(stored.q[i]), stored.action[i],
               {k: v[i] for k, v in stored.next_obs.items()}, int(stored.next_q[i]),
               int(stored.letter[i]), bool(stored.env_terminated[i]),
-              stored.dist[i] if keep and stored.dist is not None else None,
-              stored.next_dist[i] if keep and stored.next_dist is not None else None)
+              None if stored.dist is None else stored.dist[i],
+              None if stored.next_dist is None else stored.next_dist[i])
              for i in range(args.steps)]
     table = buffer.reward_fn
 
