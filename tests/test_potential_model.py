@@ -193,3 +193,31 @@ def test_segments_round_trip_through_their_arrays(field: str) -> None:
     assert np.array_equal(getattr(back, field)[""], getattr(segs, field)[""])
     for f in EndpointSegments.FIELDS:
         assert np.array_equal(getattr(back, f), getattr(segs, f))
+
+
+def test_a_fit_of_n_batches_makes_n_adam_steps_and_whole_passes_match_epochs() -> None:
+    """``batches`` counts Adam steps (dynamic's later rounds, ``refit="new"``): as many
+    as ``epochs`` whole passes is the same fit bit for bit; fewer stop inside a pass."""
+    rng = np.random.default_rng(5)
+    segs = _segments(200, rng)
+    prefs = preferences(relative_scores(DFA, segs).score, 1000, rng)
+    config = PotentialConfig(epochs=3, batch_size=128)
+
+    def fitted(batches: int | None) -> tuple[PotentialNet, int]:
+        torch.manual_seed(0)
+        net = PotentialNet(PARTS, DFA, (16,))
+        calls = [0]
+        net.register_forward_hook(lambda *_: calls.__setitem__(0, calls[0] + 1))
+        fit_potential(net, segs, prefs, DFA, RewardConfig(), config, gamma=0.9, seed=0,
+                      gap=16.0, batches=batches)
+        return net, calls[0]
+
+    whole, whole_calls = fitted(None)
+    per_pass = whole_calls // 3  # the training pairs (the strict ones, less the hold-out)
+    assert per_pass >= 4 and whole_calls == 3 * per_pass
+    same, _ = fitted(3 * per_pass)
+    for k, v in whole.state_dict().items():
+        assert torch.equal(v, same.state_dict()[k]), k
+    short, short_calls = fitted(per_pass + 2)  # one pass and two batches of the next
+    assert short_calls == per_pass + 2
+    assert not torch.equal(short.state_dict()["head.0.weight"], whole.state_dict()["head.0.weight"])

@@ -254,11 +254,14 @@ class PotentialFit:
 
 def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
                   dfa: DFA, reward: RewardConfig, config: PotentialConfig, *,
-                  gamma: float, seed: int, gap: float, w_d: float = 1.0) -> PotentialFit:
+                  gamma: float, seed: int, gap: float, w_d: float = 1.0,
+                  batches: int | None = None) -> PotentialFit:
     """Train ``net`` so that each preferred segment's return ``phi(end) - phi(start)`` beats
     the other's (``reward.loss``: margin ranking or Bradley-Terry), with Adam on
     mini-batches of pairs; ``reward.holdout`` of the pairs are held out. ``seed`` seeds the
     split and the batch order (nothing global); torch runs on ``reward.threads`` threads.
+    ``batches`` is the number of Adam steps (passes over the pairs in a fresh order each,
+    the last cut short); None: ``config.epochs`` whole passes.
     Raises :class:`RewardDivergedError` if the loss becomes non-finite."""
     t0 = time.perf_counter()
     sc = relative_scores(dfa, segs, w_d)
@@ -292,23 +295,29 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
         return bt_loss(r1, r2, lab)
 
     n = len(train)
-    total = torch.zeros(())
+    per_pass = -(-n // config.batch_size)
+    left = (config.epochs * per_pass if batches is None else batches) if n else 0
+    total, seen = torch.zeros(()), 0
     with torch_threads(reward.threads):
         opt = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=reward.weight_decay)
-        for epoch in range(config.epochs if n else 0):
+        epoch = 0
+        while left > 0:  # passes over the pairs in a fresh order; the last may stop short
             order = torch.randperm(n, generator=gen)
-            total = torch.zeros(())
-            for b in range(0, n, config.batch_size):
+            total, seen = torch.zeros(()), 0
+            for b in range(0, min(n, left * config.batch_size), config.batch_size):
                 pick = order[b:b + config.batch_size]
                 loss = loss_of(*returns(first[pick], second[pick]), label[pick])
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 total += loss.detach() * pick.numel()
+                seen += pick.numel()
+            left -= per_pass
+            epoch += 1
             if not torch.isfinite(total):
                 raise RewardDivergedError(
                     f"the potential model's {reward.loss} loss became non-finite in epoch "
-                    f"{epoch + 1} (lr={config.lr}); lower --potential-lr")
+                    f"{epoch} (lr={config.lr}); lower --potential-lr")
         f = net.values(both, q)
     # f is in S's units by construction (the level term; the margin, one step): its offset
     # to S's distance term is the mean difference on the live training states.
@@ -323,7 +332,7 @@ def fit_potential(net: PotentialNet, segs: EndpointSegments, prefs: Preferences,
                   if (live & (q == k)).sum() >= 2 else None for k in range(dfa.states))
     phi = sc.w_s * levels + f
     acc = preference_accuracy(disc * phi[segs.n:] - phi[:segs.n], held)
-    return PotentialFit(acc, float(total) / max(n, 1), time.perf_counter() - t0, scale,
+    return PotentialFit(acc, float(total) / max(seen, 1), time.perf_counter() - t0, scale,
                         offset, knots, float(gap))
 
 

@@ -14,10 +14,11 @@ from typing import Literal
 from rlaf_learn.settings import require_fields
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Absorbing", "Loss", "PotentialConfig", "RewardConfig", "RewardDivergedError"]
+__all__ = ["Absorbing", "Loss", "PotentialConfig", "Refit", "RewardConfig", "RewardDivergedError"]
 
 Loss = Literal["hinge", "bt"]
 Absorbing = Literal["bounds", "learned"]
+Refit = Literal["new", "all"]
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,11 @@ class PotentialConfig:
     """Passes over the preference pairs per fit."""
     batch_size: int = 256
     """Pairs per gradient step."""
+    refit: Refit = "new"
+    """How long a fit that continues from the last one's network trains (``dynamic``'s later
+    rounds): "new", as many mini-batches as ``epochs`` passes over the round's new pairs,
+    drawn from all pairs so far, so that every round costs about the same; "all", ``epochs``
+    passes over all pairs, each round costlier than the last."""
 
     def __post_init__(self) -> None:
         require_fields(self, {
@@ -101,4 +107,5 @@ class PotentialConfig:
             "lr": (math.isfinite(self.lr) and self.lr > 0, "must be a finite number > 0"),
             "epochs": (0 <= self.epochs <= 100_000, "must be in [0, 100000]"),
             "batch_size": (self.batch_size >= 1, "must be >= 1"),
+            "refit": (self.refit in ("new", "all"), "must be 'new' or 'all'"),
         })
