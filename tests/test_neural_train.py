@@ -127,11 +127,15 @@ def test_the_learned_rewards_train_dqn_on_the_corridor(folder: Path, method: str
     assert s["success_rate"] == 1.0 and s["mean_length"] == 5.0, s
     if method == "static":  # its coverage segments count on the clock
         assert 0 < s["reward_env_steps"] <= 50 * 30 and s["env_steps"] >= 3000
-    else:  # the first round is the agent's random warm-up, raised from 500 to 600 steps,
-        # then one every 800 steps
+    else:  # the first round: 600 env steps of coverage segments (60 of 10 steps, fewer
+        # where one reaches the goal), fitted before the agent starts; then a round every
+        # 800 agent steps, at the end of the episode past it
+        data = s["reward_env_steps"]
+        assert 0 < data <= 600 and s["rounds"] == s["reward_fits"] >= 3, s
         with open(folder / "run" / "eval.csv") as f:
-            ends = [int(r["env_steps"]) for r in csv.DictReader(f) if r["round_end"] == "1"]
-        assert 600 <= ends[0] < 800 and 800 <= ends[1] < 1600, ends
+            ends = [int(r["env_steps"]) - data for r in csv.DictReader(f)
+                    if r["round_end"] == "1"]
+        assert [e // 800 for e in ends[:2]] == [1, 2], (data, ends)
 
 
 def test_static_scores_its_segments_with_the_users_distance(folder: Path) -> None:
@@ -193,10 +197,11 @@ def test_td3_learns_the_line(folder: Path) -> None:
 
 
 #: Settings of the learned rewards small enough for a test: static's 20 coverage segments,
-#: dynamic's rounds of 600 agent steps (so the interrupt falls between fits).
+#: dynamic's first round of 10 segments and rounds of 600 agent steps (so the interrupt
+#: falls between fits).
 QUICK = PotentialConfig(epochs=10)
 LEARNED = {"rm": NoSettings(), "static": StaticSettings(n_segments=20, potential=QUICK),
-           "dynamic": DynamicSettings(round_steps=600, round_length=10, first_round=0,
+           "dynamic": DynamicSettings(round_steps=600, round_length=10, first_round=100,
                                       potential=QUICK)}
 
 

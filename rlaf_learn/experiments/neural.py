@@ -62,9 +62,6 @@ class NeuralRun(RunState):
         # counterfactual replay, not in 9,600 without).
         if (kind.counterfactual or kind.learned) and not agent_config.counterfactual:
             agent_config = replace(agent_config, counterfactual=True)
-        warmup = kind.neural_warmup(config.method_settings)  # dynamic's random first round
-        if warmup > agent_config.learning_starts:
-            agent_config = replace(agent_config, learning_starts=warmup)
         self.agent_config = agent_config
         self.product = self._product()
         # Evaluation episodes run side by side in copies of the product (one network call
@@ -73,8 +70,7 @@ class NeuralRun(RunState):
         # A learned reward (static, dynamic) or a fixed one (the others).
         self.learner = kind.neural_learner(
             self.product, config.method_settings, gamma=agent_config.gamma, seed=config.seed,
-            make_product=self._product, coverage_options=self._coverage_options,
-            warmup=agent_config.learning_starts)
+            make_product=self._product, coverage_options=self._coverage_options)
         fn = None if self.learner is not None else kind.neural_reward(
             self.product.dfa, self.product.unwrapped, config.method_settings,
             agent_config.gamma)
@@ -109,7 +105,7 @@ class NeuralRun(RunState):
 
     @property
     def data_steps(self) -> int:
-        # static's coverage segments; the fixed rewards are computed, not learned from data
+        # the learner's coverage segments; the fixed rewards are computed, not learned
         return self.learner.env_steps if self.learner is not None else 0
 
     @property
@@ -119,7 +115,7 @@ class NeuralRun(RunState):
     def start(self) -> None:
         fn = self.learner.start(self.rng) if self.learner is not None else self.reward_fn
         self._make_agent(fn)
-        if self.learner is not None:  # static's segments, replayed by the agent
+        if self.learner is not None:  # the coverage segments' moves, replayed by the agent
             assert self.agent is not None
             self.learner.fill(self.agent.buffer)
 

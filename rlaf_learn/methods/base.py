@@ -103,19 +103,12 @@ class Method:
     @classmethod
     def neural_learner(cls, product: gym.Env[Any, Any], settings: Any, *, gamma: float,
                        seed: int, make_product: Callable[[], gym.Env[Any, Any]],
-                       coverage_options: Callable[[int], dict[str, Any] | None],
-                       warmup: int = 0) -> Any:
+                       coverage_options: Callable[[int], dict[str, Any] | None]) -> Any:
         """A reward learned from data on the neural route (a
         :class:`~rlaf_learn.methods.neural_learned.NeuralLearner`, which imports torch), for
-        the run's product env ``product`` (``warmup``: the agent's random first steps);
-        ``None`` (the default): the method's reward is the fixed :meth:`neural_reward`."""
+        the run's product env ``product``; ``None`` (the default): the method's reward is
+        the fixed :meth:`neural_reward`."""
         return None
-
-    @classmethod
-    def neural_warmup(cls, settings: Any) -> int:
-        """Agent steps of uniformly random actions the method needs at the start of a
-        neural-route run (the agent's ``learning_starts`` is raised to it); 0: none."""
-        return 0
 
     @classmethod
     def automaton_reward(cls, dfa: DFA, gamma: float

@@ -11,16 +11,16 @@ reward after every fit (its counterfactual copies use it too).
   ``segment_length`` uniformly random actions, acceptance and sinks absorbing),
   ranked, one fit, then the agent, whose replay buffer starts with the segments'
   moves (``replay_segments``). Their env steps count on the fair clock (DESIGN 5.2).
-- ``dynamic``: no data of its own. The agent's episodes are cut into windows
-  of ``round_length`` steps (a window cut short by acceptance or a sink stays
+- ``dynamic``: the first round is the untrained policy's, a uniformly random one,
+  taken as static's segments are: ``first_round / round_length`` coverage segments of
+  ``round_length`` steps (10,000 env steps by default, against static's 15,000), ranked,
+  fitted, and replayed by the agent. After it the agent's own episodes are cut into
+  windows of ``round_length`` steps (a window cut short by acceptance or a sink stays
   there, absorbing; one cut short by the step limit is dropped); every
   ``round_steps`` agent steps ``round_segments`` windows drawn uniformly from the
   round's are added, ``round_pairs`` new pairs per window are drawn among all windows
-  so far, and the potential is trained further on all pairs. The first round is
-  the agent's random warm-up (its ``learning_starts`` steps, raised to
-  ``first_round``, 10,000 by default: the windows of a random walk, as static's
-  segments are, and 10,000 env steps against static's 15,000). It stops as the
-  tabular ``dynamic`` does, on ``patience`` stable round evaluations.
+  so far, and the potential is trained further (``PotentialConfig.refit``). It stops
+  as the tabular ``dynamic`` does, on ``patience`` stable round evaluations.
 
 What a learner keeps (the network, the segments, the pairs, the windows not yet
 used) is in its checkpoint, so a resumed run continues the uninterrupted one.
@@ -78,18 +78,16 @@ class NeuralLearner:
     segments and pairs, its fits.
 
     ``product`` is the run's product env (``observation="dict"``); ``make_product``
-    makes another copy (static's rollouts); ``coverage_options(q)`` are the reset
-    options of a coverage start in DFA state ``q`` (``None``: the env's own start);
-    ``warmup`` is the agent's uniformly random first steps (its ``learning_starts``).
+    makes another copy (the coverage segments' rollouts); ``coverage_options(q)`` are the
+    reset options of a coverage start in DFA state ``q`` (``None``: the env's own start).
     """
 
     settings: LearnedSettings
 
     def __init__(self, product: Any, settings: Any, *, gamma: float, seed: int,
                  make_product: Callable[[], Any],
-                 coverage_options: Callable[[int], dict[str, Any] | None],
-                 warmup: int = 0) -> None:
-        self.settings, self.gamma, self.seed, self.warmup = settings, gamma, seed, warmup
+                 coverage_options: Callable[[int], dict[str, Any] | None]) -> None:
+        self.settings, self.gamma, self.seed = settings, gamma, seed
         self.dfa = product.dfa
         self.make_product, self.coverage_options = make_product, coverage_options
         self.action_space = product.action_space
@@ -103,9 +101,11 @@ class NeuralLearner:
         self.prefs: Preferences | None = None
         self.fit: PotentialFit | None = None
         self.fits = 0
-        #: Env steps of the learner's own data (static's rollouts).
+        #: Env steps of the learner's own data (the coverage segments).
         self.env_steps = 0
         self.reward_seconds = 0.0
+        #: The segments' transitions, as ReplayBuffer.add's arguments, until :meth:`fill`.
+        self._moves: list[tuple[Any, ...]] = []
 
     # ---- what the run calls
     def start(self, rng: np.random.Generator) -> RewardFn:
@@ -120,8 +120,15 @@ class NeuralLearner:
         """The episodes of the last chunk, whose transitions are the newest in ``buffer``."""
 
     def fill(self, buffer: ReplayBuffer) -> None:
-        """Put the learner's own transitions (static's segments) into the agent's new
-        ``buffer``, once, after :meth:`start`."""
+        """Put the learner's own transitions (the coverage segments' moves kept by
+        :meth:`_rollouts`) into the agent's new ``buffer``, once, after :meth:`start`: each
+        as the agent's run stores its own (with the distances where the buffer keeps them),
+        rewarded by the buffer's reward, the fitted potential."""
+        keep = buffer.dist is not None
+        for parts, q, a, parts2, q2, letter, env_term, dist, dist2 in self._moves:
+            buffer.add(parts, q, a, parts2, q2, letter, env_term,
+                       dist if keep else None, dist2 if keep else None)
+        self._moves = []
 
     def update(self, rng: np.random.Generator) -> RewardFn | None:
         """The end of a round: a new reward, or ``None``."""
@@ -151,10 +158,14 @@ class NeuralLearner:
               for f in ("first", "second", "label")))
         self.segments, self.prefs = segs, prefs
         s = self.settings
+        # A later fit continues from the last one's network; with refit="new" it makes the
+        # steps a fit of the new pairs alone would, so a round costs the same as the first.
+        batches = None if self.fit is None or s.potential.refit == "all" else \
+            s.potential.epochs * -(-len(fresh) // s.potential.batch_size)
         try:
             fit = fit_potential(self.net, segs, prefs, self.dfa, s.reward, s.potential,
                                 gamma=self.gamma, seed=self.seed * 1000 + self.fits,
-                                gap=self._gap(segs))
+                                gap=self._gap(segs), batches=batches)
             check_finite(fit)
         except RewardDivergedError as exc:
             raise RlafError(str(exc)) from None
@@ -174,6 +185,51 @@ class NeuralLearner:
         d = np.concatenate([segs.start_d, segs.end_d])
         d = d[np.isfinite(d) & (d > 0)]
         return max(1.0, float(d.mean())) if d.size else 1.0
+
+    def _rollouts(self, n: int, length: int, rng: np.random.Generator, keep: bool
+                  ) -> EndpointSegments:
+        """``n`` coverage segments of ``length`` uniformly random actions in a copy of the
+        product, counted in :attr:`env_steps` (their moves kept for :meth:`fill` if
+        ``keep``)."""
+        env = self.make_product()
+        live = np.flatnonzero(~done_states(self.dfa))
+        starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
+        d0, d1 = [], []  # the user's distances, where the task has a distance function
+        try:
+            for i in range(n):
+                q = int(live[rng.integers(live.size)])
+                obs, info = env.reset(seed=int(rng.integers(2**31)),
+                                      options=self.coverage_options(q))
+                starts.append(self.parts.split(obs["env"]))
+                q0[i] = int(obs["dfa"])
+                d0.append(info.get(DISTANCES_INFO))
+                ended = bool(info["accepted"] or info["rejected"])
+                for _ in range(length):
+                    if ended:
+                        break
+                    a = random_action(self.action_space, rng)
+                    obs2, _, terminated, truncated, info2 = env.step(a)
+                    self.env_steps += 1
+                    ended = terminated or truncated
+                    if keep:
+                        env_term = terminated and not (info2["accepted"] or info2["rejected"])
+                        self._moves.append((
+                            self.parts.split(obs["env"]), int(obs["dfa"]), a,
+                            self.parts.split(obs2["env"]), int(obs2["dfa"]),
+                            encode_letter(self.dfa, info2["labels"]), env_term,
+                            info.get(DISTANCES_INFO), info2.get(DISTANCES_INFO)))
+                    obs, info = obs2, info2
+                ends.append(self.parts.split(obs["env"]))
+                q1[i] = int(obs["dfa"])
+                d1.append(info.get(DISTANCES_INFO))
+        finally:
+            env.close()
+        start = {k: np.stack([o[k] for o in starts]) for k in starts[0]}
+        end = {k: np.stack([o[k] for o in ends]) for k in ends[0]}
+        s0 = np.stack(d0) if n and d0[0] is not None else None
+        s1 = np.stack(d1) if n and d1[0] is not None else None
+        return EndpointSegments(start, q0, self.distance(start, q0, s0), end, q1,
+                                self.distance(end, q1, s1), length)
 
     # ---- reporting and checkpoints
     def info(self) -> dict[str, Any]:
@@ -215,71 +271,12 @@ class NeuralStatic(NeuralLearner):
 
     settings: StaticSettings
 
-    def __init__(self, product: Any, settings: Any, **kwargs: Any) -> None:
-        super().__init__(product, settings, **kwargs)
-        #: The segments' transitions, as ReplayBuffer.add's arguments, until :meth:`fill`.
-        self._moves: list[tuple[Any, ...]] = []
-
     def start(self, rng: np.random.Generator) -> RewardFn:
         t0 = time.perf_counter()
         s = self.settings
-        segs = self._rollouts(s.n_segments or 0, s.length, rng)
+        segs = self._rollouts(s.n_segments or 0, s.length, rng, s.replay_segments)
         self.reward_seconds += time.perf_counter() - t0
         return self._refit(segs, s.pairs_per_segment * segs.n, rng)
-
-    def fill(self, buffer: ReplayBuffer) -> None:
-        # Each move as the agent's run stores its own (with the distances where the
-        # buffer keeps them), rewarded by the buffer's reward, the fitted potential.
-        keep = buffer.dist is not None
-        for parts, q, a, parts2, q2, letter, env_term, dist, dist2 in self._moves:
-            buffer.add(parts, q, a, parts2, q2, letter, env_term,
-                       dist if keep else None, dist2 if keep else None)
-        self._moves = []
-
-    def _rollouts(self, n: int, length: int, rng: np.random.Generator) -> EndpointSegments:
-        """``n`` coverage segments of uniformly random actions in a copy of the product
-        (their moves kept for :meth:`fill` with ``replay_segments``)."""
-        env = self.make_product()
-        live = np.flatnonzero(~done_states(self.dfa))
-        starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
-        d0, d1 = [], []  # the user's distances, where the task has a distance function
-        keep = self.settings.replay_segments
-        try:
-            for i in range(n):
-                q = int(live[rng.integers(live.size)])
-                obs, info = env.reset(seed=int(rng.integers(2**31)),
-                                      options=self.coverage_options(q))
-                starts.append(self.parts.split(obs["env"]))
-                q0[i] = int(obs["dfa"])
-                d0.append(info.get(DISTANCES_INFO))
-                ended = bool(info["accepted"] or info["rejected"])
-                for _ in range(length):
-                    if ended:
-                        break
-                    a = random_action(self.action_space, rng)
-                    obs2, _, terminated, truncated, info2 = env.step(a)
-                    self.env_steps += 1
-                    ended = terminated or truncated
-                    if keep:
-                        env_term = terminated and not (info2["accepted"] or info2["rejected"])
-                        self._moves.append((
-                            self.parts.split(obs["env"]), int(obs["dfa"]), a,
-                            self.parts.split(obs2["env"]), int(obs2["dfa"]),
-                            encode_letter(self.dfa, info2["labels"]), env_term,
-                            info.get(DISTANCES_INFO), info2.get(DISTANCES_INFO)))
-                    obs, info = obs2, info2
-                ends.append(self.parts.split(obs["env"]))
-                q1[i] = int(obs["dfa"])
-                d1.append(info.get(DISTANCES_INFO))
-        finally:
-            env.close()
-        start = {k: np.stack([o[k] for o in starts]) for k in starts[0]}
-        end = {k: np.stack([o[k] for o in ends]) for k in ends[0]}
-        s0 = np.stack(d0) if n and d0[0] is not None else None
-        s1 = np.stack(d1) if n and d1[0] is not None else None
-        return EndpointSegments(start, q0, self.distance(start, q0, s0), end, q1,
-                                self.distance(end, q1, s1), length)
-
 
 class NeuralDynamic(NeuralLearner):
     """``dynamic`` on the neural route (module doc)."""
@@ -295,14 +292,22 @@ class NeuralDynamic(NeuralLearner):
         self.rounds = 0
 
     def start(self, rng: np.random.Generator) -> RewardFn:
-        return self.reward()
+        # The first round: the untrained policy is the uniform one, and its data is taken
+        # as static's is, one coverage start a segment. As the agent's own random warm-up
+        # (episodes of up to 500 steps, so about 20 starts in 10,000 steps) its windows
+        # covered a few corners of the env, and the fit learned little from them (module
+        # doc of rlaf.py's ROUTE_DEFAULTS).
+        s = self.settings
+        n = s.first // s.length
+        if n == 0:
+            return self.reward()
+        t0 = time.perf_counter()
+        segs = self._rollouts(n, s.length, rng, keep=True)
+        self.reward_seconds += time.perf_counter() - t0
+        self.rounds += 1
+        return self._refit(segs, s.pairs * n, rng)
 
     def round_end(self, agent_steps: int) -> int | None:
-        # The first round ends with the agent's random warm-up: its policy then is the
-        # uniform one, whose windows are the static kind of data (start to end of a random
-        # walk), and the agent's first updates already have a learned reward to follow.
-        if agent_steps < self.warmup:
-            return self.warmup
         r = self.settings.every
         return (agent_steps // r + 1) * r
 

@@ -226,10 +226,11 @@ class DynamicSettings(LearnedSettings):
     """New preference pairs per segment of a round; None: 4 on the tabular route, 2 on the
     neural one."""
     first_round: int | None = None
-    """Neural route: agent steps of the first round, taken with uniformly random actions
-    (the agent's warm-up, ``--td3-learning-starts``/``--dqn-learning-starts``, is raised to
-    it), so that the first fit has the windows of a random walk, as ``static``'s coverage
-    segments are; None: 10,000. The tabular route has no first round of its own."""
+    """Neural route: env steps of the first round, that of the untrained (uniformly random)
+    policy, taken as ``static``'s segments are: ``first_round / round_length`` coverage
+    segments of ``round_length`` random actions, ranked and fitted before the agent starts,
+    their moves its first replay data (counted on the clock); None: 10,000. The tabular
+    route has no first round of its own."""
     collect_epsilon: float | None = 0.3
     """Exploration of separate rollouts around the greedy policy (collect=rollouts); None:
     the agent's current epsilon. Rollouts too close to greedy are near-copies whose pairs
@@ -280,7 +281,7 @@ class DynamicSettings(LearnedSettings):
         return _resolved(self, "round_pairs")
 
     @property
-    def warmup(self) -> int:
+    def first(self) -> int:
         """``first_round``, resolved."""
         return _resolved(self, "first_round")
 
@@ -428,10 +429,6 @@ class DynamicMethod(_Learned):
         from rlaf_learn.methods.neural_learned import NeuralDynamic  # torch: only when used
 
         return NeuralDynamic(product, settings, **kwargs)
-
-    @classmethod
-    def neural_warmup(cls, settings: Any) -> int:
-        return int(settings.warmup)  # the first round: a random walk (DynamicSettings)
 
     def __init__(self, product: TabularProduct, settings: Any, *, gamma: float,
                  seed: int) -> None:
