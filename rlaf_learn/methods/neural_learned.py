@@ -295,8 +295,7 @@ class NeuralDynamic(NeuralLearner):
         # The first round: the untrained policy is the uniform one, and its data is taken
         # as static's is, one coverage start a segment. As the agent's own random warm-up
         # (episodes of up to 500 steps, so about 20 starts in 10,000 steps) its windows
-        # covered a few corners of the env, and the fit learned little from them (module
-        # doc of rlaf.py's ROUTE_DEFAULTS).
+        # covered a few corners of the env (the measurements at rlaf.py's ROUTE_DEFAULTS).
         s = self.settings
         n = s.first // s.length
         if n == 0:

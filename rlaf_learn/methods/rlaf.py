@@ -132,12 +132,14 @@ NEURAL_SEGMENTS = 1500
 
 #: Per-route defaults of the settings that are None until resolved. ``dynamic`` on the
 #: neural route keeps every window of a round (1,000 of 10 steps in 10,000 agent steps)
-#: with 2 pairs each, and its first round is 10,000 uniformly random agent steps: with
-#: 300 windows of 4 pairs a round and a first round of the agent's 1,000-step warm-up it
-#: had no greedy success in 100,000 env steps on Building Bridge, Dungeon Quest or the
-#: warehouse (seed 0); with these, over seeds 0-4, it ended at 1.00 in 5 of 5 runs on
-#: Building Bridge, 4 of 5 on Dungeon Quest and 1 of 5 on the warehouse (docs/results.md,
-#: "Third runs" and "Fourth runs"). The two changes were run together, not apart.
+#: with 2 pairs each, and its first round is 1,000 coverage segments of 10 random steps
+#: (10,000 env steps). With 300 windows of 4 pairs a round and a first round of the
+#: agent's 1,000-step warm-up it had no greedy success in 100,000 env steps on Building
+#: Bridge, Dungeon Quest or the warehouse (seed 0). With every window and a first round of
+#: the agent's 10,000-step random warm-up (about 20 starts), over seeds 0-4, it was solved
+#: in 0.68, 0.16 and 0.01 of the evaluations from 50,000 env steps on; with the coverage
+#: segments 0.84, 0.51 and 0.38, its median first success 2-3x sooner (docs/results.md,
+#: "Third runs" to "Fifth runs").
 ROUTE_DEFAULTS: dict[str, dict[str, int]] = {
     "tabular": {"segment_length": 30, "round_length": 60, "round_steps": 51_200,
                 "round_segments": 300, "round_pairs": 4, "first_round": 0},
