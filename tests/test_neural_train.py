@@ -355,3 +355,28 @@ def test_a_run_folder_saved_before_a_setting_existed_resumes(folder: Path) -> No
     path.write_text(json.dumps(saved))
     resume(folder / "run")
     assert _summary(folder / "run")["env_steps"] >= 1200
+
+
+@pytest.mark.parametrize("first_round", [0, 100])
+def test_dynamics_first_round_is_coverage_segments_fitted_before_the_agent(
+        folder: Path, first_round: int) -> None:
+    """dynamic's first round on the neural route: first_round / round_length coverage
+    segments of random steps, counted as its own env steps, fitted at the start and kept for
+    the agent's replay buffer; with first_round 0, no data and no fit (the flat reward)."""
+    from rlaf_learn.experiments.neural import NeuralRun
+
+    config = resolve(TrainConfig(
+        env="toys:Corridor", labeller="toys:corridor_goal", spec="goal.ltl", method="dynamic",
+        agent_type="dqn", agent=STEPS_20,
+        settings=DynamicSettings(first_round=first_round, round_length=10, potential=QUICK)))
+    run = NeuralRun(config)
+    run.start()
+    learner, agent = run.learner, run.agent
+    assert learner is not None and agent is not None
+    steps = learner.env_steps
+    if first_round == 0:
+        assert steps == 0 and learner.fits == 0 and len(agent.buffer) == 0
+    else:  # 10 segments of at most 10 steps (one that reaches the goal stops there)
+        assert 10 <= steps <= 100 and learner.fits == learner.rounds == 1
+        assert learner.segments is not None and learner.segments.n == 10
+        assert len(agent.buffer) == steps and agent.env_steps == 0
