@@ -189,8 +189,9 @@ class NeuralLearner:
     def _rollouts(self, n: int, length: int, rng: np.random.Generator, keep: bool
                   ) -> EndpointSegments:
         """``n`` coverage segments of ``length`` uniformly random actions in a copy of the
-        product, counted in :attr:`env_steps` (their moves kept for :meth:`fill` if
-        ``keep``)."""
+        product, counted in :attr:`env_steps` and timed in :attr:`reward_seconds` (their
+        moves kept for :meth:`fill` if ``keep``)."""
+        t0 = time.perf_counter()
         env = self.make_product()
         live = np.flatnonzero(~done_states(self.dfa))
         starts, ends, q0, q1 = [], [], np.zeros(n, np.int64), np.zeros(n, np.int64)
@@ -228,8 +229,10 @@ class NeuralLearner:
         end = {k: np.stack([o[k] for o in ends]) for k in ends[0]}
         s0 = np.stack(d0) if n and d0[0] is not None else None
         s1 = np.stack(d1) if n and d1[0] is not None else None
-        return EndpointSegments(start, q0, self.distance(start, q0, s0), end, q1,
+        segs = EndpointSegments(start, q0, self.distance(start, q0, s0), end, q1,
                                 self.distance(end, q1, s1), length)
+        self.reward_seconds += time.perf_counter() - t0
+        return segs
 
     # ---- reporting and checkpoints
     def info(self) -> dict[str, Any]:
@@ -272,10 +275,8 @@ class NeuralStatic(NeuralLearner):
     settings: StaticSettings
 
     def start(self, rng: np.random.Generator) -> RewardFn:
-        t0 = time.perf_counter()
         s = self.settings
         segs = self._rollouts(s.n_segments or 0, s.length, rng, s.replay_segments)
-        self.reward_seconds += time.perf_counter() - t0
         return self._refit(segs, s.pairs_per_segment * segs.n, rng)
 
 class NeuralDynamic(NeuralLearner):
@@ -300,9 +301,7 @@ class NeuralDynamic(NeuralLearner):
         n = s.first // s.length
         if n == 0:
             return self.reward()
-        t0 = time.perf_counter()
         segs = self._rollouts(n, s.length, rng, keep=True)
-        self.reward_seconds += time.perf_counter() - t0
         self.rounds += 1
         return self._refit(segs, s.pairs * n, rng)
 
