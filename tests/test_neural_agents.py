@@ -419,13 +419,31 @@ def _snapshot(agent: TD3 | DQN) -> dict[str, np.ndarray]:
     return out
 
 
-@pytest.mark.parametrize("kind", ["td3", "dqn"])
+def test_td3_learning_rates_fall_linearly_then_stay() -> None:
+    product = line_product()
+    config = TD3Config(max_episode_steps=10, learning_starts=20, batch_size=8, hidden=(16,),
+                       lr=2e-3, lr_decay_steps=100, lr_end_fraction=0.25)
+    agent = TD3(product, config, sparse(F_GOAL), np.random.default_rng(0))
+    assert agent.lr_scale() == 1.0
+    agent.run(product, 50)  # whole episodes: the last update was at agent.env_steps
+    scale = 1.0 - 0.75 * agent.env_steps / 100
+    assert 50 <= agent.env_steps < 100 and agent.lr_scale() == pytest.approx(scale)
+    assert agent.critic_opt.param_groups[0]["lr"] == pytest.approx(2e-3 * scale)
+    assert agent.actor_opt.param_groups[0]["lr"] == pytest.approx(config.actor_lr * scale)
+    agent.run(product, 100)
+    assert agent.critic_opt.param_groups[0]["lr"] == pytest.approx(2e-3 * 0.25)
+    assert agent.actor_opt.param_groups[0]["lr"] == pytest.approx(config.actor_lr * 0.25)
+
+
+@pytest.mark.parametrize("kind", ["td3", "td3-lr-decay", "dqn"])
 def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path) -> None:
     def make(seed: int) -> tuple[TD3 | DQN, ProductWrapper]:
-        if kind == "td3":
+        if kind.startswith("td3"):
             p = line_product()
+            # with the decay, the rates change across the interrupt (at 200 of 400 steps)
+            decay = 400 if kind == "td3-lr-decay" else 0
             return TD3(p, TD3Config(max_episode_steps=30, learning_starts=100, batch_size=32,
-                                    hidden=(32, 32)), sparse(F_GOAL),
+                                    hidden=(32, 32), lr_decay_steps=decay), sparse(F_GOAL),
                        np.random.default_rng(seed)), p
         p = grid_product()
         return DQN(p, DQNConfig(max_episode_steps=30, learning_starts=100, batch_size=32,

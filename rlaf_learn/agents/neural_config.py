@@ -153,9 +153,20 @@ class TD3Config(OffPolicyConfig):
     of 8 with 0.03; on the 1-D toy of tests/test_neural_agents.py (3000 env steps, seeds
     0-5) 2 of 6 reached the optimum with 0.003, 5 of 6 with 0.03, none without."""
 
+    lr_decay_steps: int = 0
+    """Agent env steps over which both learning rates (lr, actor_lr) fall linearly to
+    lr_end_fraction of their values, then stay there; 0: constant rates (the paper's).
+    Meant against the greedy flicker of docs/results.md (a greedy policy from a fixed start
+    that keeps flipping between solved and not long after it was first solved)."""
+    lr_end_fraction: float = 0.1
+    """The learning rates' fraction left after lr_decay_steps (with lr_decay_steps > 0)."""
+
     def __post_init__(self) -> None:
         super().__post_init__()
         require_fields(self, {
+            "lr_decay_steps": (0 <= self.lr_decay_steps <= MAX_STEPS,
+                               f"must be in [0, {MAX_STEPS}]"),
+            "lr_end_fraction": (0.0 <= self.lr_end_fraction <= 1.0, "must be in [0, 1]"),
             "actor_lr": (0.0 < self.actor_lr < 1.0, "must be in (0, 1)"),
             "pre_activation_weight": (self.pre_activation_weight >= 0.0, "must be >= 0"),
             "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),

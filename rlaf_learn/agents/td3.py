@@ -217,8 +217,20 @@ class TD3(OffPolicyAgent):
         with flush_denormals():
             self._update_batch()
 
+    def lr_scale(self) -> float:
+        """The learning rates' factor at the agent's env steps so far (``lr_decay_steps``)."""
+        c = self.config
+        if c.lr_decay_steps == 0:
+            return 1.0
+        done = min(1.0, self.env_steps / c.lr_decay_steps)
+        return 1.0 - (1.0 - c.lr_end_fraction) * done
+
     def _update_batch(self) -> None:
         c = self.config
+        if c.lr_decay_steps:  # a function of env_steps alone: a resumed run is the same
+            scale = self.lr_scale()
+            self.critic_opt.param_groups[0]["lr"] = c.lr * scale
+            self.actor_opt.param_groups[0]["lr"] = c.actor_lr * scale
         b = self.buffer.sample(c.batch_size, self.rng, c.counterfactual)
         x, img = self._inputs(b.obs, b.q)
         x2, img2 = self._inputs(b.next_obs, b.next_q)
