@@ -157,6 +157,21 @@ def test_continuous_collisions_labels_distance() -> None:
         env.reset(options={"position": (2.5, 0.5)})  # rock
 
 
+def test_subgoal_gap_mean_and_longest() -> None:
+    env = ContinuousGridWorld("dungeon_quest")
+    # the key (0, 0) to the shield (6, 0): 10 cell moves around the walls at 4 steps a
+    # cell (speed 0.25), less the shield disc's radius (0.4 cells, 1.6 steps)
+    key_to_shield = float(env.obs_distances(np.array([[0.5, 0.5]]))["shield"][0])
+    assert key_to_shield == pytest.approx(38.4)
+    mean, longest = env.subgoal_gap(), env.subgoal_gap(statistic="max")
+    assert mean < key_to_shield <= longest  # the mean makes this leg cost more than a level
+    legs = [float(env.obs_distances(xy[None])[p2][0]) for p, a in env.objects.items()
+            for xy in a for p2 in env.objects if p2 != p]
+    assert longest == pytest.approx(max(legs)) and mean == pytest.approx(np.mean(legs))
+    with pytest.raises(ValueError, match="statistic"):
+        env.subgoal_gap(statistic="median")
+
+
 def test_mountain_car_energy() -> None:
     env = MountainCarCollection()
     env.reset(seed=0)

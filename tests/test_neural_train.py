@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +156,28 @@ def test_static_scores_its_segments_with_the_users_distance(folder: Path) -> Non
     live = segs.end_q == 0
     assert live.any() and np.array_equal(segs.end_d[live], 5 - x[live])
     assert np.all(segs.end_d[~live] == 0)  # accepted: no subgoal left
+
+
+@pytest.mark.parametrize("gap", ["mean", "max"])
+def test_the_level_gap_of_a_users_env_comes_from_its_segments_distances(folder: Path,
+                                                                         gap: str) -> None:
+    """Without the env's subgoal_gap, a further progress level costs the mean or the
+    longest finite distance to the next subgoal at the segments' ends."""
+    from rlaf_learn.experiments.neural import NeuralRun
+
+    config = resolve(TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal",
+                                 spec="goal.ltl", distance_function="toys:corridor_distance",
+                                 method="static", agent_type="dqn", agent=STEPS_20,
+                                 settings=StaticSettings(n_segments=30,
+                                                         potential=replace(QUICK, gap=gap))))
+    run = NeuralRun(config)
+    assert run.learner is not None
+    run.learner.start(run.rng)
+    segs, fit = run.learner.segments, run.learner.fit
+    assert segs is not None and fit is not None
+    d = np.concatenate([segs.start_d, segs.end_d])
+    d = d[np.isfinite(d) & (d > 0)]
+    assert d.min() < d.max() and fit.gap == pytest.approx(d.max() if gap == "max" else d.mean())
 
 
 @pytest.mark.parametrize("replay", [True, False])

@@ -167,19 +167,25 @@ class ContinuousGridWorld(LabelledEnv):
             self._cell_distances = grid_model(self.layout).distances
         return self._cell_distances
 
-    def subgoal_gap(self, kind: str = "graph") -> float:
+    def subgoal_gap(self, kind: str = "graph", statistic: str = "mean") -> float:
         """The typical distance between subgoals, in env steps at full speed: from each
         place where one proposition holds to the nearest place of another (``kind`` as in
         :meth:`obs_distances`), averaged over the places and the ordered pairs of
-        propositions (at least one step)."""
-        gaps = []
+        propositions, or with ``statistic="max"`` the longest of them (at least one step)."""
+        if statistic not in ("mean", "max"):
+            raise ValueError(f"statistic={statistic!r} must be 'mean' or 'max'")
+        means, longest = [], 1.0
         for p, a in self.objects.items():
             if not len(a):
                 continue
             d = self.obs_distances(self._centre_obs(a), kind)
-            gaps += [float(d[p2].mean()) for p2 in self.objects
-                     if p2 != p and np.isfinite(d[p2]).all()]
-        return max(1.0, float(np.mean(gaps))) if gaps else 1.0
+            for p2 in self.objects:
+                if p2 != p and np.isfinite(d[p2]).all():
+                    means.append(float(d[p2].mean()))
+                    longest = max(longest, float(d[p2].max()))
+        if statistic == "max":
+            return longest
+        return max(1.0, float(np.mean(means))) if means else 1.0
 
     def _centre_obs(self, xy: np.ndarray) -> np.ndarray:
         """Observations whose positions are ``xy`` (for :meth:`obs_distances`)."""

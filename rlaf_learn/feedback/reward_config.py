@@ -14,11 +14,13 @@ from typing import Literal
 from rlaf_learn.settings import require_fields
 from rlaf_spec.errors import RlafError
 
-__all__ = ["Absorbing", "Loss", "PotentialConfig", "Refit", "RewardConfig", "RewardDivergedError"]
+__all__ = ["Absorbing", "Gap", "Loss", "PotentialConfig", "Refit", "RewardConfig",
+           "RewardDivergedError"]
 
 Loss = Literal["hinge", "bt"]
 Absorbing = Literal["bounds", "learned"]
 Refit = Literal["new", "all"]
+Gap = Literal["mean", "max"]
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,14 @@ class PotentialConfig:
     drawn from all pairs so far, so that every round costs about the same; "all", ``epochs``
     passes over all pairs, each round costlier than the last."""
 
+    gap: Gap = "mean"
+    """The env steps each further progress level is taken to cost in the potential (beyond
+    the learned distance to the next subgoal), from the env's distances between subgoals
+    (``subgoal_gap``): "mean", their mean (as ``online`` takes it); "max", the longest, so
+    that reaching a subgoal never lowers the potential with the env's own distance (with
+    the mean, a next leg longer than it makes the step onto the subgoal a loss:
+    docs/results.md, "Sixth runs")."""
+
     def __post_init__(self) -> None:
         require_fields(self, {
             "hidden": (len(self.hidden) >= 1 and all(1 <= h <= 65_536 for h in self.hidden),
@@ -108,4 +118,5 @@ class PotentialConfig:
             "epochs": (0 <= self.epochs <= 100_000, "must be in [0, 100000]"),
             "batch_size": (self.batch_size >= 1, "must be >= 1"),
             "refit": (self.refit in ("new", "all"), "must be 'new' or 'all'"),
+            "gap": (self.gap in ("mean", "max"), "must be 'mean' or 'max'"),
         })

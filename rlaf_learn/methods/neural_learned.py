@@ -176,15 +176,18 @@ class NeuralLearner:
 
     def _gap(self, segs: EndpointSegments) -> float:
         """Env steps a further progress level is taken to cost: the env's typical distance
-        between subgoals where it gives one (``subgoal_gap``, as ``online`` takes it), else
-        the mean finite distance to the next subgoal in the segments (at least 1)."""
-        kind = self.settings.distance or "graph"
+        between subgoals where it gives one (``subgoal_gap``, its mean as ``online`` takes
+        it or its longest, ``PotentialConfig.gap``), else the mean or the longest finite
+        distance to the next subgoal in the segments (at least 1)."""
+        kind, statistic = self.settings.distance or "graph", self.settings.potential.gap
         env = self.unwrapped
         if kind != "none" and hasattr(env, "subgoal_gap"):
-            return float(env.subgoal_gap(kind))
+            return float(env.subgoal_gap(kind, statistic))
         d = np.concatenate([segs.start_d, segs.end_d])
         d = d[np.isfinite(d) & (d > 0)]
-        return max(1.0, float(d.mean())) if d.size else 1.0
+        if not d.size:
+            return 1.0
+        return max(1.0, float(d.max() if statistic == "max" else d.mean()))
 
     def _rollouts(self, n: int, length: int, rng: np.random.Generator, keep: bool
                   ) -> EndpointSegments:
