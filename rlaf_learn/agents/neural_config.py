@@ -157,7 +157,10 @@ class TD3Config(OffPolicyConfig):
     """Agent env steps over which both learning rates (lr, actor_lr) fall linearly to
     lr_end_fraction of their values, then stay there; 0: constant rates (the paper's).
     Meant against the greedy flicker of docs/results.md (a greedy policy from a fixed start
-    that keeps flipping between solved and not long after it was first solved)."""
+    that keeps flipping between solved and not long after it was first solved). Measured
+    ("Sixth runs"): falling to 0 over 100,000 steps, 4 of 8 runs that had mostly failed
+    ended solved against 1 of 8, but were solved in fewer of the evaluations from 50,000
+    env steps on (0.26 against 0.36); so it is off."""
     lr_end_fraction: float = 0.1
     """The learning rates' fraction left after lr_decay_steps (with lr_decay_steps > 0)."""
 

@@ -107,8 +107,10 @@ class PotentialConfig:
     the learned distance to the next subgoal), from the env's distances between subgoals
     (``subgoal_gap``): "mean", their mean (as ``online`` takes it); "max", the longest, so
     that reaching a subgoal never lowers the potential with the env's own distance (with
-    the mean, a next leg longer than it makes the step onto the subgoal a loss:
-    docs/results.md, "Sixth runs")."""
+    the mean, a next leg longer than it makes the step onto the subgoal a loss). Measured
+    (docs/results.md, "Sixth runs"): dynamic on 13 seeds of the three criterion tasks ended
+    solved in 9 with "max", 7 with "mean"; solved in more evaluations on the warehouse
+    (0.64 against 0.37 from 50,000 env steps on), as often elsewhere."""
 
     def __post_init__(self) -> None:
         require_fields(self, {
