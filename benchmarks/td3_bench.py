@@ -2,12 +2,15 @@
 
 Both train on the same product MDP, one after the other in this process, with
 the same settings: ``rlaf/BuildingBridgeContinuous-v0`` (or ``--env``) times its
-default spec, the ``known`` DFA reward, MLPs of ``--hidden`` for the actor and
-each critic, batch ``--batch``, one gradient update per env step, the same
-learning starts, tau, noise, gamma and learning rate, one torch thread. SB3 sees
-``ProductWrapper(observation="flat", reward="known")`` (the env observation and
-the one-hot DFA state, the same information), ours ``observation="dict"`` with
-the reward as a replay reward function.
+default spec, the ``known`` DFA reward (or ``--reward METHOD``: a method's fixed
+reward on the neural route, e.g. ``online``'s potential from the env's distances),
+MLPs of ``--hidden`` for the actor and each critic, batch ``--batch``, one
+gradient update per env step, the same learning starts, tau, noise, gamma and
+learning rate, one torch thread, episodes from the start state only (no coverage
+starts, no counterfactual replay). SB3 sees ``ProductWrapper(observation="flat")``
+(the env observation and the one-hot DFA state, the same information) with the
+reward put in by ``ProductRewardWrapper`` (``step_reward``), ours
+``observation="dict"`` with the reward as a replay reward function.
 
 The machine is shared and its load drifts, so the two are never timed one
 after the other: training alternates one of our episodes with as many SB3 env
@@ -17,7 +20,9 @@ alternates blocks of 50 updates. Printed, per library and as ratios (ours / SB3)
 - env steps per second of the whole training loop (acting, storing, updating);
 - gradient updates per second alone, from the filled buffer;
 - greedy success rate and mean ``known`` return over ``--eval`` episodes after
-  ``--steps`` env steps (the same for both).
+  ``--steps`` env steps (the same for both), and with ``--eval-every N`` every
+  ``N`` env steps on the way (outside the timed sections), with the first env
+  steps at which each library's greedy success reached 0.9.
 
 ``--probe`` also times our updates alone at 1 and 2 torch threads and at
 hidden widths 128 and 256 (the reasons for the defaults; two threads get a
@@ -26,7 +31,8 @@ tenth of the updates, as the 2-thread runs are very slow on a loaded machine).
 Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
-        [--steps 20000] [--updates 2000] [--eval 20] [--seed 0] [--probe] [--out FILE.md]
+        [--reward known|METHOD] [--steps 20000] [--updates 2000] [--eval 20]
+        [--eval-every 0] [--seed 0] [--probe] [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -43,10 +49,12 @@ import numpy as np
 import torch
 
 import rlaf_learn  # noqa: F401  (registers the environments)
-from rlaf_learn.agents.replay import letter_reward
+from rlaf_learn.agents.replay import RewardFn, letter_reward
 from rlaf_learn.agents.td3 import TD3, TD3Config
+from rlaf_learn.methods import get_method, step_reward
 from rlaf_learn.tasks.ground_truth import known_reward_function
 from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_learn.tasks.reward_wrapper import ProductRewardWrapper
 
 try:
     from stable_baselines3 import TD3 as SB3TD3
@@ -56,20 +64,33 @@ except ImportError as exc:  # an optional extra
                      "pip install -e '.[sb3]'") from exc
 
 
+def reward_fn(product: ProductWrapper, method: str) -> RewardFn:
+    """Our replay reward: the known DFA reward or ``method``'s fixed neural-route reward."""
+    if method == "known":
+        known = known_reward_function(product.dfa)
+        return letter_reward(product.dfa, lambda q, l, q2: known(q, l))
+    kind = get_method(method)
+    fn = kind.neural_reward(product.dfa, product.unwrapped, kind.Settings(), 0.99)
+    if fn is None:
+        raise SystemExit(f"--reward {method}: that method has no fixed reward")
+    return fn
+
+
 def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, ProductWrapper]:
     product = ProductWrapper(gym.make(args.env), observation="dict")
-    known = known_reward_function(product.dfa)
     # Episodes from the start state, as stable-baselines3 runs them.
     config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
                        buffer_size=args.steps + 2000, coverage_starts=False)
-    agent = TD3(product, config, letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
+    agent = TD3(product, config, reward_fn(product, args.reward),
                 np.random.default_rng(args.seed))
     return agent, product
 
 
-def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, ProductWrapper]:
-    env = ProductWrapper(gym.make(args.env), observation="flat", reward="known")
-    n = int(np.prod(env.action_space.shape))
+def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, gym.Env]:
+    product = ProductWrapper(gym.make(args.env), observation="flat", reward="known")
+    n = int(np.prod(product.action_space.shape or ()))
+    env: gym.Env = (product if args.reward == "known"
+                    else ProductRewardWrapper(product, step_reward(args.reward, product)))
     model = SB3TD3("MlpPolicy", env, learning_rate=1e-3, buffer_size=args.steps + 2000,
                    learning_starts=args.starts, batch_size=args.batch, tau=0.005, gamma=0.99,
                    train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
@@ -80,7 +101,7 @@ def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, Pr
     return model, env
 
 
-def sb3_evaluate(model: Any, env: ProductWrapper, n: int, seed: int) -> tuple[float, float]:
+def sb3_evaluate(model: Any, env: gym.Env, n: int, seed: int) -> tuple[float, float]:
     rng = np.random.default_rng(seed)
     success, returns = [], []
     limit = (env.spec.max_episode_steps if env.spec is not None else None) or 1000
@@ -106,6 +127,8 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
     model, env = make_sb3(args, hidden)
     t_ours = t_sb3 = 0.0
     chunk_ratios = []
+    curve: list[tuple[int, float, float]] = []  # env steps, our success, SB3's
+    next_eval = args.eval_every or args.steps + 1
     while agent.env_steps < args.steps:
         before = agent.env_steps
         t0 = time.perf_counter()
@@ -116,6 +139,11 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
         t_ours, t_sb3 = t_ours + t1 - t0, t_sb3 + t2 - t1
         if before >= args.starts:
             chunk_ratios.append((t2 - t1) / (t1 - t0))
+        if agent.env_steps >= next_eval and agent.env_steps < args.steps:
+            curve.append(evaluate_both(agent, product, model, env, args))
+            print(f"{curve[-1][0]} env steps: greedy success ours {curve[-1][1]:.2f}, "
+                  f"SB3 {curve[-1][2]:.2f}", flush=True)
+            next_eval += args.eval_every
     steps = agent.env_steps
     assert model.num_timesteps == steps
     u_ours = u_sb3 = 0.0
@@ -132,12 +160,27 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
     n_up = block * max(1, args.updates // block)
     ev = agent.evaluate(product, args.eval, np.random.default_rng(args.seed + 1))
     sb3_success, sb3_return = sb3_evaluate(model, env, args.eval, args.seed + 1)
+    curve.append((steps, ev.success_rate, sb3_success))
+
+    def first(col: int) -> int | None:
+        return next((row[0] for row in curve if row[col] >= 0.9), None)
+
     return {"env_steps": steps, "ours_train_s": t_ours, "sb3_train_s": t_sb3,
             "ours_steps_per_s": steps / t_ours, "sb3_steps_per_s": steps / t_sb3,
             "median_chunk_ratio": statistics.median(chunk_ratios) if chunk_ratios else np.nan,
             "ours_updates_per_s": n_up / u_ours, "sb3_updates_per_s": n_up / u_sb3,
             "ours_success": ev.success_rate, "sb3_success": sb3_success,
-            "ours_return": ev.mean_true_return, "sb3_return": sb3_return}
+            "ours_return": ev.mean_true_return, "sb3_return": sb3_return,
+            "ours_first_solved": first(1), "sb3_first_solved": first(2),
+            "evaluations": len(curve)}
+
+
+def evaluate_both(agent: TD3, product: ProductWrapper, model: Any, env: gym.Env,
+                  args: argparse.Namespace) -> tuple[int, float, float]:
+    """Both libraries' greedy success now (the same reset seeds), untimed."""
+    ev = agent.evaluate(product, args.eval, np.random.default_rng(args.seed + 1))
+    return agent.env_steps, ev.success_rate, sb3_evaluate(model, env, args.eval,
+                                                          args.seed + 1)[0]
 
 
 def probe(args: argparse.Namespace) -> list[str]:
@@ -170,9 +213,13 @@ def probe(args: argparse.Namespace) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--env", default="rlaf/BuildingBridgeContinuous-v0")
+    ap.add_argument("--reward", default="known",
+                    help="known, or a method with a fixed neural-route reward (e.g. online)")
     ap.add_argument("--steps", type=int, default=20_000, help="env steps of each training run")
     ap.add_argument("--updates", type=int, default=2_000, help="updates of the updates-only timing")
     ap.add_argument("--eval", type=int, default=20, help="greedy evaluation episodes")
+    ap.add_argument("--eval-every", type=int, default=0,
+                    help="also evaluate both every N env steps (0: at the end only)")
     ap.add_argument("--hidden", default="128,128")
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--starts", type=int, default=1_000)
@@ -186,10 +233,10 @@ def main() -> None:
 
     load0 = os.getloadavg()[0]
     res = paired(args, hidden)
-    print({k: round(v, 3) for k, v in res.items()}, flush=True)
-    head = (f"TD3 on {args.env} x its spec, known reward, hidden {args.hidden}, batch "
-            f"{args.batch}, 1 update per env step, {res['env_steps']} env steps, one torch "
-            f"thread, trained side by side in alternating chunks "
+    print({k: v if v is None else round(v, 3) for k, v in res.items()}, flush=True)
+    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, seed {args.seed}, hidden "
+            f"{args.hidden}, batch {args.batch}, 1 update per env step, {res['env_steps']} env "
+            f"steps, one torch thread, trained side by side in alternating chunks "
             f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
             f"{torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, load "
             f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end)")
@@ -206,6 +253,12 @@ def main() -> None:
                  f"{res['ours_success']:.2f} | {res['sb3_success']:.2f} | |")
     lines.append(f"| greedy mean known return | {res['ours_return']:.2f} | "
                  f"{res['sb3_return']:.2f} | |")
+    if args.eval_every:
+        def at(v: int | None) -> str:
+            return f"{v:,}" if v is not None else "not reached"
+        lines.append(f"| first env steps at greedy success >= 0.9 (of {res['evaluations']} "
+                     f"evaluations, every {args.eval_every:,}) | {at(res['ours_first_solved'])} | "
+                     f"{at(res['sb3_first_solved'])} | |")
     if args.probe:
         lines += probe(args)
     print("\n".join(lines))
