@@ -6,11 +6,14 @@ default spec, the ``known`` DFA reward (or ``--reward METHOD``: a method's fixed
 reward on the neural route, e.g. ``online``'s potential from the env's distances),
 MLPs of ``--hidden`` for the actor and each critic, batch ``--batch``, one
 gradient update per env step, the same learning starts, tau, noise, gamma and
-learning rate, one torch thread, episodes from the start state only (no coverage
-starts, no counterfactual replay). SB3 sees ``ProductWrapper(observation="flat")``
-(the env observation and the one-hot DFA state, the same information) with the
-reward put in by ``ProductRewardWrapper`` (``step_reward``), ours
-``observation="dict"`` with the reward as a replay reward function.
+learning rate, one torch thread, no counterfactual replay, and training episodes
+from the start state (or, with ``--coverage``, both from DESIGN 5.1's coverage
+starts: a random point and a random live DFA state; SB3 gets them from a reset
+wrapper, and both are evaluated from the start state). SB3 sees
+``ProductWrapper(observation="flat")`` (the env observation and the one-hot DFA
+state, the same information) with the reward put in by ``ProductRewardWrapper``
+(``step_reward``), ours ``observation="dict"`` with the reward as a replay reward
+function.
 
 The machine is shared and its load drifts, so the two are never timed one
 after the other: training alternates one of our episodes with as many SB3 env
@@ -32,7 +35,7 @@ Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
         [--reward known|METHOD] [--steps 20000] [--updates 2000] [--eval 20]
-        [--eval-every 0] [--seed 0] [--probe] [--out FILE.md]
+        [--eval-every 0] [--coverage] [--seed 0] [--probe] [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -49,11 +52,11 @@ import numpy as np
 import torch
 
 import rlaf_learn  # noqa: F401  (registers the environments)
-from rlaf_learn.agents.replay import RewardFn, letter_reward
+from rlaf_learn.agents.replay import DfaStepper, RewardFn, letter_reward
 from rlaf_learn.agents.td3 import TD3, TD3Config
 from rlaf_learn.methods import get_method, step_reward
 from rlaf_learn.tasks.ground_truth import known_reward_function
-from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_learn.tasks.product import ProductWrapper, coverage_start
 from rlaf_learn.tasks.reward_wrapper import ProductRewardWrapper
 
 try:
@@ -78,9 +81,8 @@ def reward_fn(product: ProductWrapper, method: str) -> RewardFn:
 
 def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, ProductWrapper]:
     product = ProductWrapper(gym.make(args.env), observation="dict")
-    # Episodes from the start state, as stable-baselines3 runs them.
     config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
-                       buffer_size=args.steps + 2000, coverage_starts=False)
+                       buffer_size=args.steps + 2000, coverage_starts=args.coverage)
     agent = TD3(product, config, reward_fn(product, args.reward),
                 np.random.default_rng(args.seed))
     return agent, product
@@ -91,7 +93,8 @@ def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, gy
     n = int(np.prod(product.action_space.shape or ()))
     env: gym.Env = (product if args.reward == "known"
                     else ProductRewardWrapper(product, step_reward(args.reward, product)))
-    model = SB3TD3("MlpPolicy", env, learning_rate=1e-3, buffer_size=args.steps + 2000,
+    train_env = CoverageStarts(env, product, args.seed) if args.coverage else env
+    model = SB3TD3("MlpPolicy", train_env, learning_rate=1e-3, buffer_size=args.steps + 2000,
                    learning_starts=args.starts, batch_size=args.batch, tau=0.005, gamma=0.99,
                    train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
                    target_noise_clip=0.5, action_noise=NormalActionNoise(np.zeros(n),
@@ -99,6 +102,21 @@ def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, gy
                    policy_kwargs={"net_arch": list(hidden)}, seed=args.seed, device="cpu",
                    verbose=0)
     return model, env
+
+
+class CoverageStarts(gym.Wrapper[Any, Any, Any, Any]):
+    """Resets at a random point and a random live DFA state, as our TD3's coverage starts
+    (``TD3Config.coverage_starts``) draw them."""
+
+    def __init__(self, env: gym.Env, product: ProductWrapper, seed: int) -> None:
+        super().__init__(env)
+        self.dfa, self.live = product.dfa, DfaStepper(product.dfa).live
+        self.rng = np.random.default_rng([seed, 7])
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        q = int(self.live[self.rng.integers(self.live.size)])
+        return self.env.reset(seed=seed, options=coverage_start(self.dfa, q))
 
 
 def sb3_evaluate(model: Any, env: gym.Env, n: int, seed: int) -> tuple[float, float]:
@@ -223,6 +241,8 @@ def main() -> None:
     ap.add_argument("--hidden", default="128,128")
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--starts", type=int, default=1_000)
+    ap.add_argument("--coverage", action="store_true",
+                    help="both libraries train from coverage starts (evaluation: the start)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--probe", action="store_true", help="also time threads and widths")
     ap.add_argument("--out", help="also write the table as Markdown here")
@@ -234,10 +254,12 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     res = paired(args, hidden)
     print({k: v if v is None else round(v, 3) for k, v in res.items()}, flush=True)
-    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, seed {args.seed}, hidden "
-            f"{args.hidden}, batch {args.batch}, 1 update per env step, {res['env_steps']} env "
-            f"steps, one torch thread, trained side by side in alternating chunks "
-            f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, torch "
+    starts = "coverage starts" if args.coverage else "episodes from the start state"
+    cpu = platform.processor() or platform.machine()
+    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, {starts}, seed {args.seed}, "
+            f"hidden {args.hidden}, batch {args.batch}, 1 update per env step, "
+            f"{res['env_steps']} env steps, one torch thread, trained side by side in "
+            f"alternating chunks ({cpu}, {os.cpu_count()} CPUs, torch "
             f"{torch.__version__}, stable-baselines3 {stable_baselines3.__version__}, load "
             f"{load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end)")
     lines = [head, "", "| | ours | stable-baselines3 | ours / SB3 |", "|---|---|---|---|"]
