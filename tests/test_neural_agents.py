@@ -435,15 +435,52 @@ def test_td3_learning_rates_fall_linearly_then_stay() -> None:
     assert agent.actor_opt.param_groups[0]["lr"] == pytest.approx(config.actor_lr * 0.25)
 
 
-@pytest.mark.parametrize("kind", ["td3", "td3-lr-decay", "dqn"])
+def test_td3_averaged_actor_is_the_greedy_policy_and_leaves_training_alone() -> None:
+    def make(average_tau: float) -> tuple[TD3, ProductWrapper]:
+        p = line_product()
+        return TD3(p, TD3Config(max_episode_steps=10, learning_starts=20, batch_size=8,
+                                hidden=(16,), average_tau=average_tau), sparse(F_GOAL),
+                   np.random.default_rng(3)), p
+
+    plain, p0 = make(0.0)
+    averaged, p1 = make(0.05)
+    copied, p2 = make(1.0)  # a weight of 1 copies the actor at each actor update
+    assert plain.actor_average is None and plain.greedy_actor is plain.actor
+    for agent, p in ((plain, p0), (averaged, p1), (copied, p2)):
+        agent.run(p, 200)
+    # The average draws no random numbers and feeds no update: training is the same.
+    for name in ("actor", "critic", "actor_target", "critic_target"):
+        for a, b in zip(plain._modules()[name].parameters(),
+                        averaged._modules()[name].parameters(), strict=True):
+            assert torch.equal(a, b), name
+    for a, b in zip(copied.actor.parameters(), copied.greedy_actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert averaged.actor_average is not None and averaged.greedy_actor is averaged.actor_average
+    assert not all(torch.equal(a, b) for a, b in zip(
+        averaged.actor.parameters(), averaged.actor_average.parameters(), strict=True))
+    obs = {"": np.linspace(-1.0, 1.0, 5, dtype=np.float32)[:, None]}
+    q = np.full(5, p1.dfa.initial, np.int64)
+    with torch.no_grad():
+        want = averaged.actor_average(*averaged._inputs(obs, q)).numpy()
+        online = averaged.actor(*averaged._inputs(obs, q)).numpy()
+    got = averaged.policy(obs, q)
+    assert np.allclose(got, averaged._mid + averaged._half * want)
+    assert not np.allclose(got, averaged._mid + averaged._half * online)
+    assert any(k.startswith("actor_average.") for k in averaged.tensors())
+    assert not any(k.startswith("actor_average.") for k in plain.tensors())
+
+
+@pytest.mark.parametrize("kind", ["td3", "td3-lr-decay", "td3-average", "dqn"])
 def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path) -> None:
     def make(seed: int) -> tuple[TD3 | DQN, ProductWrapper]:
         if kind.startswith("td3"):
             p = line_product()
             # with the decay, the rates change across the interrupt (at 200 of 400 steps)
             decay = 400 if kind == "td3-lr-decay" else 0
+            average = 0.01 if kind == "td3-average" else 0.0
             return TD3(p, TD3Config(max_episode_steps=30, learning_starts=100, batch_size=32,
-                                    hidden=(32, 32), lr_decay_steps=decay), sparse(F_GOAL),
+                                    hidden=(32, 32), lr_decay_steps=decay,
+                                    average_tau=average), sparse(F_GOAL),
                        np.random.default_rng(seed)), p
         p = grid_product()
         return DQN(p, DQNConfig(max_episode_steps=30, learning_starts=100, batch_size=32,

@@ -163,6 +163,12 @@ class TD3Config(OffPolicyConfig):
     env steps on (0.26 against 0.36); so it is off."""
     lr_end_fraction: float = 0.1
     """The learning rates' fraction left after lr_decay_steps (with lr_decay_steps > 0)."""
+    average_tau: float = 0.0
+    """Polyak weight of an averaged copy of the actor, moved towards the actor at each
+    delayed actor update (as the target actor is with tau): when > 0 the greedy policy
+    (evaluations, TD3.policy) is that copy, while exploration and the critics'
+    targets stay as they are; 0: the actor itself (the paper's). Meant against the
+    greedy flicker of docs/results.md (measured there, "Seventh runs")."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -173,6 +179,7 @@ class TD3Config(OffPolicyConfig):
             "actor_lr": (0.0 < self.actor_lr < 1.0, "must be in (0, 1)"),
             "pre_activation_weight": (self.pre_activation_weight >= 0.0, "must be >= 0"),
             "tau": (0.0 < self.tau <= 1.0, "must be in (0, 1]"),
+            "average_tau": (0.0 <= self.average_tau <= 1.0, "must be in [0, 1]"),
             "policy_delay": (self.policy_delay >= 1, "must be >= 1"),
             "policy_noise": (self.policy_noise >= 0.0, "must be >= 0"),
             "noise_clip": (self.noise_clip >= 0.0, "must be >= 0"),

@@ -171,19 +171,28 @@ class TD3(OffPolicyAgent):
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr, fused=True)
-        self._actor_params = list(self.actor.parameters())
+        self._actor_params: list[torch.Tensor] = [*self.actor.parameters()]
         self._critic_params = list(self.critic.parameters())
         self._online: list[torch.Tensor] = [*self.actor.parameters(),
                                              *self.critic.parameters()]
         self._target: list[torch.Tensor] = [*self.actor_target.parameters(),
                                              *self.critic_target.parameters()]
+        # The greedy policy: the actor, or its Polyak average (average_tau).
+        self.actor_average = (copy.deepcopy(self.actor).requires_grad_(False)
+                              if c.average_tau > 0 else None)
+        self.greedy_actor = self.actor if self.actor_average is None else self.actor_average
+        self._average: list[torch.Tensor] = ([] if self.actor_average is None
+                                             else [*self.actor_average.parameters()])
 
     def _action_storage(self) -> tuple[tuple[int, ...], Any]:
         return self._shape, np.float32
 
     def _modules(self) -> dict[str, nn.Module]:
-        return {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
-                "critic_target": self.critic_target}
+        out = {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
+               "critic_target": self.critic_target}
+        if self.actor_average is not None:
+            out["actor_average"] = self.actor_average
+        return out
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"actor": self.actor_opt, "critic": self.critic_opt}
@@ -195,14 +204,14 @@ class TD3(OffPolicyAgent):
         return self._to_env(self.rng.uniform(-1.0, 1.0, self.n_actions))
 
     def policy(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        """The deterministic actions ``mu(obs, q)`` of a batch, in env units ``(B, n)``."""
+        """The greedy actions ``mu(obs, q)`` of a batch, in env units ``(B, n)``."""
         with torch.no_grad():
-            u = self.actor(*self._inputs(obs, q)).numpy()
+            u = self.greedy_actor(*self._inputs(obs, q)).numpy()
         return self._mid + self._half * u
 
     def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
         with torch.no_grad():
-            u = self.actor(*self._inputs(obs, q)).numpy()
+            u = self.greedy_actor(*self._inputs(obs, q)).numpy()
         return [self._to_env(row) for row in u]
 
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> np.ndarray:
@@ -256,3 +265,5 @@ class TD3(OffPolicyAgent):
             fused_adam_step(self.actor_opt, torch.autograd.grad(actor_loss, self._actor_params))
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, c.tau)
+                if self._average:
+                    torch._foreach_lerp_(self._average, self._actor_params, c.average_tau)
