@@ -466,6 +466,8 @@ def test_td3_averaged_actor_is_the_greedy_policy_and_leaves_training_alone() -> 
     got = averaged.policy(obs, q)
     assert np.allclose(got, averaged._mid + averaged._half * want)
     assert not np.allclose(got, averaged._mid + averaged._half * online)
+    one = {"env": obs[""][1], "dfa": p1.dfa.initial}  # act() without exploration: the same
+    assert np.allclose(averaged.act(one), got[1])
     assert any(k.startswith("actor_average.") for k in averaged.tensors())
     assert not any(k.startswith("actor_average.") for k in plain.tensors())
 

@@ -215,8 +215,9 @@ class TD3(OffPolicyAgent):
         return [self._to_env(row) for row in u]
 
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> np.ndarray:
+        actor = self.actor if explore else self.greedy_actor
         with torch.no_grad():
-            u = self.actor(*self._input_one(obs, q)).numpy()[0]
+            u = actor(*self._input_one(obs, q)).numpy()[0]
         if explore and self.config.exploration_noise > 0:
             u = np.clip(u + self.rng.normal(0.0, self.config.exploration_noise, u.shape),
                         -1.0, 1.0)
