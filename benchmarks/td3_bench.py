@@ -29,7 +29,8 @@ alternates blocks of 50 updates. Printed, per library and as ratios (ours / SB3)
 
 ``--probe`` also times our updates alone at 1 and 2 torch threads and at
 hidden widths 128 and 256 (the reasons for the defaults; two threads get a
-tenth of the updates, as the 2-thread runs are very slow on a loaded machine).
+tenth of the updates, as the 2-thread runs are very slow on a loaded machine),
+and with the actor's pre-activation penalty against without it.
 
 Usage::
 
@@ -225,6 +226,29 @@ def probe(args: argparse.Namespace) -> list[str]:
             lines.append(f"| {threads} | {hidden[0]}x{len(hidden)} | {rate:,.0f} |")
             print(lines[-1], flush=True)
     torch.set_num_threads(1)
+    # The actor's pre-activation penalty (TD3Config.pre_activation_weight) against none,
+    # alternating blocks of 50 updates from one filled buffer.
+    agents = {}
+    for weight in (TD3Config.pre_activation_weight, 0.0):
+        agents[weight] = TD3(product, TD3Config(batch_size=args.batch, learning_starts=10**9,
+                                                buffer_size=5000, coverage_starts=False,
+                                                pre_activation_weight=weight),
+                             letter_reward(product.dfa, lambda q, l, q2: known(q, l)),
+                             np.random.default_rng(args.seed))
+        agents[weight].run(product, 2000)
+    spent = dict.fromkeys(agents, 0.0)
+    blocks = max(1, args.updates // 50)
+    for _ in range(blocks):
+        for weight, agent in agents.items():
+            t0 = time.perf_counter()
+            for _ in range(50):
+                agent._update()
+                agent.n_updates += 1
+            spent[weight] += time.perf_counter() - t0
+    lines += ["", "| actor pre-activation weight | our updates/s (hidden 128x2, 1 thread) |",
+              "|---|---|"]
+    lines += [f"| {w:g} | {50 * blocks / t:,.0f} |" for w, t in spent.items()]
+    print("\n".join(lines[-2:]), flush=True)
     return lines
 
 
