@@ -446,6 +446,10 @@ def test_td3_averaged_actor_is_the_greedy_policy_and_leaves_training_alone() -> 
     averaged, p1 = make(0.05)
     copied, p2 = make(1.0)  # a weight of 1 copies the actor at each actor update
     assert plain.actor_average is None and plain.greedy_actor is plain.actor
+    # The first average copies the actor, then spans the last tenth until that is 1/tau.
+    assert averaged.average_weight(0) == 1.0
+    assert averaged.average_weight(90) == pytest.approx(0.1)
+    assert averaged.average_weight(10_000) == 0.05
     for agent, p in ((plain, p0), (averaged, p1), (copied, p2)):
         agent.run(p, 200)
     # The average draws no random numbers and feeds no update: training is the same.

@@ -165,10 +165,12 @@ class TD3Config(OffPolicyConfig):
     """The learning rates' fraction left after lr_decay_steps (with lr_decay_steps > 0)."""
     average_tau: float = 0.0
     """Polyak weight of an averaged copy of the actor, moved towards the actor at each
-    delayed actor update (as the target actor is with tau): when > 0 the greedy policy
-    (evaluations, TD3.policy) is that copy, while exploration and the critics'
-    targets stay as they are; 0: the actor itself (the paper's). Meant against the
-    greedy flicker of docs/results.md (measured there, "Seventh runs")."""
+    delayed actor update (as the target actor is with tau; the k-th update's weight is
+    max(average_tau, 10 / (k + 10)), so the average starts as a copy and spans about
+    the last tenth of the updates until that is 1/average_tau of them): when > 0 the
+    greedy policy (evaluations, TD3.policy) is that copy, while exploration and the
+    critics' targets stay as they are; 0: the actor itself (the paper's). Meant against
+    the greedy flicker of docs/results.md (measured there, "Seventh runs")."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

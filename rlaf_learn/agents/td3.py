@@ -137,6 +137,10 @@ def fused_adam_step(opt: torch.optim.Adam, grads: Sequence[torch.Tensor]) -> Non
                            eps=group["eps"], maximize=False, grad_scale=None, found_inf=None)
 
 
+#: The averaged actor's weight at its k-th update is at least AVERAGE_WARMUP / (k + AVERAGE_WARMUP).
+AVERAGE_WARMUP = 10
+
+
 class TD3(OffPolicyAgent):
     """TD3 over a :class:`~rlaf_learn.agents.replay.ReplayBuffer` of product transitions.
 
@@ -227,6 +231,14 @@ class TD3(OffPolicyAgent):
         with flush_denormals():
             self._update_batch()
 
+    def average_weight(self, k: int) -> float:
+        """The averaged actor's Polyak weight at the actor update after ``k`` others:
+        ``max(average_tau, W / (k + W))`` with ``W`` = :data:`AVERAGE_WARMUP`, so the
+        first copies the actor and the average spans about the last ``1 / W`` of the
+        updates until that is ``1 / average_tau`` of them (an average from the start
+        would keep the random initial actor in it for thousands of updates)."""
+        return max(self.config.average_tau, AVERAGE_WARMUP / (k + AVERAGE_WARMUP))
+
     def lr_scale(self) -> float:
         """The learning rates' factor at the agent's env steps so far (``lr_decay_steps``)."""
         c = self.config
@@ -267,4 +279,6 @@ class TD3(OffPolicyAgent):
             with torch.no_grad():
                 torch._foreach_lerp_(self._target, self._online, c.tau)
                 if self._average:
-                    torch._foreach_lerp_(self._average, self._actor_params, c.average_tau)
+                    k = (self.n_updates + 1) // c.policy_delay - 1  # earlier actor updates
+                    torch._foreach_lerp_(self._average, self._actor_params,
+                                         self.average_weight(k))
