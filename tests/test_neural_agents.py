@@ -517,6 +517,25 @@ def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path)
     assert straight.rng.random() == resumed.rng.random()
 
 
+def test_td3_checkpoint_without_an_average_resumes_with_one(tmp_path: Path) -> None:
+    p = line_product()
+    config = TD3Config(max_episode_steps=30, learning_starts=50, batch_size=16, hidden=(16,),
+                       average_tau=0.0)
+    old = TD3(p, config, sparse(F_GOAL), np.random.default_rng(1))
+    old.run(p, 100)
+    save_checkpoint(tmp_path, old.state(), old.arrays(), old.tensors())
+    ck = load_checkpoint(tmp_path)
+    new = TD3(p, TD3Config(max_episode_steps=30, learning_starts=50, batch_size=16,
+                           hidden=(16,), average_tau=0.01), sparse(F_GOAL),
+              np.random.default_rng(2))
+    new.load(ck.state, ck.arrays, ck.tensors)
+    assert new.actor_average is not None
+    for a, b in zip(old.actor.parameters(), new.actor_average.parameters(), strict=True):
+        assert torch.equal(a, b)
+    new.run(p, 50)  # and trains on from there
+    assert new.env_steps >= 150
+
+
 @pytest.mark.parametrize("kind", ["dqn", "td3"])
 def test_evaluating_in_several_copies_is_evaluating_one_episode_after_another(kind: str) -> None:
     make, cls, config = ((grid_product, DQN, DQNConfig(max_episode_steps=12, learning_starts=50,

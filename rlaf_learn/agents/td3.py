@@ -188,6 +188,16 @@ class TD3(OffPolicyAgent):
         self._average: list[torch.Tensor] = ([] if self.actor_average is None
                                              else [*self.actor_average.parameters()])
 
+    def load(self, state: dict[str, Any], arrays: dict[str, np.ndarray],
+             tensors: dict[str, torch.Tensor]) -> None:
+        if self.actor_average is not None and not any(k.startswith("actor_average.")
+                                                      for k in tensors):
+            # A checkpoint of a run without the average (older, or average_tau 0): the
+            # average starts from the restored actor.
+            tensors = tensors | {"actor_average." + k[len("actor."):]: v
+                                 for k, v in tensors.items() if k.startswith("actor.")}
+        super().load(state, arrays, tensors)
+
     def _action_storage(self) -> tuple[tuple[int, ...], Any]:
         return self._shape, np.float32
 
