@@ -475,6 +475,31 @@ def test_td3_averaged_actor_is_the_greedy_policy_and_leaves_training_alone() -> 
     assert any(k.startswith("actor_average.") for k in averaged.tensors())
     assert not any(k.startswith("actor_average.") for k in plain.tensors())
 
+def test_td3_averaged_actor_is_the_weighted_average_of_the_actors_so_far() -> None:
+    p = line_product()
+    agent = TD3(p, TD3Config(max_episode_steps=10, learning_starts=20, batch_size=8,
+                             hidden=(8,), average_tau=0.05), sparse(F_GOAL),
+                np.random.default_rng(5))
+    assert agent.actor_average is not None
+    mean = [t.detach().clone() for t in agent.actor.parameters()]
+    actor_updates = 0
+    update = agent._update_batch
+
+    def recording() -> None:  # the average by hand after each actor update
+        nonlocal actor_updates
+        update()
+        if (agent.n_updates + 1) % agent.config.policy_delay == 0:
+            w = max(0.05, 10 / (actor_updates + 10))
+            for m, a in zip(mean, agent.actor.parameters(), strict=True):
+                m.mul_(1 - w).add_(a.detach(), alpha=w)
+            actor_updates += 1
+
+    agent._update_batch = recording  # type: ignore[method-assign]
+    agent.run(p, 600)
+    assert actor_updates > 10 / 0.05  # past the warm-up, into the constant weight
+    for m, a in zip(mean, agent.actor_average.parameters(), strict=True):
+        assert torch.allclose(m, a, atol=1e-6)
+
 
 @pytest.mark.parametrize("kind", ["td3", "td3-lr-decay", "td3-average", "dqn"])
 def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path) -> None:
