@@ -121,8 +121,7 @@ class DQNConfig(OffPolicyConfig):
 class TD3Config(OffPolicyConfig):
     """Settings of :class:`TD3` (beside those of every neural agent); the defaults are the
     paper's (Fujimoto et al. 2018, table 3), but for the smaller networks, the coverage
-    starts, the actor's pre-activation penalty and the averaged actor as the greedy
-    policy (each says why)."""
+    starts and the actor's pre-activation penalty (each says why)."""
 
     coverage_starts: bool = True
     """Start each training episode at a random point and a random live DFA state (the
@@ -165,17 +164,18 @@ class TD3Config(OffPolicyConfig):
     env steps on (0.26 against 0.36); so it is off."""
     lr_end_fraction: float = 0.1
     """The learning rates' fraction left after lr_decay_steps (with lr_decay_steps > 0)."""
-    average_tau: float = 0.0001
+    average_tau: float = 0.0
     """Polyak weight of an averaged copy of the actor, which is the greedy policy
     (evaluations, TD3.policy) when > 0; exploration and the critics' targets stay the
     actor's. The k-th actor update moves the copy by max(average_tau, 10 / (k + 10)): it
     starts as the actor, then spans about the last tenth of the updates until that is
-    1/average_tau of them (so in a default run always the last tenth). 0: the actor itself
-    (the paper's). Against the greedy flicker (a greedy policy from a fixed start that
-    flips between solved and not from one evaluation to the next, long after it was first
-    solved): measured in docs/results.md, "Seventh runs", on the same training, the
-    average ended solved in more runs and was solved in more of the evaluations from
-    50,000 env steps on, first solved about when the actor was."""
+    1/average_tau of them. 0: the actor itself (the paper's). Meant against the greedy
+    flicker (a greedy policy from a fixed start that flips between solved and not long
+    after it was first solved). Measured (docs/results.md, "Seventh runs", 13 runs, the
+    averages evaluated beside the actor on the same training): plain averages ended
+    solved in more runs than the actor (6 of 12 against 4 of 12 at weight 0.0003), but
+    this form at 0.0001 in 2 of 6 against 3 of 6, and on one run the actor ended solved
+    where every average failed; so it is off."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
