@@ -174,7 +174,7 @@ class TD3Config(OffPolicyConfig):
     after it was first solved). Measured (docs/results.md, "Seventh runs", 13 runs, the
     averages evaluated beside the actor on the same training): plain averages ended
     solved in more runs than the actor (6 of 12 against 4 of 12 at weight 0.0003), but
-    this form at 0.0001 in 2 of 6 against 3 of 6, and on one run the actor ended solved
+    this form at 0.0001 in 2 of 7 against 3 of 7, and on one run the actor ended solved
     where every average failed; so it is off."""
 
     def __post_init__(self) -> None:
