@@ -475,6 +475,7 @@ def test_td3_averaged_actor_is_the_greedy_policy_and_leaves_training_alone() -> 
     assert any(k.startswith("actor_average.") for k in averaged.tensors())
     assert not any(k.startswith("actor_average.") for k in plain.tensors())
 
+
 def test_td3_averaged_actor_is_the_weighted_average_of_the_actors_so_far() -> None:
     p = line_product()
     agent = TD3(p, TD3Config(max_episode_steps=10, learning_starts=20, batch_size=8,
