@@ -143,7 +143,11 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
     as many SB3 steps), so that both see the same load; then updates alone in alternating
     blocks; then a greedy evaluation of each."""
     agent, product = make_ours(args, hidden)
-    model, env = make_sb3(args, hidden)
+    model, _ = make_sb3(args, hidden)
+    # Evaluations in envs of their own: SB3's learn() stops mid-episode and goes on from
+    # its last observation, so its training env must not be reset in between.
+    eval_product = ProductWrapper(gym.make(args.env), observation="dict")
+    env = ProductWrapper(gym.make(args.env), observation="flat", reward="known")
     t_ours = t_sb3 = 0.0
     chunk_ratios = []
     curve: list[tuple[int, float, float]] = []  # env steps, our success, SB3's
@@ -159,7 +163,7 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
         if before >= args.starts:
             chunk_ratios.append((t2 - t1) / (t1 - t0))
         if agent.env_steps >= next_eval and agent.env_steps < args.steps:
-            curve.append(evaluate_both(agent, product, model, env, args))
+            curve.append(evaluate_both(agent, eval_product, model, env, args))
             print(f"{curve[-1][0]} env steps: greedy success ours {curve[-1][1]:.2f}, "
                   f"SB3 {curve[-1][2]:.2f}", flush=True)
             next_eval += args.eval_every
@@ -177,7 +181,7 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
         t2 = time.perf_counter()
         u_ours, u_sb3 = u_ours + t1 - t0, u_sb3 + t2 - t1
     n_up = block * max(1, args.updates // block)
-    ev = agent.evaluate(product, args.eval, np.random.default_rng(args.seed + 1))
+    ev = agent.evaluate(eval_product, args.eval, np.random.default_rng(args.seed + 1))
     sb3_success, sb3_return = sb3_evaluate(model, env, args.eval, args.seed + 1)
     curve.append((steps, ev.success_rate, sb3_success))
 
