@@ -149,6 +149,15 @@ def _captured_log(buf: io.StringIO) -> Iterator[None]:
         root.setLevel(old)
 
 
+def _scratch_root(scratch_root: Path | None) -> Path:
+    """``scratch_root``, or the default one below the temp dir. Per user: another user's
+    folder of the same name would not be ours to write or sweep."""
+    if scratch_root is not None:
+        return Path(scratch_root)
+    user = os.getuid() if hasattr(os, "getuid") else 0
+    return Path(tempfile.gettempdir()) / f"rlaf-scratch-{user}"
+
+
 def execute(job: Job, scratch_root: Path | None = None) -> JobOutcome:
     """Train ``job.config`` in this process, into a scratch folder below ``scratch_root``.
 
@@ -158,10 +167,7 @@ def execute(job: Job, scratch_root: Path | None = None) -> JobOutcome:
     removed in every case but a kill (see :func:`sweep_scratch`).
     """
     _limit_threads()
-    # Per user: another user's folder of the same name would not be ours to write or sweep.
-    user = os.getuid() if hasattr(os, "getuid") else 0
-    root = Path(scratch_root) if scratch_root is not None else \
-        Path(tempfile.gettempdir()) / f"rlaf-scratch-{user}"
+    root = _scratch_root(scratch_root)
     root.mkdir(parents=True, exist_ok=True)
     sweep_scratch(root)
     run = scratch_folder(root, job, os.getpid())
@@ -188,11 +194,12 @@ def execute(job: Job, scratch_root: Path | None = None) -> JobOutcome:
 
 # --- local backend ---------------------------------------------------------------------------
 
-def _watch_driver(driver: int) -> None:
+def _watch_driver(driver: int, scratch: Path) -> None:
     """End this job process when the driver is gone (killed with no chance to clean up).
 
     First as Ctrl-C would (training stops at its next chunk and the scratch
-    folder is removed), then for good after a grace period.
+    folder is removed), then for good after a grace period, removing the scratch
+    folder ``scratch`` itself (a loaded machine may not reach the next chunk in time).
     """
     while True:
         time.sleep(1.0)
@@ -202,12 +209,14 @@ def _watch_driver(driver: int) -> None:
             break
     os.kill(os.getpid(), signal.SIGINT)
     time.sleep(STOP_GRACE_S)
+    shutil.rmtree(scratch, ignore_errors=True)
     os._exit(1)
 
 
 def _child(execute_fn: ExecuteFn, job: Job, scratch_root: Path | None,
            conn: multiprocessing.connection.Connection, driver: int) -> None:
-    threading.Thread(target=_watch_driver, args=(driver,), daemon=True).start()
+    scratch = scratch_folder(_scratch_root(scratch_root), job, os.getpid())
+    threading.Thread(target=_watch_driver, args=(driver, scratch), daemon=True).start()
     try:
         outcome = execute_fn(job, scratch_root)
     except BaseException as exc:  # an execute_fn that raises still reports
