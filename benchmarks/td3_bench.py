@@ -36,7 +36,8 @@ Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
         [--reward known|METHOD] [--steps 20000] [--updates 2000] [--eval 20]
-        [--eval-every 0] [--coverage] [--seed 0] [--probe] [--out FILE.md]
+        [--eval-every 0] [--coverage] [--pre-activation-weight 0.003] [--seed 0]
+        [--probe] [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -83,7 +84,8 @@ def reward_fn(product: ProductWrapper, method: str) -> RewardFn:
 def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, ProductWrapper]:
     product = ProductWrapper(gym.make(args.env), observation="dict")
     config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
-                       buffer_size=args.steps + 2000, coverage_starts=args.coverage)
+                       buffer_size=args.steps + 2000, coverage_starts=args.coverage,
+                       pre_activation_weight=args.pre_activation_weight)
     agent = TD3(product, config, reward_fn(product, args.reward),
                 np.random.default_rng(args.seed))
     return agent, product
@@ -271,6 +273,9 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=1_000)
     ap.add_argument("--coverage", action="store_true",
                     help="both libraries train from coverage starts (evaluation: the start)")
+    ap.add_argument("--pre-activation-weight", type=float,
+                    default=TD3Config.pre_activation_weight,
+                    help="our actor's pre-activation penalty (SB3's TD3 has none; 0: none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--probe", action="store_true", help="also time threads and widths")
     ap.add_argument("--out", help="also write the table as Markdown here")
@@ -284,7 +289,8 @@ def main() -> None:
     print({k: v if v is None else round(v, 3) for k, v in res.items()}, flush=True)
     starts = "coverage starts" if args.coverage else "episodes from the start state"
     cpu = platform.processor() or platform.machine()
-    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, {starts}, seed {args.seed}, "
+    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, {starts}, our actor's "
+            f"pre-activation weight {args.pre_activation_weight:g}, seed {args.seed}, "
             f"hidden {args.hidden}, batch {args.batch}, 1 update per env step, "
             f"{res['env_steps']} env steps, one torch thread, trained side by side in "
             f"alternating chunks ({cpu}, {os.cpu_count()} CPUs, torch "
