@@ -18,8 +18,8 @@ the final evaluation.
     python benchmarks/average_eval.py train --env rlaf/DungeonQuestContinuous-v0 \\
         --method dynamic --seed 1 --out runs/dqc-dynamic-1 [--plain 0.0003] [--warm 0.0001]
 
-The run's own ``--td3-average-tau`` (default 0.0001) decides its ``policy`` column;
-``--td3-average-tau 0`` makes it the actor itself.
+The run's own ``--td3-average-tau`` decides its ``policy`` column: the actor itself at
+the default 0, the ``warm`` average of that weight otherwise.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from rlaf_learn.agents.td3 import AVERAGE_WARMUP, TD3, Actor
+from rlaf_learn.agents.td3 import TD3, Actor, average_weight
 from rlaf_learn.cli import main as rlaf_main
 from rlaf_learn.experiments.neural import NeuralRun
 
@@ -66,7 +66,7 @@ def main() -> int:
         update_batch(self)
         if (n + 1) % self.config.policy_delay == 0:  # an actor update
             k = (n + 1) // self.config.policy_delay - 1
-            ws = plain + [max(w, AVERAGE_WARMUP / (k + AVERAGE_WARMUP)) for w in warm]
+            ws = plain + [average_weight(w, k) for w in warm]
             with torch.no_grad():
                 for w, ps in zip(ws, params, strict=True):
                     torch._foreach_lerp_(ps, self._actor_params, w)

@@ -91,7 +91,7 @@ def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, P
     return agent, product
 
 
-def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, gym.Env]:
+def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> Any:
     product = ProductWrapper(gym.make(args.env), observation="flat", reward="known")
     n = int(np.prod(product.action_space.shape or ()))
     env: gym.Env = (product if args.reward == "known"
@@ -104,7 +104,7 @@ def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[Any, gy
                                                                          0.1 * np.ones(n)),
                    policy_kwargs={"net_arch": list(hidden)}, seed=args.seed, device="cpu",
                    verbose=0)
-    return model, env
+    return model
 
 
 class CoverageStarts(gym.Wrapper[Any, Any, Any, Any]):
@@ -145,7 +145,7 @@ def paired(args: argparse.Namespace, hidden: tuple[int, ...]) -> dict[str, Any]:
     as many SB3 steps), so that both see the same load; then updates alone in alternating
     blocks; then a greedy evaluation of each."""
     agent, product = make_ours(args, hidden)
-    model, _ = make_sb3(args, hidden)
+    model = make_sb3(args, hidden)
     # Evaluations in envs of their own: SB3's learn() stops mid-episode and goes on from
     # its last observation, so its training env must not be reset in between.
     eval_product = ProductWrapper(gym.make(args.env), observation="dict")

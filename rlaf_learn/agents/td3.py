@@ -48,7 +48,8 @@ from rlaf_learn.agents.replay import RewardFn
 from rlaf_learn.tasks.product import ProductWrapper
 from rlaf_spec.errors import RlafError
 
-__all__ = ["TD3", "Actor", "TD3Config", "TwinCritic", "flush_denormals", "fused_adam_step"]
+__all__ = ["TD3", "Actor", "TD3Config", "TwinCritic", "average_weight", "flush_denormals",
+           "fused_adam_step"]
 
 
 class Actor(nn.Module):
@@ -139,6 +140,15 @@ def fused_adam_step(opt: torch.optim.Adam, grads: Sequence[torch.Tensor]) -> Non
 
 #: The averaged actor's weight at its k-th update is at least AVERAGE_WARMUP / (k + AVERAGE_WARMUP).
 AVERAGE_WARMUP = 10
+
+
+def average_weight(average_tau: float, k: int) -> float:
+    """The averaged actor's Polyak weight at the actor update after ``k`` others:
+    ``max(average_tau, W / (k + W))`` with ``W`` = :data:`AVERAGE_WARMUP`, so the first
+    copies the actor and the average spans about the last ``1 / W`` of the updates until
+    that is ``1 / average_tau`` of them (an average from the start would keep the random
+    initial actor in it for thousands of updates)."""
+    return max(average_tau, AVERAGE_WARMUP / (k + AVERAGE_WARMUP))
 
 
 class TD3(OffPolicyAgent):
@@ -242,12 +252,8 @@ class TD3(OffPolicyAgent):
             self._update_batch()
 
     def average_weight(self, k: int) -> float:
-        """The averaged actor's Polyak weight at the actor update after ``k`` others:
-        ``max(average_tau, W / (k + W))`` with ``W`` = :data:`AVERAGE_WARMUP`, so the
-        first copies the actor and the average spans about the last ``1 / W`` of the
-        updates until that is ``1 / average_tau`` of them (an average from the start
-        would keep the random initial actor in it for thousands of updates)."""
-        return max(self.config.average_tau, AVERAGE_WARMUP / (k + AVERAGE_WARMUP))
+        """:func:`average_weight` with this agent's ``average_tau``."""
+        return average_weight(self.config.average_tau, k)
 
     def lr_scale(self) -> float:
         """The learning rates' factor at the agent's env steps so far (``lr_decay_steps``)."""
