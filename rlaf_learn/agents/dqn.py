@@ -84,6 +84,9 @@ class DQN(OffPolicyAgent):
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"q": self.opt}
 
+    def _policy_net(self) -> nn.Module:
+        return self.q_net
+
     def epsilon(self) -> float:
         """The exploration rate now (linear in env steps after learning_starts)."""
         c = self.config
@@ -95,19 +98,22 @@ class DQN(OffPolicyAgent):
         return self._action_start + int(self.rng.integers(self.n_actions))
 
     def q_values(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        """``Q(obs, q, .)`` of a batch of observation parts and DFA states, ``(B, A)``."""
+        """The learned ``Q(obs, q, .)`` of a batch of observation parts and DFA states,
+        ``(B, A)``."""
         with torch.no_grad():
             return self.q_net(*self._inputs(obs, q)).numpy()
 
     def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
-        values = self.q_values(obs, q)
+        with torch.no_grad():  # the delivered policy's (greedy_net)
+            values = self.greedy_net(*self._inputs(obs, q)).numpy()
         return (self._action_start + greedy_actions(values, np.zeros(values.shape))).tolist()
 
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> int:
         if explore and self.rng.random() < self.epsilon():
             return self._random_action()
         with torch.no_grad():
-            values = self.q_net(*self._input_one(obs, q)).numpy()
+            values = (self.q_net if explore else self.greedy_net)(
+                *self._input_one(obs, q)).numpy()
         # Exact ties (an untrained network's are rare, but a constant head has them)
         # broken by noise from the agent's generator only when exploring.
         noise = self.rng.random(values.shape) if explore else np.zeros(values.shape)

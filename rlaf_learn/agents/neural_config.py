@@ -55,6 +55,15 @@ class OffPolicyConfig:
     the agent's own experience."""
     max_episode_steps: int | None = None
     """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
+    check_every: int = 0
+    """Agent env steps between checks of the greedy policy (0: none). A check is
+    check_episodes greedy episodes of the learned policy from the start state, judged by
+    the DFA alone (acceptance), counted on the run's clock and not stored for replay; the
+    policy the agent delivers (its evaluations, the final one, TD3.policy) is the newest
+    checked one whose success rate was above 0 and at least that of the one it replaces,
+    and the learned one until a check has passed. Training never reads it."""
+    check_episodes: int = 1
+    """Greedy episodes a check runs (each from a reset of its own)."""
     torch_threads: int = 1
     """torch intra-op threads (set process-wide when the agent is made): on this shared
     2-core machine one thread made 154 and 216 TD3 updates a second in two runs, two
@@ -78,6 +87,8 @@ class OffPolicyConfig:
                                   or 1 <= self.max_episode_steps <= MAX_STEPS,
                                   f"must be in [1, {MAX_STEPS}]"),
             "torch_threads": (1 <= self.torch_threads <= 256, "must be in [1, 256]"),
+            "check_every": (0 <= self.check_every <= MAX_STEPS, f"must be in [0, {MAX_STEPS}]"),
+            "check_episodes": (1 <= self.check_episodes <= 10_000, "must be in [1, 10000]"),
         })
 
 
@@ -153,6 +164,14 @@ class TD3Config(OffPolicyConfig):
     the warehouse, static on Building Bridge) ended at greedy success 1.00 with 0.003 and 2
     of 8 with 0.03; on the 1-D toy of tests/test_neural_agents.py (3000 env steps, seeds
     0-5) 2 of 6 reached the optimum with 0.003, 5 of 6 with 0.03, none without."""
+
+    check_every: int = 5_000
+    """Agent env steps between checks of the greedy policy (see OffPolicyConfig): one
+    greedy episode from the start state every 5,000 agent steps, about 5% of a default
+    budget where the task is not yet solved. On for TD3 against the greedy flicker (a
+    greedy policy from a fixed start that flips between solved and not long after it was
+    first solved, docs/results.md), which none of averaging, rate decay or a smaller
+    penalty cured."""
 
     lr_decay_steps: int = 0
     """Agent env steps over which both learning rates (lr, actor_lr) fall linearly to

@@ -13,6 +13,15 @@ with a distance function (:class:`~rlaf_learn.tasks.task.UserDistances`) also
 gives the distances of each state reached, and the buffer stores them with the
 transition (``dist`` for the state left, ``next_dist`` for the state reached).
 
+The greedy policy checked (``check_every``): every so many env steps the agent runs
+greedy episodes of its learned policy from the start state (:meth:`OffPolicyAgent.check`)
+and keeps a copy of the network that passed; that copy (:attr:`OffPolicyAgent.kept`) is
+then the policy it delivers (:attr:`OffPolicyAgent.greedy_net`), until a newer one
+passes as well. A greedy policy trained by TD3 from one fixed start can flip between
+solving the task and not long after it first solved it (docs/results.md); what the DFA
+has seen solve it is kept. Checks change nothing in training: they draw no number from
+the agent's generator and store nothing.
+
 Exact resume: :meth:`OffPolicyAgent.run` returns only between episodes, and
 every reset seeds the env from the agent's generator, so the agent's arrays,
 tensors and generator states (:meth:`~OffPolicyAgent.arrays`,
@@ -28,6 +37,7 @@ matters only for counterfactual replay from another DFA state.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any
 
@@ -118,6 +128,13 @@ class OffPolicyAgent:
         self.env_steps = 0
         self.n_updates = 0
         self.episodes = 0
+        # The checked policy: a copy of the learned one that passed a check (None: none has).
+        self.kept: nn.Module | None = None
+        self.kept_success = 0.0
+        self.kept_at = 0  # agent env steps when it was kept
+        self.checks = 0  # check points passed (check_every apart), whether or not kept
+        self.check_steps = 0  # env steps of the checks' episodes
+        self._checking = False
 
     # -- subclass hooks --------------------------------------------------------
     def _build(self) -> None:
@@ -137,6 +154,18 @@ class OffPolicyAgent:
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         raise NotImplementedError
+
+    def _policy_net(self) -> nn.Module:
+        """The network the learned greedy policy's actions come from (TD3: the actor or its
+        average; DQN: the Q-network)."""
+        raise NotImplementedError
+
+    @property
+    def greedy_net(self) -> nn.Module:
+        """The network of the policy the agent delivers: the kept one once a check has
+        passed (not while a check runs), else the learned one."""
+        return (self.kept if self.kept is not None and not self._checking
+                else self._policy_net())
 
     # -- acting ------------------------------------------------------------------
     def act(self, obs: Any, explore: bool = False) -> Any:
@@ -251,11 +280,44 @@ class OffPolicyAgent:
                     running[e] = (i, obs)
         return EvalResult(success, length, ret)
 
+    # -- the checked policy ------------------------------------------------------
+    def check_due(self) -> bool:
+        """Whether the agent's env steps have reached its next check point."""
+        every = self.config.check_every
+        return every > 0 and self.env_steps >= (self.checks + 1) * every
+
+    def check(self, product: ProductWrapper | Sequence[ProductWrapper],
+              rng: np.random.Generator) -> EvalResult:
+        """``check_episodes`` greedy episodes of the learned policy from the start state
+        (resets seeded from ``rng``); its network is kept when their success rate is
+        above 0 and at least the kept one's. Their env steps add to :attr:`check_steps`."""
+        self._checking = True
+        try:
+            ev = self.evaluate(product, self.config.check_episodes, rng)
+        finally:
+            self._checking = False
+        self.checks = self.env_steps // max(1, self.config.check_every)
+        self.check_steps += int(ev.length.sum())
+        if ev.success_rate > 0 and ev.success_rate >= self.kept_success:
+            learned = self._policy_net()
+            if self.kept is None:
+                self.kept = copy.deepcopy(learned).requires_grad_(False)
+            else:
+                self.kept.load_state_dict(learned.state_dict())
+            self.kept_success, self.kept_at = ev.success_rate, self.env_steps
+        return ev
+
     # -- checkpoints -------------------------------------------------------------
     def state(self) -> dict[str, Any]:
         """Counters and the generator state, JSON-able."""
         return {"rng": dict(self.rng.bit_generator.state), "env_steps": self.env_steps,
-                "n_updates": self.n_updates, "episodes": self.episodes}
+                "n_updates": self.n_updates, "episodes": self.episodes,
+                "checks": self.checks, "check_steps": self.check_steps,
+                "kept_success": self.kept_success, "kept_at": self.kept_at}
+
+    def _saved_modules(self) -> dict[str, nn.Module]:
+        """The networks a checkpoint holds: the subclass's and the kept one."""
+        return self._modules() | ({"kept": self.kept} if self.kept is not None else {})
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The replay buffer as named numpy arrays."""
@@ -264,7 +326,7 @@ class OffPolicyAgent:
     def tensors(self) -> dict[str, torch.Tensor]:
         """Networks, optimiser states and the torch generator, as flat named tensors."""
         out: dict[str, torch.Tensor] = {"torch_rng": self.torch_rng.get_state()}
-        for name, module in self._modules().items():
+        for name, module in self._saved_modules().items():
             out |= {f"{name}.{k}": v.detach().clone() for k, v in module.state_dict().items()}
         for name, opt in self._optimizers().items():
             out |= flat_optimizer_state(f"opt_{name}", opt)
@@ -276,10 +338,17 @@ class OffPolicyAgent:
         self.rng.bit_generator.state = state["rng"]
         self.env_steps, self.n_updates = int(state["env_steps"]), int(state["n_updates"])
         self.episodes = int(state["episodes"])
+        # (a checkpoint from before the checks has none of these)
+        self.checks = int(state.get("checks", 0))
+        self.check_steps = int(state.get("check_steps", 0))
+        self.kept_success = float(state.get("kept_success", 0.0))
+        self.kept_at = int(state.get("kept_at", 0))
+        self.kept = (copy.deepcopy(self._policy_net()).requires_grad_(False)
+                     if any(k.startswith("kept.") for k in tensors) else None)
         self.buffer.load_arrays({k[len("replay."):]: v for k, v in arrays.items()
                                  if k.startswith("replay.")})
         self.torch_rng.set_state(tensors["torch_rng"])
-        for name, module in self._modules().items():
+        for name, module in self._saved_modules().items():
             prefix = name + "."
             module.load_state_dict({k[len(prefix):]: v for k, v in tensors.items()
                                     if k.startswith(prefix)})

@@ -191,7 +191,8 @@ class TD3(OffPolicyAgent):
                                              *self.critic.parameters()]
         self._target: list[torch.Tensor] = [*self.actor_target.parameters(),
                                              *self.critic_target.parameters()]
-        # The greedy policy: the actor, or its Polyak average (average_tau).
+        # The learned greedy policy: the actor, or its Polyak average (average_tau); the
+        # one delivered is greedy_net (a checked copy of it, check_every).
         self.actor_average = (copy.deepcopy(self.actor).requires_grad_(False)
                               if c.average_tau > 0 else None)
         self.greedy_actor = self.actor if self.actor_average is None else self.actor_average
@@ -221,6 +222,9 @@ class TD3(OffPolicyAgent):
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"actor": self.actor_opt, "critic": self.critic_opt}
 
+    def _policy_net(self) -> nn.Module:
+        return self.greedy_actor
+
     def _to_env(self, u: np.ndarray) -> np.ndarray:
         return np.asarray(self._mid + self._half * u, dtype=self._dtype).reshape(self._shape)
 
@@ -228,18 +232,19 @@ class TD3(OffPolicyAgent):
         return self._to_env(self.rng.uniform(-1.0, 1.0, self.n_actions))
 
     def policy(self, obs: dict[str, np.ndarray], q: np.ndarray) -> np.ndarray:
-        """The greedy actions ``mu(obs, q)`` of a batch, in env units ``(B, n)``."""
+        """The greedy actions ``mu(obs, q)`` of a batch (the delivered policy,
+        :attr:`greedy_net`), in env units ``(B, n)``."""
         with torch.no_grad():
-            u = self.greedy_actor(*self._inputs(obs, q)).numpy()
+            u = self.greedy_net(*self._inputs(obs, q)).numpy()
         return self._mid + self._half * u
 
     def _greedy_batch(self, obs: dict[str, np.ndarray], q: np.ndarray) -> list[Any]:
         with torch.no_grad():
-            u = self.greedy_actor(*self._inputs(obs, q)).numpy()
+            u = self.greedy_net(*self._inputs(obs, q)).numpy()
         return [self._to_env(row) for row in u]
 
     def _act(self, obs: dict[str, np.ndarray], q: int, explore: bool) -> np.ndarray:
-        actor = self.actor if explore else self.greedy_actor
+        actor = self.actor if explore else self.greedy_net
         with torch.no_grad():
             u = actor(*self._input_one(obs, q)).numpy()[0]
         if explore and self.config.exploration_noise > 0:

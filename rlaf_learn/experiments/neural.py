@@ -15,8 +15,12 @@ after each fit) is applied to every stored transition and, for ``crm`` and
 The agent acts in whole episodes (its ``run`` returns only between them, so
 that a checkpoint is exact), so an evaluation point is taken at the end of the
 first episode at or past it, and the budget may be passed by part of one
-episode. The optimal length of a continuous task is not known: its criterion
-is the greedy success rate alone (a grid trained by DQN has its optimum).
+episode. With ``check_every`` (the agent's checked policy), a check runs at the start of
+the first chunk at or past each check point, in the evaluation copies of the product with
+a generator of its own; its env steps count on the clock beside the method's data (and
+the agent's chunk shrinks by as many, so the budget and the evaluation points move by no
+more than an episode, as before). The optimal length of a continuous task is not known:
+its criterion is the greedy success rate alone (a grid trained by DQN has its optimum).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from rlaf_learn.agents.off_policy import OffPolicyAgent
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.td3 import TD3
 from rlaf_learn.envs.registry import entry
-from rlaf_learn.experiments.checkpoint import Checkpoint
+from rlaf_learn.experiments.checkpoint import Checkpoint, restore_rng, rng_state
 from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.run_state import RunState
 from rlaf_learn.methods import get_method
@@ -67,6 +71,9 @@ class NeuralRun(RunState):
         # Evaluation episodes run side by side in copies of the product (one network call
         # a step for all); the results are those of one copy run episode by episode.
         self.eval_products = [self._product() for _ in range(EVAL_COPIES)]
+        # The checks' resets (the agent's checked policy): a generator of their own, so
+        # that checking never changes what the agent or the evaluations draw.
+        self.check_rng = np.random.default_rng([config.seed, 3])
         # A learned reward (static, dynamic) or a fixed one (the others).
         self.learner = kind.neural_learner(
             self.product, config.method_settings, gamma=agent_config.gamma, seed=config.seed,
@@ -104,9 +111,15 @@ class NeuralRun(RunState):
         return self.agent.env_steps if self.agent else 0
 
     @property
-    def data_steps(self) -> int:
-        # the learner's coverage segments; the fixed rewards are computed, not learned
+    def reward_steps(self) -> int:
+        """Env steps of the learner's coverage segments (the fixed rewards are computed,
+        not learned)."""
         return self.learner.env_steps if self.learner is not None else 0
+
+    @property
+    def data_steps(self) -> int:
+        # the method's reward data and the checks of the agent's greedy policy
+        return self.reward_steps + (self.agent.check_steps if self.agent else 0)
 
     @property
     def rounds(self) -> int:
@@ -141,6 +154,10 @@ class NeuralRun(RunState):
     def train_chunk(self, chunk: int) -> EpisodeBatch:
         assert self.agent is not None
         t0 = time.perf_counter()
+        if self.agent.check_due():
+            used = self.agent.check_steps
+            self.agent.check(self.eval_products, self.check_rng)
+            chunk = max(1, chunk - (self.agent.check_steps - used))
         batch = self.agent.run(self.product, chunk)
         self.agent_seconds += time.perf_counter() - t0
         if self.learner is not None:
@@ -154,10 +171,15 @@ class NeuralRun(RunState):
     def info(self) -> dict[str, Any]:
         assert self.agent is not None
         learned = self.learner.info() if self.learner is not None else {}
+        checked = {"check_env_steps": self.agent.check_steps, "checks": self.agent.checks,
+                   # the agent env steps of the delivered policy (None: the learned one)
+                   "kept_policy_agent_steps": self.agent.kept_at
+                   if self.agent.kept is not None else None} \
+            if self.agent_config.check_every else {}
         return {"agent": self.config.agent_type, "n_envs": 1,
                 "counterfactual": self.agent_config.counterfactual,
                 "agent_s": round(self.agent_seconds, 3), "updates": self.agent.n_updates,
-                "reward_env_steps": self.data_steps,
+                **checked, "reward_env_steps": self.reward_steps,
                 "reward_model_s": round(self.learner.reward_seconds, 3)
                 if self.learner is not None else 0.0, **learned}
 
@@ -166,7 +188,8 @@ class NeuralRun(RunState):
                                    dict[str, torch.Tensor]]:
         assert self.agent is not None
         arrays = {f"agent.{k}": v for k, v in self.agent.arrays().items()}
-        state = {"agent_seconds": self.agent_seconds, "agent": self.agent.state()}
+        state = {"agent_seconds": self.agent_seconds, "agent": self.agent.state(),
+                 "check_rng": rng_state(self.check_rng)}
         tensors = self.agent.tensors()
         if self.learner is not None:
             js, m_arrays, m_tensors = self.learner.state()
@@ -190,3 +213,5 @@ class NeuralRun(RunState):
         self.agent.load(s["agent"], {k[6:]: v for k, v in a.items() if k.startswith("agent.")},
                         {k: v for k, v in ck.tensors.items() if not k.startswith("method.")})
         self.agent_seconds = float(s["agent_seconds"])
+        if "check_rng" in s:  # (a checkpoint from before the checks has none)
+            self.check_rng = restore_rng(s["check_rng"])

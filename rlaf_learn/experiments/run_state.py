@@ -47,7 +47,7 @@ class RunState:
 
     @property
     def env_steps(self) -> int:
-        """All env steps of the run: the agent's and the method's own data."""
+        """All env steps of the run: the agent's and those outside its training episodes."""
         return self.agent_steps + self.data_steps
 
     def evaluate(self, round_end: bool) -> dict[str, float]:
@@ -98,7 +98,8 @@ class RunState:
 
     @property
     def data_steps(self) -> int:
-        """Env steps of the method's own data collection."""
+        """Env steps outside the agent's training episodes: the method's own data
+        collection (and, on the neural route, the checks of the agent's greedy policy)."""
         raise NotImplementedError
 
     @property
