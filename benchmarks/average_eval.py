@@ -7,7 +7,8 @@ Polyak average, weight ``tau``) and averaged actors of other weights, each in co
 the evaluation's generator, so the run itself is untouched: its ``eval.csv`` and
 ``summary.json`` are those of the same command without this script, bit for bit, and
 each averaged column is what ``--td3-average-tau`` with that weight would have
-evaluated (up to ``dynamic``'s stopping rule, which reads the run's own evaluations).
+evaluated with ``--td3-check-every 0`` (up to ``dynamic``'s stopping rule, which reads the
+run's own evaluations): the averages are evaluated as they are, never a checked copy.
 
 Columns of ``DIR/average_eval.csv`` (greedy success rate and mean length of each):
 ``policy`` (the run's), ``target``, ``avg<w>`` (a plain average from the initial actor,
@@ -18,8 +19,9 @@ the final evaluation.
     python benchmarks/average_eval.py train --env rlaf/DungeonQuestContinuous-v0 \\
         --method dynamic --seed 1 --out runs/dqc-dynamic-1 [--plain 0.0003] [--warm 0.0001]
 
-The run's own ``--td3-average-tau`` decides its ``policy`` column: the actor itself at
-the default 0, the ``warm`` average of that weight otherwise.
+The run's own ``--td3-average-tau`` and ``--td3-check-every`` decide its ``policy``
+column: the actor itself at average 0, the ``warm`` average of that weight otherwise, or
+the checked copy of either once a check has kept one.
 """
 
 from __future__ import annotations
@@ -79,13 +81,13 @@ def main() -> int:
                                  "final": int(n != self.config.evaluation.eval_episodes),
                                  "policy": result.success_rate,
                                  "policy_len": result.mean_length}
-        own = agent.greedy_actor
+        own, kept = agent.greedy_actor, agent.kept
         for name, net in [("target", agent.actor_target), *zip(names, nets, strict=True)]:
-            agent.greedy_actor = net
+            agent.greedy_actor, agent.kept = net, None  # the average itself, not checked
             try:
                 r = greedy(self, n, copy.deepcopy(rng))
             finally:
-                agent.greedy_actor = own
+                agent.greedy_actor, agent.kept = own, kept
             row[name], row[f"{name}_len"] = r.success_rate, r.mean_length
         path = os.path.join(out, "average_eval.csv")
         new = not os.path.exists(path)

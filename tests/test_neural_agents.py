@@ -502,6 +502,93 @@ def test_td3_averaged_actor_is_the_weighted_average_of_the_actors_so_far() -> No
         assert torch.allclose(m, a, atol=1e-6)
 
 
+def test_checked_policy_is_kept_until_a_newer_one_passes_as_well(tmp_path: Path) -> None:
+    p = line_product()
+    agent = TD3(p, TD3Config(max_episode_steps=10, learning_starts=20, batch_size=8,
+                             hidden=(16,), check_every=50, check_episodes=3),
+                sparse(F_GOAL), np.random.default_rng(4))
+    assert agent.kept is None and agent.greedy_net is agent.actor and not agent.check_due()
+    rates = iter([0.0, 2 / 3, 1 / 3, 2 / 3, 0.0])
+    seen: list[nn.Module] = []
+    evaluate = agent.evaluate
+
+    def judged(product: Any, n: int, rng: np.random.Generator) -> Any:
+        seen.append(agent.greedy_net)  # what a check evaluates: the learned policy
+        ev = evaluate(product, n, rng)
+        r = next(rates)
+        return type(ev)(np.arange(n) < round(r * n), ev.length, ev.true_return)
+
+    agent.evaluate = judged  # type: ignore[method-assign]
+    eval_rng = np.random.default_rng(0)
+    kept_when: list[int] = []
+    for _ in range(5):
+        agent.run(p, 50)
+        assert agent.check_due()
+        used = agent.check_steps
+        before = [t.detach().clone() for t in agent.actor.parameters()]
+        kept_before = agent.kept_at
+        ev = agent.check(line_product(), eval_rng)
+        assert agent.check_steps - used == int(ev.length.sum()) > 0  # counted
+        assert not agent.check_due() and agent.checks == agent.env_steps // 50
+        if agent.kept_at != kept_before:  # newly kept: a copy of the actor as it was
+            kept_when.append(agent.checks)
+            assert agent.kept is not None and agent.kept is not agent.actor
+            for a, b in zip(before, agent.kept.parameters(), strict=True):
+                assert torch.equal(a, b)
+    assert all(net is agent.actor for net in seen)
+    # 0 is never kept; 2/3 is; 1/3 is below it; 2/3 again replaces it; 0 never.
+    assert kept_when == [2, 4] and agent.kept_success == pytest.approx(2 / 3)
+    assert agent.kept is not None and agent.greedy_net is agent.kept
+    obs = {"": np.linspace(-1.0, 1.0, 5, dtype=np.float32)[:, None]}
+    q = np.full(5, p.dfa.initial, np.int64)
+    with torch.no_grad():
+        want = agent.kept(*agent._inputs(obs, q)).numpy()
+        learned = agent.actor(*agent._inputs(obs, q)).numpy()
+    assert np.allclose(agent.policy(obs, q), agent._mid + agent._half * want)
+    assert not np.allclose(want, learned)  # the actor trained on after it was kept
+    assert np.allclose(agent.act({"env": obs[""][1], "dfa": p.dfa.initial}),
+                       agent._mid + agent._half * want[1])
+    # Saved and restored with the run; a checkpoint without one restores none.
+    save_checkpoint(tmp_path, agent.state(), agent.arrays(), agent.tensors())
+    ck = load_checkpoint(tmp_path)
+    back = TD3(p, agent.config, sparse(F_GOAL), np.random.default_rng(9))
+    back.load(ck.state, ck.arrays, ck.tensors)
+    assert back.kept is not None and (back.kept_success, back.kept_at, back.checks,
+                                      back.check_steps) == (agent.kept_success, agent.kept_at,
+                                                            agent.checks, agent.check_steps)
+    for a, b in zip(agent.kept.parameters(), back.kept.parameters(), strict=True):
+        assert torch.equal(a, b)
+    old = {k: v for k, v in ck.tensors.items() if not k.startswith("kept.")}
+    state = {k: v for k, v in ck.state.items()
+             if k not in ("checks", "check_steps", "kept_success", "kept_at")}
+    back.load(state, ck.arrays, old)
+    assert back.kept is None and back.checks == back.check_steps == 0
+    assert back.greedy_net is back.actor
+
+
+def test_checks_change_nothing_in_training() -> None:
+    def make(check_every: int) -> tuple[DQN, ProductWrapper]:
+        p = grid_product()
+        return DQN(p, DQNConfig(max_episode_steps=12, learning_starts=50, batch_size=16,
+                                hidden=(16,), check_every=check_every), sparse(F_GOAL),
+                   np.random.default_rng(2)), p
+
+    plain, p0 = make(0)
+    checked, p1 = make(60)
+    eval_rng = np.random.default_rng(1)
+    for _ in range(8):
+        plain.run(p0, 60)
+        checked.run(p1, 60)
+        if checked.check_due():
+            checked.check(grid_product(), eval_rng)
+    assert checked.checks == 8 and checked.check_steps > 0 and plain.checks == 0
+    for name in ("q", "q_target"):
+        for a, b in zip(plain._modules()[name].parameters(),
+                        checked._modules()[name].parameters(), strict=True):
+            assert torch.equal(a, b), name
+    assert plain.rng.random() == checked.rng.random()
+
+
 @pytest.mark.parametrize("kind", ["td3", "td3-lr-decay", "td3-average", "dqn"])
 def test_resume_from_checkpoint_continues_bit_for_bit(kind: str, tmp_path: Path) -> None:
     def make(seed: int) -> tuple[TD3 | DQN, ProductWrapper]:

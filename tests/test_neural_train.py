@@ -255,6 +255,45 @@ def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path
         {k: v for k, v in b.items() if k not in timed}
 
 
+def test_a_run_delivers_its_checked_policy_and_counts_the_checks(folder: Path) -> None:
+    from rlaf_learn.agents.dqn import DQNConfig
+
+    def config(check_every: int) -> TrainConfig:
+        return TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal",
+                           spec="goal.ltl", method="crm", steps=2600, agent_type="dqn",
+                           agent=STEPS_20, checkpoint_seconds=1e9,
+                           dqn=DQNConfig(check_every=check_every, max_episode_steps=20))
+
+    plain = train(config(0), folder / "plain")
+    checked = train(config(300), folder / "whole")
+    assert "check_env_steps" not in plain
+    assert checked["env_steps"] == (checked["agent_env_steps"] + checked["reward_env_steps"]
+                                    + checked["check_env_steps"])
+    assert checked["checks"] == checked["agent_env_steps"] // 300 >= 5
+    assert checked["check_env_steps"] > 0 and checked["success_rate"] == 1.0
+    kept = checked["kept_policy_agent_steps"]
+    assert kept is not None and 300 <= kept <= checked["agent_env_steps"]
+    # The agent's episodes are those of the run without checks (fewer of them: the
+    # checks' steps count on the same budget).
+
+    def episodes(run: str) -> list[list[str]]:
+        rows = list(csv.reader((folder / run / "metrics.csv").open()))[1:]
+        return [r[2:] for r in rows]
+    a, b = episodes("plain"), episodes("whole")
+    assert len(b) < len(a) and a[:len(b)] == b
+    # Interrupted and resumed, it is the uninterrupted run.
+    stop = stop_at_second_check()
+    with pytest.raises(TrainingInterrupted):
+        train(config(300), folder / "part", should_stop=stop)
+    resume(folder / "part")
+    assert (folder / "whole" / "metrics.csv").read_text() == \
+        (folder / "part" / "metrics.csv").read_text()
+    c, d = _summary(folder / "whole"), _summary(folder / "part")
+    timed = {k for k in c if k.endswith("_s") or k == "steps_per_s"}
+    assert {k: v for k, v in c.items() if k not in timed} == \
+        {k: v for k, v in d.items() if k not in timed}
+
+
 @pytest.mark.parametrize(("argv", "message"), [
     (["--method", "static-pref"], "--method static-pref runs on the tabular route only (it "
                                   "needs the product's tables); with --agent dqn choose one "
