@@ -255,6 +255,40 @@ def test_an_interrupted_neural_run_resumes_to_the_uninterrupted_one(folder: Path
         {k: v for k, v in b.items() if k not in timed}
 
 
+@pytest.mark.parametrize("method", ["dynamic", "crm"])
+def test_how_often_a_run_is_evaluated_changes_nothing_it_learns(
+        folder: Path, method: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not the episodes alone (the toy's networks may give the same bits either way) but
+    the calls in which the stored rewards are computed: a network's output for a row can
+    differ in its last bits with the rows beside it (it did on the warehouse), so a
+    learned potential must see the same rows together however often the run stops to
+    evaluate."""
+    from rlaf_learn.agents.replay import ReplayBuffer
+    from rlaf_learn.experiments.config import EvalConfig
+
+    calls: list[tuple[int, int]] = []
+    compute = ReplayBuffer._compute
+
+    def recording(self: ReplayBuffer, idx: np.ndarray) -> None:
+        calls.append((int(idx[0]) if idx.size else -1, int(idx.size)))
+        compute(self, idx)
+
+    monkeypatch.setattr(ReplayBuffer, "_compute", recording)
+
+    def run(every: int) -> tuple[list[list[str]], list[tuple[int, int]]]:
+        calls.clear()
+        config = TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal",
+                             spec="goal.ltl", method=method, steps=2600, agent_type="dqn",
+                             agent=STEPS_20, settings=LEARNED.get(method),
+                             evaluation=EvalConfig(eval_every=every))
+        train(config, folder / f"every{every}")
+        rows = list(csv.reader((folder / f"every{every}" / "metrics.csv").open()))[1:]
+        return [r[2:] for r in rows], list(calls)  # length, success, return of each episode
+
+    often, seldom = run(130), run(370)
+    assert len(often[1]) > 100 and often == seldom
+
+
 def test_a_run_delivers_its_checked_policy_and_counts_the_checks(folder: Path) -> None:
     from rlaf_learn.agents.dqn import DQNConfig
 

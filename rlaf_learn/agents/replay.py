@@ -390,9 +390,13 @@ class ReplayBuffer:
         t = self._view(idx, q, self.automaton.step(q, self.letter[idx]))
         return replace(t, reward=self._rewards(t, idx))
 
-    def stored(self, idx: np.ndarray) -> Transitions:
-        """The stored transitions at ``idx``, with their stored rewards."""
+    def stored(self, idx: np.ndarray, rewards: bool = True) -> Transitions:
+        """The stored transitions at ``idx``, with their stored rewards (``rewards=False``:
+        with NaN instead, computing none: a reader that needs only the moves then leaves
+        the calls in which the rewards are computed as they would have been without it)."""
         idx = np.asarray(idx, dtype=np.int64)
+        if not rewards:
+            return self._view(idx, self.q[idx], self.next_q[idx])
         self._ready(idx)
         return self._view(idx, self.q[idx], self.next_q[idx], self._reward[idx])
 

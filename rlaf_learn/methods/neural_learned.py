@@ -334,7 +334,11 @@ class NeuralDynamic(NeuralLearner):
         a = (first + np.array(a_idx)) % buffer.capacity
         b = (first + np.array(b_idx)) % buffer.capacity
         full = (np.array(b_idx) - np.array(a_idx)) == t - 1
-        ta, tb = buffer.stored(a), buffer.stored(b)
+        # The moves alone: reading their rewards would compute the newest ones now, in a
+        # call whose rows depend on where the chunk ended (an evaluation point), and a
+        # network's output for a row can differ in the last bits with the rows beside it,
+        # so how often the run is evaluated would change what the agent learns.
+        ta, tb = buffer.stored(a, rewards=False), buffer.stored(b, rewards=False)
         keep = full | buffer.automaton.done[tb.next_q]  # cut short by acceptance or a sink
         if not keep.any():
             return
