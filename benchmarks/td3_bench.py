@@ -13,7 +13,9 @@ wrapper, and both are evaluated from the start state). SB3 sees
 ``ProductWrapper(observation="flat")`` (the env observation and the one-hot DFA
 state, the same information) with the reward put in by ``ProductRewardWrapper``
 (``step_reward``), ours ``observation="dict"`` with the reward as a replay reward
-function.
+function. Our agent is driven here directly (``TD3.run``), not by ``rlaf train``, so the
+run's checked greedy policy (``TD3Config.check_every``) plays no part: both libraries are
+evaluated on the policy as learned.
 
 The machine is shared and its load drifts, so the two are never timed one
 after the other: training alternates one of our episodes with as many SB3 env
