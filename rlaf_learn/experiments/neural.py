@@ -155,9 +155,8 @@ class NeuralRun(RunState):
         assert self.agent is not None
         t0 = time.perf_counter()
         if self.agent.check_due():
-            used = self.agent.check_steps
-            self.agent.check(self.eval_products, self.check_rng)
-            chunk = max(1, chunk - (self.agent.check_steps - used))
+            checked = self.agent.check(self.eval_products, self.check_rng)
+            chunk = max(1, chunk - int(checked.length.sum()))
         batch = self.agent.run(self.product, chunk)
         self.agent_seconds += time.perf_counter() - t0
         if self.learner is not None:
