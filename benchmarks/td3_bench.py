@@ -34,12 +34,17 @@ hidden widths 128 and 256 (the reasons for the defaults; two threads get a
 tenth of the updates, as the 2-thread runs are very slow on a loaded machine),
 and with the actor's pre-activation penalty against without it.
 
+``--unscaled-boxes`` feeds our networks the env's box features as they are (in cells on
+the grid worlds, as SB3 sees them) instead of scaled to [-1, 1]: the experiment of
+docs/benchmarks.md on whether the input scale is why SB3 learned Iron Sword more often
+(it is not).
+
 Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
         [--reward known|METHOD] [--steps 20000] [--updates 2000] [--eval 20]
         [--eval-every 0] [--coverage] [--pre-activation-weight 0.003] [--seed 0]
-        [--probe] [--out FILE.md]
+        [--unscaled-boxes] [--probe] [--out FILE.md]
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ import numpy as np
 import torch
 
 import rlaf_learn  # noqa: F401  (registers the environments)
+from rlaf_learn.agents import observations
 from rlaf_learn.agents.replay import DfaStepper, RewardFn, letter_reward
 from rlaf_learn.agents.td3 import TD3, TD3Config
 from rlaf_learn.methods import get_method, step_reward
@@ -260,6 +266,19 @@ def probe(args: argparse.Namespace) -> list[str]:
     return lines
 
 
+def unscale_boxes() -> None:
+    """Make our encoder pass box parts through unscaled (``--unscaled-boxes``), for this
+    process: the scaling is one function of :mod:`rlaf_learn.agents.observations`."""
+    scaled = observations._flat_feature
+
+    def unscaled(p: observations.Part, x: np.ndarray) -> np.ndarray:
+        if p.kind == "box":
+            return x.reshape(x.shape[0], -1).astype(np.float32)
+        return scaled(p, x)
+
+    observations._flat_feature = unscaled
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--env", default="rlaf/BuildingBridgeContinuous-v0")
@@ -280,8 +299,12 @@ def main() -> None:
                     help="our actor's pre-activation penalty (SB3's TD3 has none; 0: none)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--probe", action="store_true", help="also time threads and widths")
+    ap.add_argument("--unscaled-boxes", action="store_true",
+                    help="our networks see box features unscaled, as SB3 does (an experiment)")
     ap.add_argument("--out", help="also write the table as Markdown here")
     args = ap.parse_args()
+    if args.unscaled_boxes:
+        unscale_boxes()
     hidden = tuple(int(h) for h in args.hidden.split(","))
     torch.set_num_threads(1)
     import stable_baselines3
@@ -291,7 +314,9 @@ def main() -> None:
     print({k: v if v is None else round(v, 3) for k, v in res.items()}, flush=True)
     starts = "coverage starts" if args.coverage else "episodes from the start state"
     cpu = platform.processor() or platform.machine()
-    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, {starts}, our actor's "
+    scale = "unscaled" if args.unscaled_boxes else "scaled to [-1, 1]"
+    head = (f"TD3 on {args.env} x its spec, {args.reward} reward, {starts}, our box features "
+            f"{scale}, our actor's "
             f"pre-activation weight {args.pre_activation_weight:g}, seed {args.seed}, "
             f"hidden {args.hidden}, batch {args.batch}, 1 update per env step, "
             f"{res['env_steps']} env steps, one torch thread, trained side by side in "
