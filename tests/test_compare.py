@@ -384,3 +384,48 @@ def test_jobs_stop_and_clean_up_when_the_driver_is_killed(tmp_path: Path) -> Non
         assert time.monotonic() < deadline, "the job process outlived its driver by 30 s"
         time.sleep(0.1)
     assert not folder.exists()
+
+
+DRIVER = """
+import sys
+from pathlib import Path
+sys.path.insert(0, {tests!r})
+from interrupt import stubborn_execute
+from rlaf_learn.experiments.backends import run_local
+from rlaf_learn.experiments.grid import grid
+from rlaf_learn.experiments.train import TrainConfig
+jobs = grid(TrainConfig({env!r}, "known", steps=100), seeds=[0])
+for _ in run_local(jobs, workers=1, execute_fn=stubborn_execute, scratch_root=Path({root!r})):
+    pass
+"""
+
+
+@pytest.mark.slow
+def test_a_job_that_ignores_ctrl_c_is_ended_by_force_when_its_driver_is_killed(
+        tmp_path: Path) -> None:
+    # The watcher's last resort: the job ignores the SIGINT its watcher sends when the
+    # driver is gone, so after the grace period the watcher removes the scratch folder and
+    # ends the process itself.
+    root = tmp_path / "scratch"
+    driver = subprocess.Popen(
+        [sys.executable, "-c", DRIVER.format(tests=str(Path(__file__).parent), env=ENVS[0],
+                                             root=str(root))],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not (root.is_dir() and any(root.iterdir())):  # the job has started
+        assert driver.poll() is None, driver.stderr.read().decode() if driver.stderr else ""
+        assert time.monotonic() < deadline, "the job did not start in 60 s"
+        time.sleep(0.05)
+    (folder,) = root.iterdir()
+    pid = int(folder.name.rpartition(".")[2])
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        assert time.monotonic() < deadline, "the stubborn job outlived its driver by 30 s"
+        time.sleep(0.1)
+    assert not folder.exists()
