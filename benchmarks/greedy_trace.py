@@ -2,10 +2,10 @@
 
 Reads a run folder's checkpoint (a finished or interrupted ``rlaf train`` on the
 neural route), plays one greedy episode in a fresh copy of its product env and
-prints the position (for the continuous grids), the DFA state and the action at
-every DFA step, every ``--every`` steps and at the end; with it one sees where a
-policy that does not finish gets stuck (a fixed point where the actor's action
-is 0, say).
+prints the position (for the continuous grids), the battery (the warehouse), the
+DFA state and the action at every DFA step, every ``--every`` steps and at the end;
+with it one sees where a policy that does not finish gets stuck (a fixed point where
+the actor's action is 0, say, or a spent battery).
 
     python benchmarks/greedy_trace.py runs/bbc-dynamic
     python benchmarks/greedy_trace.py runs/bbc-dynamic --seed 3 --every 25
@@ -38,8 +38,9 @@ def main() -> None:
     q = info["dfa_state"]
 
     def where() -> str:
-        pos = getattr(env, "pos", None)
-        return "" if pos is None else f"position ({pos[0]:.2f}, {pos[1]:.2f}) "
+        pos, battery = getattr(env, "pos", None), getattr(env, "battery", None)
+        return ("" if pos is None else f"position ({pos[0]:.2f}, {pos[1]:.2f}) ") + (
+            "" if battery is None else f"battery {battery:.2f} ")
 
     print(f"start {where()}DFA state {q}")
     for t in range(1, 100_000):
