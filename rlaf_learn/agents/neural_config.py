@@ -175,8 +175,9 @@ class TD3Config(OffPolicyConfig):
     solved and not long after it was first solved), which none of averaging, rate decay or
     a smaller penalty cured. Measured (docs/results.md, "Eighth runs", five seeds on
     Building Bridge, Dungeon Quest and the warehouse): dynamic ended solved in 13 of 15
-    runs against 9 of 15 without, crm in 9 of 15 against 7; one dynamic run the actor had
-    ended solved ended failed, the checks' steps taken from its training."""
+    runs against 9 of 15 without, crm in 9 of 15 against 7, static in 14 of 15 as without
+    ("Ninth runs"); one dynamic run the actor had ended solved ended failed, the checks'
+    steps taken from its training."""
 
     lr_decay_steps: int = 0
     """Agent env steps over which both learning rates (lr, actor_lr) fall linearly to
