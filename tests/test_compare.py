@@ -372,18 +372,23 @@ def test_jobs_stop_and_clean_up_when_the_driver_is_killed(tmp_path: Path) -> Non
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.05)
     (folder,) = scratch.iterdir()
-    pid = int(folder.name.rpartition(".")[2])
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    deadline = time.monotonic() + 30
-    while True:  # the job notices that its driver is gone, stops and removes its folder
+    # the job notices that its driver is gone, stops and removes its folder
+    _wait_until_gone(int(folder.name.rpartition(".")[2]))
+    assert not folder.exists()
+
+
+def _wait_until_gone(pid: int, seconds: float = 30.0) -> None:
+    """Wait for process ``pid`` to end; fail after ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while True:
         try:
             os.kill(pid, 0)
         except ProcessLookupError:
-            break
-        assert time.monotonic() < deadline, "the job process outlived its driver by 30 s"
+            return
+        assert time.monotonic() < deadline, f"the job process outlived its driver by {seconds} s"
         time.sleep(0.1)
-    assert not folder.exists()
 
 
 DRIVER = """
@@ -417,15 +422,9 @@ def test_a_job_that_ignores_ctrl_c_is_ended_by_force_when_its_driver_is_killed(
         assert time.monotonic() < deadline, "the job did not start in 60 s"
         time.sleep(0.05)
     (folder,) = root.iterdir()
-    pid = int(folder.name.rpartition(".")[2])
     driver.send_signal(signal.SIGKILL)
     driver.wait()
-    deadline = time.monotonic() + 30
-    while True:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            break
-        assert time.monotonic() < deadline, "the stubborn job outlived its driver by 30 s"
-        time.sleep(0.1)
+    assert driver.stderr is not None
+    driver.stderr.close()
+    _wait_until_gone(int(folder.name.rpartition(".")[2]))
     assert not folder.exists()
