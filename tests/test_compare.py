@@ -365,30 +365,34 @@ def test_jobs_stop_and_clean_up_when_the_driver_is_killed(tmp_path: Path) -> Non
     proc = subprocess.Popen(_rlaf("compare", "--env", ENVS[0], "--methods", "known",
                                   "--seeds", "1", "--steps", "50_000_000", "--workers", "1",
                                   "--out", str(out), "--no-plots"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # the job notices that its driver is gone, stops and removes its folder
+    _kill_driver_and_see_the_job_end(proc, out / SCRATCH_DIR)
+
+
+def _kill_driver_and_see_the_job_end(driver: subprocess.Popen[bytes], scratch: Path) -> None:
+    """Wait for the one job of ``driver`` to start (its folder in ``scratch``), SIGKILL the
+    driver, and assert that the job process ends within 30 s, its folder removed."""
     deadline = time.monotonic() + 60
-    scratch = out / SCRATCH_DIR
     while not (scratch.is_dir() and any(scratch.iterdir())):  # the job has started
-        assert proc.poll() is None and time.monotonic() < deadline
+        assert driver.poll() is None, driver.stderr.read().decode() if driver.stderr else ""
+        assert time.monotonic() < deadline, "the job did not start in 60 s"
         time.sleep(0.05)
     (folder,) = scratch.iterdir()
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    # the job notices that its driver is gone, stops and removes its folder
-    _wait_until_gone(int(folder.name.rpartition(".")[2]))
-    assert not folder.exists()
-
-
-def _wait_until_gone(pid: int, seconds: float = 30.0) -> None:
-    """Wait for process ``pid`` to end; fail after ``seconds``."""
-    deadline = time.monotonic() + seconds
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+    if driver.stderr is not None:
+        driver.stderr.close()
+    pid = int(folder.name.rpartition(".")[2])
+    deadline = time.monotonic() + 30
     while True:
         try:
             os.kill(pid, 0)
         except ProcessLookupError:
-            return
-        assert time.monotonic() < deadline, f"the job process outlived its driver by {seconds} s"
+            break
+        assert time.monotonic() < deadline, "the job process outlived its driver by 30 s"
         time.sleep(0.1)
+    assert not folder.exists()
 
 
 DRIVER = """
@@ -416,15 +420,4 @@ def test_a_job_that_ignores_ctrl_c_is_ended_by_force_when_its_driver_is_killed(
         [sys.executable, "-c", DRIVER.format(tests=str(Path(__file__).parent), env=ENVS[0],
                                              root=str(root))],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while not (root.is_dir() and any(root.iterdir())):  # the job has started
-        assert driver.poll() is None, driver.stderr.read().decode() if driver.stderr else ""
-        assert time.monotonic() < deadline, "the job did not start in 60 s"
-        time.sleep(0.05)
-    (folder,) = root.iterdir()
-    driver.send_signal(signal.SIGKILL)
-    driver.wait()
-    assert driver.stderr is not None
-    driver.stderr.close()
-    _wait_until_gone(int(folder.name.rpartition(".")[2]))
-    assert not folder.exists()
+    _kill_driver_and_see_the_job_end(driver, root)
