@@ -170,14 +170,13 @@ class TD3Config(OffPolicyConfig):
     the learned actor from the start state, judged by the DFA; the run delivers (its
     evaluations, the final one, TD3.policy) the newest actor that passed one. The checks'
     env steps count on the clock: 1,099-9,000 of a default 100,000-step run (at most 9%,
-    where nothing is solved). On for TD3
-    against the greedy flicker (a greedy policy from a fixed start that flips between
-    solved and not long after it was first solved), which none of averaging, rate decay or
-    a smaller penalty cured. Measured (docs/results.md, "Eighth runs", five seeds on
-    Building Bridge, Dungeon Quest and the warehouse): dynamic ended solved in 13 of 15
-    runs against 9 of 15 without, crm in 9 of 15 against 7, static in 14 of 15 as without
-    ("Ninth runs"); one dynamic run the actor had ended solved ended failed, the checks'
-    steps taken from its training."""
+    where nothing is solved). On for TD3 against the greedy flicker (a greedy policy from a
+    fixed start that flips between solved and not long after it was first solved), which
+    none of averaging, rate decay or a smaller penalty cured. Measured (docs/results.md,
+    "Eighth runs", five seeds on Building Bridge, Dungeon Quest and the warehouse):
+    dynamic ended solved in 13 of 15 runs against 9 of 15 without, crm in 9 of 15 against
+    7, static in 14 of 15 as without ("Ninth runs"); one dynamic run the actor had ended
+    solved ended failed, the checks' steps taken from its training."""
 
     lr_decay_steps: int = 0
     """Agent env steps over which both learning rates (lr, actor_lr) fall linearly to
