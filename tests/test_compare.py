@@ -365,7 +365,7 @@ def test_jobs_stop_and_clean_up_when_the_driver_is_killed(tmp_path: Path) -> Non
     proc = subprocess.Popen(_rlaf("compare", "--env", ENVS[0], "--methods", "known",
                                   "--seeds", "1", "--steps", "50_000_000", "--workers", "1",
                                   "--out", str(out), "--no-plots"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # the job notices that its driver is gone, stops and removes its folder
     _kill_driver_and_see_the_job_end(proc, out / SCRATCH_DIR)
 
