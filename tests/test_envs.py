@@ -218,6 +218,28 @@ def test_warehouse_job_flags() -> None:
     assert env.battery < battery
 
 
+def test_an_empty_battery_ends_the_warehouse_episode_but_the_station_recharges() -> None:
+    """A robot whose battery runs out away from the station can never move again, so the
+    episode terminates there; at the station the same step recharges it and goes on."""
+    env = WarehouseRobotics()
+    env.reset(seed=0)
+    env.battery = 0.001
+    *_, terminated, truncated, info = env.step([1.0, 0.0])
+    assert terminated and not truncated and info["battery"] == 0.0
+    env.reset(seed=0)
+    env.pos = np.array([0.5, 2.5])  # the station
+    env.battery = 0.001
+    *_, terminated, _, info = env.step([0.0, 0.0])
+    assert not terminated and info["battery"] == 1.0
+    env.reset(seed=0)
+    steps, terminated = 0, False
+    while not terminated:  # full speed back and forth, off the station
+        *_, terminated, truncated, _ = env.step([1.0, 0.0] if steps % 20 < 10 else [-1.0, 0.0])
+        assert not truncated
+        steps += 1
+    assert env.battery == 0.0 and 100 < steps < env.max_steps
+
+
 def test_a_warehouse_coverage_start_has_the_flags_of_a_robot_that_got_there() -> None:
     """A coverage start in a later DFA state of the shipped spec (``subgoals_done``, as
     :func:`coverage_start` gives it) sees the job flags the robot would have after doing

@@ -14,7 +14,7 @@ Observation ``Box(12)`` in ``[0, 1]``:
 0, 1  position ``x / 8``, ``y / 6``
 2     scanner held
 3     battery (drains with speed; recharged at the station; at 0 the robot
-      cannot move)
+      cannot move, and the episode terminates: the job can no longer be done)
 4-7   flags: scanner taken, zone scanned, scanner returned, item picked
 8     progress: mean of the four flags
 9     step count / ``max_steps``
@@ -38,6 +38,12 @@ __all__ = ["WarehouseRobotics"]
 
 class WarehouseRobotics(ContinuousGridWorld):
     """The warehouse task with a 12-D observation and a 2-D velocity action.
+
+    An empty battery ends the episode (``terminated``): a robot that cannot move
+    cannot reach the station to recharge, so nothing it does changes the state again
+    but the step count. Before, such an episode went on to its step limit, and in
+    training runs about half the replay buffer was the robot standing still
+    (docs/results.md, "Tenth runs").
 
     The flags follow the job's own logic: the scanner is taken at the station
     when the robot holds nothing and has not scanned yet; holding it in the
@@ -124,7 +130,7 @@ class WarehouseRobotics(ContinuousGridWorld):
             self.flags[1] = True
         elif "item" in labels and returned and not self.held:
             self.flags[3] = True
-        return self._obs(), 0.0, False, False, self._info()
+        return self._obs(), 0.0, self.battery <= 0.0, False, self._info()
 
     def render_text(self) -> str:
         flags = "".join(ch if f else "-" for ch, f in zip("TSRI", self.flags, strict=True))
