@@ -302,6 +302,21 @@ def test_agent_on_env_with_text_mission_warns_once_and_acts() -> None:
     assert episodes.length.sum() >= 40 and agent.n_updates > 0
 
 
+def test_training_episodes_end_at_their_own_limit_and_evaluations_keep_the_env_s() -> None:
+    """train_episode_steps cuts training episodes (truncation: their moves are stored as
+    not terminal); evaluations still run to max_episode_steps."""
+    product = ProductWrapper(Line(), F_GOAL, lambda o, i: set(), observation="dict")
+    agent = TD3(product, TD3Config(max_episode_steps=20, train_episode_steps=6,
+                                   learning_starts=1_000, hidden=(8,)),
+                sparse(F_GOAL), np.random.default_rng(0))
+    episodes = agent.run(product, 60)
+    assert episodes.length.tolist() == [6] * 10
+    assert not agent.buffer.env_terminated[:60].any()
+    assert agent.evaluate(product, 3, np.random.default_rng(1)).length.tolist() == [20] * 3
+    with pytest.raises(SettingError, match="train_episode_steps"):
+        TD3Config(train_episode_steps=0)
+
+
 def test_encoder_features() -> None:
     space = spaces.Dict({"b": spaces.Box(np.array([0.0, -np.inf], np.float32),
                                          np.array([4.0, np.inf], np.float32)),

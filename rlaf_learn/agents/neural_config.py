@@ -55,6 +55,11 @@ class OffPolicyConfig:
     the agent's own experience."""
     max_episode_steps: int | None = None
     """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
+    train_episode_steps: int | None = None
+    """Step limit of a training episode (truncation, bootstrapped), where it is below
+    max_episode_steps; None: max_episode_steps. Evaluations and checks keep
+    max_episode_steps. With coverage_starts, a shorter limit spends the same env steps on
+    more episodes from more starts."""
     check_every: int = 0
     """Agent env steps between checks of the greedy policy (0: none). A check is
     check_episodes greedy episodes of the learned policy from the start state, judged by
@@ -86,6 +91,9 @@ class OffPolicyConfig:
             "max_episode_steps": (self.max_episode_steps is None
                                   or 1 <= self.max_episode_steps <= MAX_STEPS,
                                   f"must be in [1, {MAX_STEPS}]"),
+            "train_episode_steps": (self.train_episode_steps is None
+                                    or 1 <= self.train_episode_steps <= MAX_STEPS,
+                                    f"must be in [1, {MAX_STEPS}]"),
             "torch_threads": (1 <= self.torch_threads <= 256, "must be in [1, 256]"),
             "check_every": (0 <= self.check_every <= MAX_STEPS, f"must be in [0, {MAX_STEPS}]"),
             "check_episodes": (1 <= self.check_episodes <= 10_000, "must be in [1, 10000]"),

@@ -100,6 +100,9 @@ class OffPolicyAgent:
             raise RlafError("no episode step limit: set max_episode_steps, or wrap an env "
                             "registered with one")
         self.max_episode_steps: int = int(limit)
+        #: The step limit of a training episode (evaluations keep max_episode_steps).
+        self.train_episode_steps: int = min(self.max_episode_steps,
+                                            config.train_episode_steps or self.max_episode_steps)
         self.config, self.rng = config, rng
         self.dfa = product.dfa
         self.automaton = DfaStepper(product.dfa)
@@ -214,7 +217,7 @@ class OffPolicyAgent:
                     for _ in range(c.gradient_steps):
                         self._update()
                         self.n_updates += 1
-                ended = terminated or truncated or length >= self.max_episode_steps
+                ended = terminated or truncated or length >= self.train_episode_steps
                 parts, q, dist = parts2, q2, dist2
             self.episodes += 1
             steps_at.append(self.env_steps)
