@@ -148,6 +148,15 @@ class TD3Config(OffPolicyConfig):
     at the start state. On by default for TD3: online on BuildingBridgeContinuous-v0
     (seed 0) reached 100% greedy success by 50,000 env steps with it, and none in 38,500
     without, where the actor's action had collapsed to 0 away from the first subgoal."""
+    train_episode_steps: int | None = 100
+    """Step limit of a training episode (truncation, bootstrapped); evaluations and checks
+    keep max_episode_steps (500 on the continuous rlaf envs). With coverage starts a
+    100-step limit spends a run's env steps on about five times as many episodes from as
+    many random starts, where 500-step episodes mostly ended with the robot pressed into a
+    wall or, in the warehouse, its battery spent. Measured (docs/results.md, "Tenth runs",
+    100,000 env steps): the runs that had ended failed at the 500-step limit (crm on
+    Building Bridge seed 1 and the warehouse seed 3, dynamic on Dungeon Quest seed 2,
+    static on the warehouse seed 1) ended solved with it."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor (lr is the critics')."""
     tau: float = 0.005
