@@ -152,11 +152,13 @@ class TD3Config(OffPolicyConfig):
     """Step limit of a training episode (truncation, bootstrapped); evaluations and checks
     keep max_episode_steps (500 on the continuous rlaf envs). With coverage starts a
     100-step limit spends a run's env steps on about five times as many episodes from as
-    many random starts, where 500-step episodes mostly ended with the robot pressed into a
+    many random starts, where 500-step episodes often ended with the robot pressed into a
     wall or, in the warehouse, its battery spent. Measured (docs/results.md, "Tenth runs",
-    100,000 env steps): the runs that had ended failed at the 500-step limit (crm on
-    Building Bridge seed 1 and the warehouse seed 3, dynamic on Dungeon Quest seed 2,
-    static on the warehouse seed 1) ended solved with it."""
+    100,000 env steps): the five runs of static, dynamic and crm that had ended failed at
+    500 (crm on Building Bridge seed 1, Dungeon Quest seed 4 and the warehouse seed 3,
+    dynamic on Dungeon Quest seed 2, static on the warehouse seed 1) ended solved with it,
+    and so did every warehouse run of the three methods run with it; the runs took about
+    20-30% more wall time (9.3-9.7 minutes for crm on the warehouse)."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor (lr is the critics')."""
     tau: float = 0.005
