@@ -157,8 +157,9 @@ class TD3Config(OffPolicyConfig):
     100,000 env steps): the five runs of static, dynamic and crm that had ended failed at
     500 (crm on Building Bridge seed 1, Dungeon Quest seed 4 and the warehouse seed 3,
     dynamic on Dungeon Quest seed 2, static on the warehouse seed 1) ended solved with it,
-    and so did every warehouse run of the three methods run with it; the runs took about
-    20-30% more wall time (9.3-9.7 minutes for crm on the warehouse)."""
+    and so did all 14 warehouse runs of the three methods made with it (seeds 0-4, dynamic
+    0-3). Its cost is wall time, between a few percent and about 30% here (crm on the
+    warehouse took 9.3-9.7 minutes, two runs at a time)."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor (lr is the critics')."""
     tau: float = 0.005
@@ -194,8 +195,9 @@ class TD3Config(OffPolicyConfig):
     none of averaging, rate decay or a smaller penalty cured. Measured (docs/results.md,
     "Eighth runs", five seeds on Building Bridge, Dungeon Quest and the warehouse):
     dynamic ended solved in 13 of 15 runs against 9 of 15 without, crm in 9 of 15 against
-    7, static in 14 of 15 as without ("Ninth runs"); one dynamic run the actor had ended
-    solved ended failed, the checks' steps taken from its training."""
+    7, static in 14 of 15 as without ("Ninth runs"; 500-step training episodes then); one
+    dynamic run the actor had ended solved ended failed, the checks' steps taken from its
+    training."""
 
     lr_decay_steps: int = 0
     """Agent env steps over which both learning rates (lr, actor_lr) fall linearly to
