@@ -8,6 +8,7 @@ the greedy policy is judged from every kind of start.
 
 from __future__ import annotations
 
+import logging
 import math
 import subprocess
 import sys
@@ -37,7 +38,7 @@ from rlaf_learn.agents.replay import (
 from rlaf_learn.agents.td3 import TD3, TD3Config, flush_denormals, fused_adam_step
 from rlaf_learn.experiments.checkpoint import load_checkpoint, save_checkpoint
 from rlaf_learn.settings import SettingError
-from rlaf_learn.tasks.product import ProductWrapper
+from rlaf_learn.tasks.product import ProductWrapper, takes_random_start
 from rlaf_spec.errors import RlafError
 
 
@@ -302,17 +303,48 @@ def test_agent_on_env_with_text_mission_warns_once_and_acts() -> None:
     assert episodes.length.sum() >= 40 and agent.n_updates > 0
 
 
-def test_training_episodes_end_at_their_own_limit_and_evaluations_keep_the_env_s() -> None:
-    """train_episode_steps cuts training episodes (truncation: their moves are stored as
-    not terminal); evaluations still run to max_episode_steps."""
-    product = ProductWrapper(Line(), F_GOAL, lambda o, i: set(), observation="dict")
+class EdgeLine(Line):
+    """The line starting at its edge, -1, but for the coverage start option random_start
+    (which Line ignores: it always starts anywhere)."""
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = super().reset(seed=seed)
+        if not (options or {}).get("random_start"):
+            self.x = self.x0 = -1.0
+        return np.array([self.x], np.float32), info
+
+
+def test_takes_random_start_tells_an_env_that_takes_the_option_from_one_that_ignores_it(
+) -> None:
+    assert takes_random_start(EdgeLine())
+    assert takes_random_start(gym.make("rlaf/BuildingBridgeContinuous-v0"))
+    assert not takes_random_start(Line())  # random starts of its own, the same either way
+    assert not takes_random_start(gym.make("MountainCarContinuous-v0"))
+    assert not takes_random_start(MissionLine())  # a Dict observation with a text part
+
+
+@pytest.mark.parametrize(("env", "coverage", "train_length"),
+                         [(EdgeLine, True, 6), (Line, True, 20), (EdgeLine, False, 20)])
+def test_training_episodes_end_at_their_own_limit_from_random_starts_only(
+        env: type[Line], coverage: bool, train_length: int,
+        caplog: pytest.LogCaptureFixture) -> None:
+    """train_episode_steps cuts training episodes that begin at coverage starts the env
+    takes (truncation: their moves are stored as not terminal); from the env's own start
+    (coverage starts off, or an env that ignores random_start, which is logged) they run
+    to max_episode_steps, as evaluations always do."""
+    product = ProductWrapper(env(), F_GOAL, lambda o, i: set(), observation="dict")
     agent = TD3(product, TD3Config(max_episode_steps=20, train_episode_steps=6,
-                                   learning_starts=1_000, hidden=(8,)),
+                                   coverage_starts=coverage, learning_starts=1_000,
+                                   hidden=(8,)),
                 sparse(F_GOAL), np.random.default_rng(0))
-    episodes = agent.run(product, 60)
-    assert episodes.length.tolist() == [6] * 10
+    with caplog.at_level(logging.WARNING, "rlaf_learn"):
+        episodes = agent.run(product, 60)
+    assert episodes.length.tolist() == [train_length] * (60 // train_length)
     assert not agent.buffer.env_terminated[:60].any()
     assert agent.evaluate(product, 3, np.random.default_rng(1)).length.tolist() == [20] * 3
+    warned = [r.getMessage() for r in caplog.records if "random_start" in r.getMessage()]
+    assert len(warned) == (env is Line)
     with pytest.raises(SettingError, match="train_episode_steps"):
         TD3Config(train_episode_steps=0)
 

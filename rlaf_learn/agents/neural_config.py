@@ -56,10 +56,13 @@ class OffPolicyConfig:
     max_episode_steps: int | None = None
     """Step limit of an episode (truncation, bootstrapped); None: the env's registered limit."""
     train_episode_steps: int | None = None
-    """Step limit of a training episode (truncation, bootstrapped), where it is below
-    max_episode_steps; None: max_episode_steps. Evaluations and checks keep
-    max_episode_steps. With coverage_starts, a shorter limit spends the same env steps on
-    more episodes from more starts."""
+    """Step limit of a training episode (truncation, bootstrapped) that begins at a coverage
+    start, where it is below max_episode_steps; None: max_episode_steps. A shorter limit
+    spends the same env steps on more episodes from more starts. It holds only where the
+    env takes the random_start option (tasks.product.takes_random_start, checked once a
+    run): episodes from the env's own start (coverage_starts off, or an env that ignores
+    the option, which logs a warning) run to max_episode_steps, room for the whole task.
+    Evaluations and checks keep max_episode_steps."""
     check_every: int = 0
     """Agent env steps between checks of the greedy policy (0: none). A check is
     check_episodes greedy episodes of the learned policy from the start state, judged by
@@ -149,8 +152,9 @@ class TD3Config(OffPolicyConfig):
     (seed 0) reached 100% greedy success by 50,000 env steps with it, and none in 38,500
     without, where the actor's action had collapsed to 0 away from the first subgoal."""
     train_episode_steps: int | None = 100
-    """Step limit of a training episode (truncation, bootstrapped); evaluations and checks
-    keep max_episode_steps (500 on the continuous rlaf envs). With coverage starts a
+    """Step limit of a training episode from a coverage start the env takes (an env that
+    ignores random_start trains on whole episodes from its own start); evaluations and
+    checks keep max_episode_steps (500 on the continuous rlaf envs). With coverage starts a
     100-step limit spends a run's env steps on about five times as many episodes from as
     many random starts, where 500-step episodes often ended with the robot pressed into a
     wall or, in the warehouse, its battery spent. Measured (docs/results.md, "Tenth runs",

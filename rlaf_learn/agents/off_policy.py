@@ -38,6 +38,7 @@ matters only for counterfactual replay from another DFA state.
 from __future__ import annotations
 
 import copy
+import logging
 from collections.abc import Sequence
 from typing import Any
 
@@ -51,9 +52,11 @@ from rlaf_learn.agents.neural_config import MAX_BUFFER_BYTES, OffPolicyConfig
 from rlaf_learn.agents.observations import ObsParts, obs_parts
 from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.agents.replay import DfaStepper, ReplayBuffer, RewardFn, encode_letter
-from rlaf_learn.tasks.product import ProductWrapper, coverage_start
+from rlaf_learn.tasks.product import ProductWrapper, coverage_start, takes_random_start
 from rlaf_learn.tasks.task import DISTANCES_INFO
 from rlaf_spec.errors import RlafError
+
+log = logging.getLogger(__name__)
 
 __all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_optimizer_state"]
 
@@ -100,9 +103,9 @@ class OffPolicyAgent:
             raise RlafError("no episode step limit: set max_episode_steps, or wrap an env "
                             "registered with one")
         self.max_episode_steps: int = int(limit)
-        #: The step limit of a training episode (evaluations keep max_episode_steps).
-        self.train_episode_steps: int = min(self.max_episode_steps,
-                                            config.train_episode_steps or self.max_episode_steps)
+        #: The step limit of a training episode (evaluations keep max_episode_steps); set by
+        #: the first :meth:`run` (:meth:`_training_limit`).
+        self.train_episode_steps: int | None = None
         self.config, self.rng = config, rng
         self.dfa = product.dfa
         self.automaton = DfaStepper(product.dfa)
@@ -191,6 +194,9 @@ class OffPolicyAgent:
         steps are done; returns the episodes finished (success, length, true return)."""
         c = self.config
         target = self.env_steps + env_steps
+        if self.train_episode_steps is None:
+            self.train_episode_steps = self._training_limit(product)
+        train_limit = self.train_episode_steps
         steps_at, lengths, successes, returns = [], [], [], []
         while self.env_steps < target:
             obs, info = product.reset(seed=int(self.rng.integers(2**31)),
@@ -217,7 +223,7 @@ class OffPolicyAgent:
                     for _ in range(c.gradient_steps):
                         self._update()
                         self.n_updates += 1
-                ended = terminated or truncated or length >= self.train_episode_steps
+                ended = terminated or truncated or length >= train_limit
                 parts, q, dist = parts2, q2, dist2
             self.episodes += 1
             steps_at.append(self.env_steps)
@@ -229,6 +235,24 @@ class OffPolicyAgent:
 
     def _random_action(self) -> Any:
         raise NotImplementedError
+
+    def _training_limit(self, product: ProductWrapper) -> int:
+        """The config's train_episode_steps where training episodes begin at coverage starts
+        the env takes (:func:`takes_random_start`), else max_episode_steps: an episode from
+        the env's own start needs room for the whole task."""
+        short = min(self.max_episode_steps, self.config.train_episode_steps
+                    or self.max_episode_steps)
+        if short == self.max_episode_steps or not self.config.coverage_starts:
+            return self.max_episode_steps
+        if takes_random_start(product.env):
+            return short
+        spec = getattr(product.env, "spec", None)
+        log.warning("%s ignores the random_start reset option, so every training episode "
+                    "starts at its own start: they run to its step limit (%d), not to "
+                    "train_episode_steps (%d), which is for random starts",
+                    getattr(spec, "id", None) or type(product.env.unwrapped).__name__,
+                    self.max_episode_steps, short)
+        return self.max_episode_steps
 
     def _start_options(self) -> dict[str, Any] | None:
         """The reset options of a training episode: with ``coverage_starts``, a random

@@ -37,7 +37,7 @@ from rlaf_spec.analysis import distances, rejecting_sinks
 from rlaf_spec.errors import RlafError
 
 __all__ = ["Labeller", "Observation", "ProductStep", "ProductWrapper", "STOCHASTIC_METHODS",
-           "TabularProduct", "coverage_start", "resolve_dfa"]
+           "TabularProduct", "coverage_start", "resolve_dfa", "takes_random_start"]
 
 #: The methods that train on a stochastic tabular model (a slippery FrozenLake): rewards
 #: keyed by (p, a) are expectations over the next state, segments and Q-learning sample
@@ -59,6 +59,29 @@ def coverage_start(dfa: DFA, q: int) -> dict[str, Any]:
     know the options ignore them."""
     d = distances(dfa)
     return {"random_start": True, "dfa_state": q, "subgoals_done": int(d[dfa.initial] - d[q])}
+
+
+def _same_observation(a: Any, b: Any) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_observation(a[k], b[k]) for k in a)
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(map(_same_observation, a, b))
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+
+
+def takes_random_start(env: gym.Env[Any, Any], seeds: Collection[int] = range(8)) -> bool:
+    """Whether ``env.reset`` takes the ``random_start`` option of a coverage start: for some
+    seed, ``reset(seed=k, options={"random_start": True})`` gives another observation than
+    ``reset(seed=k)``. The rlaf envs take it; an env that does not know the option (its
+    randomness, if any, the same with and without) does not. Resets ``env``."""
+    for seed in seeds:
+        moved, _ = env.reset(seed=seed, options={"random_start": True})
+        own, _ = env.reset(seed=seed)
+        if not _same_observation(moved, own):
+            return True
+    return False
 
 
 def _info_labels(obs: Any, info: dict[str, Any]) -> Collection[str]:
