@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -20,6 +21,7 @@ import pytest
 from rlaf_learn.agents.q_learning import QConfig
 from rlaf_learn.cli import main
 from rlaf_learn.experiments.config import TrainConfig, resolve
+from rlaf_learn.experiments.run_folder import read_run_config
 from rlaf_learn.experiments.train import TrainingInterrupted, resume, train
 from rlaf_learn.feedback.reward_config import PotentialConfig
 from rlaf_learn.methods.base import NoSettings
@@ -436,9 +438,13 @@ def test_a_dqn_teacher_on_a_grid_distils_like_a_tabular_one(tmp_path: Path) -> N
     assert tv.to_json()["source"]["method"] == "crm"
 
 
-def test_a_run_folder_saved_before_a_setting_existed_resumes(folder: Path) -> None:
-    """A config.json without a setting added since (dynamic's first_round) resumes with
-    that setting's default, not an error."""
+@pytest.mark.parametrize("how", ["resume", "train"])
+def test_a_run_folder_saved_before_a_setting_existed_resumes(
+        folder: Path, caplog: pytest.LogCaptureFixture, how: str) -> None:
+    """A config.json without a setting added since resumes with that setting's default,
+    not an error, and says so: by --resume (dynamic's first_round, 100 in the run, today's
+    default when resumed) or by the same `rlaf train` command (the DQN's
+    train_episode_steps, whose default the command has, so the run is the same one)."""
     config = TrainConfig(env="toys:Corridor", labeller="toys:corridor_goal", spec="goal.ltl",
                          method="dynamic", steps=1200, agent_type="dqn", agent=STEPS_20,
                          checkpoint_seconds=1e9, settings=LEARNED["dynamic"])
@@ -447,10 +453,25 @@ def test_a_run_folder_saved_before_a_setting_existed_resumes(folder: Path) -> No
         train(config, folder / "run", should_stop=stop)
     path = folder / "run" / "config.json"
     saved = json.loads(path.read_text())
-    del saved["settings"]["first_round"]
+    if how == "resume":
+        del saved["settings"]["first_round"]
+    else:
+        del saved["dqn"]["train_episode_steps"]
     path.write_text(json.dumps(saved))
-    resume(folder / "run")
+    with caplog.at_level(logging.WARNING, "rlaf_learn"):
+        if how == "resume":
+            resume(folder / "run")
+        else:
+            train(config, folder / "run")
     assert _summary(folder / "run")["env_steps"] >= 1200
+    warned = [r.getMessage() for r in caplog.records if "added since" in r.getMessage()]
+    assert len(warned) == 1
+    if how == "resume":
+        default = read_run_config(folder / "run", "").method_settings.first_round  # type: ignore
+        assert default != LEARNED["dynamic"].first_round
+        assert warned[0].endswith(f"today's defaults, settings.first_round={default}"), warned
+    else:
+        assert warned[0].endswith("today's defaults, dqn.train_episode_steps=null"), warned
 
 
 @pytest.mark.parametrize("first_round", [0, 100])

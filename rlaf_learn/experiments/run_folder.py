@@ -21,7 +21,8 @@ from rlaf_learn.experiments.run_files import LOCK_FILE, is_temp_file, read_json
 from rlaf_spec.errors import RlafError
 
 __all__ = ["CONFIG_FILE", "CURVE_FILE", "EVAL_FILE", "METRICS_FILE", "RUN_FILES", "SUMMARY_FILE",
-           "claim", "read_config", "read_run_config", "read_summary", "refuse_foreign", "sweep"]
+           "claim", "read_config", "read_run_config", "read_summary", "refuse_foreign", "sweep",
+           "warn_added_settings"]
 
 log = logging.getLogger(__name__)
 
@@ -98,8 +99,37 @@ def read_config(out: Path, fix: str) -> TrainConfig:
 def read_run_config(out: Path, fix: str) -> TrainConfig:
     """:func:`read_config`, resolved again: what resuming, inspecting or re-evaluating a run
     folder needs. It was resolved when saved; resolving again gives a setting added since
-    (a folder of an earlier version) its default instead of failing on it."""
+    (a folder of an earlier version) its default instead of failing on it
+    (:func:`warn_added_settings` says which)."""
     return resolve(read_config(out, fix))
+
+
+def warn_added_settings(out: Path, config: TrainConfig) -> None:
+    """Warn of the settings of ``config`` (read from ``out``) that its ``config.json`` has no
+    value for, added since it was written: a resumed run goes on with today's defaults for
+    them, and the run before may have done otherwise."""
+    added = _missing_keys(read_json(out / CONFIG_FILE, "run configuration", ""),
+                          config.to_json())
+    if added:
+        log.warning("%s has no %s (added since it was written): the run goes on with "
+                    "today's defaults, %s", out / CONFIG_FILE,
+                    ", ".join(path for path, _ in added),
+                    ", ".join(f"{path}={json.dumps(value)}" for path, value in added))
+
+
+def _missing_keys(saved: Any, full: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    """The dotted paths (and values) of the keys of the JSON object ``full`` that ``saved``
+    lacks, inside the objects both have."""
+    if not (isinstance(saved, dict) and isinstance(full, dict)):
+        return []
+    found: list[tuple[str, Any]] = []
+    for key, value in full.items():
+        path = f"{prefix}{key}"
+        if key in saved:
+            found += _missing_keys(saved[key], value, f"{path}.")
+        else:
+            found.append((path, value))
+    return found
 
 
 def read_summary(out: Path) -> dict[str, Any] | None:
@@ -146,4 +176,6 @@ def claim(out: Path, config: TrainConfig, overwrite: bool) -> bool:
         shown = "; ".join(diff[:3]) + (f"; {len(diff) - 3} more" if len(diff) > 3 else "")
         raise RlafError(f"{out} holds another run ({shown}); give another folder, or pass "
                         "--overwrite to replace it")
+    if not (out / SUMMARY_FILE).exists():  # to be resumed
+        warn_added_settings(out, config)
     return True
