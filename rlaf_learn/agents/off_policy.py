@@ -56,9 +56,10 @@ from rlaf_learn.tasks.product import ProductWrapper, coverage_start, takes_rando
 from rlaf_learn.tasks.task import DISTANCES_INFO
 from rlaf_spec.errors import RlafError
 
+__all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_optimizer_state"]
+
 log = logging.getLogger(__name__)
 
-__all__ = ["OffPolicyAgent", "OffPolicyConfig", "flat_optimizer_state", "load_optimizer_state"]
 
 def flat_optimizer_state(name: str, opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
     """An optimiser's per-parameter state as flat ``name.index.key`` tensors (its
