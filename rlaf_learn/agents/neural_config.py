@@ -161,9 +161,10 @@ class TD3Config(OffPolicyConfig):
     100,000 env steps): the five runs of static, dynamic and crm that had ended failed at
     500 (crm on Building Bridge seed 1, Dungeon Quest seed 4 and the warehouse seed 3,
     dynamic on Dungeon Quest seed 2, static on the warehouse seed 1) ended solved with it,
-    and so did all 14 warehouse runs of the three methods made with it (seeds 0-4, dynamic
-    0-3). Its cost is wall time, between a few percent and about 30% here (crm on the
-    warehouse took 9.3-9.7 minutes, two runs at a time)."""
+    and with it every run of the three methods on the three tasks, seeds 0-4, ended
+    solved: 45 of 45, against 40 of 45 at 500 ("Eleventh runs"). Its cost is wall time,
+    between a few percent and about 30% here: two runs at a time, crm took 8.0-9.8 minutes
+    and one static run 10.0."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor (lr is the critics')."""
     tau: float = 0.005
