@@ -21,8 +21,7 @@ from rlaf_learn.experiments.run_files import LOCK_FILE, is_temp_file, read_json
 from rlaf_spec.errors import RlafError
 
 __all__ = ["CONFIG_FILE", "CURVE_FILE", "EVAL_FILE", "METRICS_FILE", "RUN_FILES", "SUMMARY_FILE",
-           "claim", "read_config", "read_run_config", "read_summary", "refuse_foreign", "sweep",
-           "warn_added_settings"]
+           "claim", "read_config", "read_run_config", "read_summary", "refuse_foreign", "sweep"]
 
 log = logging.getLogger(__name__)
 
@@ -74,62 +73,72 @@ def sweep(out: Path) -> None:
     remove_checkpoint(out, only_unfinished=True)
 
 
-def _differences(saved: dict[str, Any], new: dict[str, Any], prefix: str = "") -> list[str]:
+#: A key one side of :func:`_leaves` lacks.
+_ABSENT: Any = object()
+
+
+def _leaves(saved: dict[str, Any], new: dict[str, Any], prefix: str = ""
+            ) -> list[tuple[str, Any, Any]]:
+    """``(dotted path, saved value, new value)`` of every key of either JSON object (a value
+    :data:`_ABSENT` where that side lacks the key), into the objects both have."""
     out = []
     for key in sorted(set(saved) | set(new)):
-        a, b = saved.get(key), new.get(key)
+        a, b = saved.get(key, _ABSENT), new.get(key, _ABSENT)
         if isinstance(a, dict) and isinstance(b, dict):
-            out += _differences(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out.append(f"{prefix}{key} {json.dumps(a)} there, {json.dumps(b)} here")
+            out += _leaves(a, b, f"{prefix}{key}.")
+        else:
+            out.append((f"{prefix}{key}", a, b))
     return out
 
 
-def read_config(out: Path, fix: str) -> TrainConfig:
-    """The config in ``out/config.json``; a damaged one raises an error ending in ``fix``."""
+def _differences(saved: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    def value(v: Any) -> Any:
+        return None if v is _ABSENT else v
+    return [f"{path} {json.dumps(value(a))} there, {json.dumps(value(b))} here"
+            for path, a, b in _leaves(saved, new) if value(a) != value(b)]
+
+
+def _load_config(out: Path, fix: str) -> tuple[dict[str, Any], TrainConfig]:
+    """``out/config.json`` as read, and the config it holds; a damaged one raises an error
+    ending in ``fix``."""
     path = out / CONFIG_FILE
     data = read_json(path, "run configuration", fix)
     try:
-        return TrainConfig.from_json(data, str(path))
+        return data, TrainConfig.from_json(data, str(path))
     except RlafError as exc:
         raise RlafError(f"{path} does not hold a valid run configuration ({exc}); "
                         f"{fix}") from None
 
 
+def read_config(out: Path, fix: str) -> TrainConfig:
+    """The config in ``out/config.json``; a damaged one raises an error ending in ``fix``."""
+    return _load_config(out, fix)[1]
+
+
 def read_run_config(out: Path, fix: str) -> TrainConfig:
-    """:func:`read_config`, resolved again: what resuming, inspecting or re-evaluating a run
-    folder needs. It was resolved when saved; resolving again gives a setting added since
-    (a folder of an earlier version) its default instead of failing on it
-    (:func:`warn_added_settings` says which)."""
-    return resolve(read_config(out, fix))
+    """:func:`read_config`, resolved again: what resuming a run folder needs. It was
+    resolved when saved; resolving again gives a setting added since (a folder of an
+    earlier version) its default instead of failing on it, which
+    :func:`_warn_added_settings` says."""
+    data, saved = _load_config(out, fix)
+    config = resolve(saved)
+    _warn_added_settings(out, data, config)
+    return config
 
 
-def warn_added_settings(out: Path, config: TrainConfig) -> None:
-    """Warn of the settings of ``config`` (read from ``out``) that its ``config.json`` has no
-    value for, added since it was written: a resumed run goes on with today's defaults for
-    them, and the run before may have done otherwise."""
-    added = _missing_keys(read_json(out / CONFIG_FILE, "run configuration", ""),
-                          config.to_json())
+def _warn_added_settings(out: Path, data: dict[str, Any], config: TrainConfig) -> None:
+    """Warn of the settings of ``config`` that ``data``, the ``config.json`` of the unfinished
+    run in ``out``, has no value for, added since it was written: the run goes on with
+    today's defaults for them, and the run before may have done otherwise. A finished run
+    stays as it is, so it gets no warning."""
+    if (out / SUMMARY_FILE).exists():
+        return
+    added = [(path, b) for path, a, b in _leaves(data, config.to_json()) if a is _ABSENT]
     if added:
         log.warning("%s has no %s (added since it was written): the run goes on with "
                     "today's defaults, %s", out / CONFIG_FILE,
                     ", ".join(path for path, _ in added),
                     ", ".join(f"{path}={json.dumps(value)}" for path, value in added))
-
-
-def _missing_keys(saved: Any, full: Any, prefix: str = "") -> list[tuple[str, Any]]:
-    """The dotted paths (and values) of the keys of the JSON object ``full`` that ``saved``
-    lacks, inside the objects both have."""
-    if not (isinstance(saved, dict) and isinstance(full, dict)):
-        return []
-    found: list[tuple[str, Any]] = []
-    for key, value in full.items():
-        path = f"{prefix}{key}"
-        if key in saved:
-            found += _missing_keys(saved[key], value, f"{path}.")
-        else:
-            found.append((path, value))
-    return found
 
 
 def read_summary(out: Path) -> dict[str, Any] | None:
@@ -169,13 +178,12 @@ def claim(out: Path, config: TrainConfig, overwrite: bool) -> bool:
                             f"{CONFIG_FILE}; pass --overwrite to start over there, or give "
                             "another folder")
         return False
-    saved = read_config(out, "pass --overwrite to start over in this folder, or give "
-                              "another folder")
+    data, saved = _load_config(out, "pass --overwrite to start over in this folder, or "
+                                    "give another folder")
     if saved != config:
         diff = _differences(saved.to_json(), config.to_json())
         shown = "; ".join(diff[:3]) + (f"; {len(diff) - 3} more" if len(diff) > 3 else "")
         raise RlafError(f"{out} holds another run ({shown}); give another folder, or pass "
                         "--overwrite to replace it")
-    if not (out / SUMMARY_FILE).exists():  # to be resumed
-        warn_added_settings(out, config)
+    _warn_added_settings(out, data, config)
     return True

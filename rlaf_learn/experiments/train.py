@@ -67,7 +67,6 @@ from rlaf_learn.experiments.run_folder import (
     read_summary,
     refuse_foreign,
     sweep,
-    warn_added_settings,
 )
 from rlaf_learn.experiments.run_state import RunState
 from rlaf_learn.methods import Method, get_method
@@ -344,8 +343,6 @@ def resume(out_dir: str | os.PathLike[str], progress: Callable[[Progress], None]
     with lock_folder(out):
         config = read_run_config(out, "the run cannot be resumed; start it over with the "
                                       "original `rlaf train` command and --overwrite")
-        if not (out / SUMMARY_FILE).exists():  # a finished run stays as it is
-            warn_added_settings(out, config)
         run = make_run(config)
         refuse_foreign(out, overwrite=True)  # only those in the checkpoint stop a resume
         sweep(out)
