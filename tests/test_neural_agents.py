@@ -315,6 +315,19 @@ class EdgeLine(Line):
         return np.array([self.x], np.float32), info
 
 
+class NaNLine(Line):
+    """Line with a part of its observation not known at the start (NaN)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.observation_space = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = super().reset(seed=seed, options=options)
+        return np.array([obs[0], np.nan], np.float32), info
+
+
 def test_takes_random_start_tells_an_env_that_takes_the_option_from_one_that_ignores_it(
 ) -> None:
     assert takes_random_start(EdgeLine())
@@ -322,6 +335,7 @@ def test_takes_random_start_tells_an_env_that_takes_the_option_from_one_that_ign
     assert not takes_random_start(Line())  # random starts of its own, the same either way
     assert not takes_random_start(gym.make("MountainCarContinuous-v0"))
     assert not takes_random_start(MissionLine())  # a Dict observation with a text part
+    assert not takes_random_start(NaNLine())  # NaN in the same place either way is the same
 
 
 @pytest.mark.parametrize(("env", "coverage", "train_length"),

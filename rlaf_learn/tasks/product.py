@@ -68,7 +68,9 @@ def _same_observation(a: Any, b: Any) -> bool:
         return len(a) == len(b) and all(map(_same_observation, a, b))
     if isinstance(a, str) or isinstance(b, str):
         return a == b
-    return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+    x, y = np.asarray(a), np.asarray(b)
+    floats = x.dtype.kind in "fc" and y.dtype.kind in "fc"  # NaN where both have it is the same
+    return bool(np.array_equal(x, y, equal_nan=floats))
 
 
 def takes_random_start(env: gym.Env[Any, Any], seeds: Collection[int] = range(8)) -> bool:
