@@ -340,6 +340,9 @@ def test_a_run_delivers_its_checked_policy_and_counts_the_checks(folder: Path) -
     (["--method", "crm", "--agent", "td3"], "--agent td3 needs bounded Box actions; "
                                             "toys:Corridor has Discrete(2): use --agent dqn"),
     (["--method", "crm", "--dqn-batch-size", "0"], "batch_size=0 (--dqn-batch-size) must be"),
+    (["--method", "static", "--segments", "40", "--steps", "300"],
+     "--steps 300 is too small to train and evaluate static: it spends 400 env steps on "
+     "reward data before the agent's first step; use --steps 401 or more"),
 ])
 def test_neural_route_errors_are_one_line(folder: Path, capsys: pytest.CaptureFixture[str],
                                           argv: list[str], message: str) -> None:

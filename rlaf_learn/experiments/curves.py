@@ -73,9 +73,10 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         return {}
     with open(path, encoding="utf-8") as f:
         names = f.readline().strip().split(",")
-        data = np.loadtxt(f, delimiter=",", ndmin=2)
-    if data.size == 0:
+        rows = [line for line in f if line.strip()]
+    if not rows:  # a run that ended before its first episode or evaluation
         return {n: np.zeros(0) for n in names}
+    data = np.loadtxt(rows, delimiter=",", ndmin=2)
     return {n: data[:, i] for i, n in enumerate(names)}
 
 

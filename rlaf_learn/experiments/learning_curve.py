@@ -8,10 +8,20 @@ optimal length as a dashed line where it is known.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_learning_curve"]
+__all__ = ["legend_or_note", "plot_learning_curve"]
+
+
+def legend_or_note(ax: Any, note: str) -> None:
+    """The legend of ``ax``, or ``note`` in its middle where nothing is drawn (a run that
+    ended before its first episode or evaluation)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, loc="best")
+    else:
+        ax.text(0.5, 0.5, note, ha="center", va="center", transform=ax.transAxes, color="0.4")
 
 
 def plot_learning_curve(x: np.ndarray, success: np.ndarray, length: np.ndarray,
@@ -39,7 +49,7 @@ def plot_learning_curve(x: np.ndarray, success: np.ndarray, length: np.ndarray,
     ax1.set(xlabel="env steps", ylabel="success rate", ylim=(-0.05, 1.05))
     ax2.set(xlabel="env steps", ylabel="episode length")
     for ax in (ax1, ax2):
-        ax.legend(fontsize=7, loc="best")
+        legend_or_note(ax, "no training episode or evaluation")
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
     # Fixed margins for the fixed figure size: tight_layout would draw the whole

@@ -85,6 +85,7 @@ class NeuralRun(RunState):
             # registered since has not
             raise RlafError(f"--method {config.method} has no reward for the neural route")
         self.reward_fn = fn
+        self.first_data = self.learner.min_budget() if self.learner is not None else 0
         # The optimum is known where the env has a model (a grid trained by DQN); the
         # criterion of a continuous task is the success rate alone.
         if not is_user_env(config.env) and entry(config.env).discrete:

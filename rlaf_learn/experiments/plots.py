@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from rlaf_learn.experiments.curves import Run, curves, episode_curve, optimum
+from rlaf_learn.experiments.learning_curve import legend_or_note
 from rlaf_learn.experiments.stats import band
 from rlaf_learn.methods import METHODS
 
@@ -124,7 +125,7 @@ def plot_env(env: str, methods: dict[str, list[Run]], out_dir: str | os.PathLike
         ax = fig.subplots()
         _draw(ax, stem, methods, budget, opt)
         ax.set(title=f"{name}: {title}", xlabel=xlabel, ylabel=ylabel)
-        ax.legend(fontsize=7, loc="best")
+        legend_or_note(ax, "no run has data here")
         fig.tight_layout()
         save(fig, stem, 110)
     fig = Figure(figsize=(19, 4.0))

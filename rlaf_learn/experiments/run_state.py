@@ -22,6 +22,7 @@ from rlaf_learn.agents.q_learning import EpisodeBatch, EvalResult
 from rlaf_learn.experiments.checkpoint import Checkpoint, restore_rng, rng_state, save_checkpoint
 from rlaf_learn.experiments.config import TrainConfig
 from rlaf_learn.experiments.episode_log import EpisodeLog
+from rlaf_spec.errors import RlafError
 
 if TYPE_CHECKING:
     import torch
@@ -34,6 +35,10 @@ class RunState:
 
     #: The optimal episode length where the env's model gives it (the criterion's length).
     optimal: int | None = None
+    #: Env steps the method spends on reward data before the agent's first batch of
+    #: ``first_batch`` steps (the parallel copies' one step each on the tabular route).
+    first_data: int = 0
+    first_batch: int = 1
 
     def __init__(self, config: TrainConfig) -> None:
         self.config = config
@@ -44,6 +49,19 @@ class RunState:
         self.wall = 0.0
         self.eval_seconds = 0.0
         self.done = False
+
+    def check_budget(self) -> None:
+        """Refuse a budget (``--steps``) that leaves a new run's agent no training: the
+        method's reward data and the agent's first batch do not fit in it."""
+        steps, data, batch = self.config.steps, self.first_data, self.first_batch
+        need = data + batch
+        if steps is None or steps >= need:
+            return
+        why = (f"it spends {data} env steps on reward data before the agent's first "
+               + (f"batch of {batch}" if batch > 1 else "step") if data else
+               f"one batch of the {batch} parallel copies is {batch} steps")
+        raise RlafError(f"--steps {steps} is too small to train and evaluate "
+                        f"{self.config.method}: {why}; use --steps {need} or more")
 
     @property
     def env_steps(self) -> int:

@@ -149,15 +149,7 @@ class _Run(RunState):
         if self.method.round_steps is not None:  # rounds end on whole batches
             b = config.agent.n_envs
             self.method.round_steps = max(b, -(-self.method.round_steps // b) * b)
-        b = config.agent.n_envs
-        need = self.method.min_budget() + b
-        if config.steps is not None and config.steps < need:
-            data = self.method.min_budget()
-            why = (f"it spends {data} env steps on reward data before the agent's first batch "
-                   f"of {b}" if data else
-                   f"one batch of the {b} parallel copies is {b} steps")
-            raise RlafError(f"--steps {config.steps} is too small to train and evaluate "
-                            f"{config.method}: {why}; use --steps {need} or more")
+        self.first_data, self.first_batch = self.method.min_budget(), config.agent.n_envs
         agent = config.agent
         if kind.counterfactual and not agent.counterfactual:
             agent = replace(agent, counterfactual=True)
@@ -272,6 +264,7 @@ def train(config: TrainConfig, out_dir: str | os.PathLike[str],
     t0 = time.perf_counter()
     config = resolve(config)
     run = make_run(config)
+    run.check_budget()  # a resumed run is past its reward data: resume() does not check
     out = Path(out_dir)
     if out.is_dir():  # refuse a foreign folder before putting a lock file into it
         refuse_foreign(out, overwrite)

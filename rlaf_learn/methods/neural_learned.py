@@ -108,6 +108,11 @@ class NeuralLearner:
         self._moves: list[tuple[Any, ...]] = []
 
     # ---- what the run calls
+    def min_budget(self) -> int:
+        """Env steps of the reward data :meth:`start` collects at most (coverage segments
+        may end early), before the agent's first step."""
+        return 0
+
     def start(self, rng: np.random.Generator) -> RewardFn:
         """The reward the agent starts with (may collect data and fit)."""
         raise NotImplementedError
@@ -277,6 +282,9 @@ class NeuralStatic(NeuralLearner):
 
     settings: StaticSettings
 
+    def min_budget(self) -> int:
+        return (self.settings.n_segments or 0) * self.settings.length
+
     def start(self, rng: np.random.Generator) -> RewardFn:
         s = self.settings
         segs = self._rollouts(s.n_segments or 0, s.length, rng, s.replay_segments)
@@ -294,6 +302,10 @@ class NeuralDynamic(NeuralLearner):
                             "dynamic learns from the agent's own episodes (--collect own)")
         self._pending: list[EndpointSegments] = []
         self.rounds = 0
+
+    def min_budget(self) -> int:
+        s = self.settings
+        return s.first // s.length * s.length
 
     def start(self, rng: np.random.Generator) -> RewardFn:
         # The first round: the untrained policy is the uniform one, and its data is taken
