@@ -158,7 +158,8 @@ def env_sentence(cmp: Comparison, rows: Sequence[Row], metric: str = HEADLINE) -
     what = ("needs the fewest env steps to the criterion" if metric == "steps_to_95" else
             f"has the {'smallest' if metric in LOWER_IS_BETTER else 'largest'} {title}")
     shown = steps_text(best) if metric == "steps_to_95" else best.metrics[metric].fmt()
-    head = f"On `{cmp.env}`, `{cmp.best}` {what} ({shown}, {len(best.seeds)} seeds)"
+    n = len(best.seeds)
+    head = f"On `{cmp.env}`, `{cmp.best}` {what} ({shown}, {n} seed{'s' * (n != 1)})"
     if not cmp.others:
         return head + "; it is the only method."
     not_sig = [(m, p) for m, _, p in cmp.others if p >= cmp.alpha]

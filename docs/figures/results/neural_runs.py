@@ -1,0 +1,258 @@
+"""The record of the neural route's runs on the continuous tasks, and the tables made from it.
+
+docs/results.md's tables of TD3 runs ("Tenth runs" on) are this script's output. Each run of
+``rlaf train`` is one row of ``neural_runs.csv`` (beside this file), computed from its run
+folder's ``summary.json`` and ``eval.csv``; run folders are large and do not live in the
+repository, the rows do, so that the five-seed tables can be made from runs of several
+sessions.
+
+    python docs/figures/results/neural_runs.py add --section S --commit C DIR... [--loaded]
+    python docs/figures/results/neural_runs.py rows [--section S]    # per-run table
+    python docs/figures/results/neural_runs.py matrix                # env x method summary
+    python docs/figures/results/neural_runs.py counts                # method x env, k of n
+    python docs/figures/results/neural_runs.py figure                # neural_runs.png
+
+Columns of a row (the env steps are those of the fair clock: the agent's, the reward data's
+and the checks'):
+
+- ``first_solved``: env steps of the first greedy evaluation with success >= 0.95 (the
+  continuous tasks have no known optimum, so the length is not part of it); empty if none.
+- ``solved_from``: of the first evaluation after which every evaluation is at >= 0.95;
+  empty if the last one is not.
+- ``share_from_50k``: the share of evaluations from 50,000 env steps on at >= 0.95 (empty
+  when the run ended before, e.g. ``dynamic``'s stopping rule).
+- ``final_success``, ``final_length``: the final evaluation (100 greedy episodes).
+- ``kept_at``: agent env steps of the checked policy the run delivered (empty: none kept).
+- ``ended_at``: env steps of the whole run (empty in rows read back from results.md's
+  tables, which give it only for runs that were not solved or stopped early).
+- ``loaded``: 1 when other processes shared the two cores for part of the run (its wall
+  time is then an upper bound).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import statistics
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+CSV = HERE / "neural_runs.csv"
+FIGURE = HERE / "neural_runs.png"
+FIELDS = ("section", "commit", "env", "method", "seed", "first_solved", "solved_from",
+          "share_from_50k", "ended_at", "final_success", "final_length", "kept_at",
+          "check_steps", "wall_min", "loaded", "episodes")
+SOLVED = 0.95
+ENVS = ("rlaf/BuildingBridgeContinuous-v0", "rlaf/DungeonQuestContinuous-v0",
+        "rlaf/WarehouseRobotics-v0", "rlaf/IronSwordContinuous-v0",
+        "rlaf/BlindCraftsmanContinuous-v0")
+METHODS = ("static", "dynamic", "crm", "online", "known", "shaping", "rm", "lpopl")
+
+
+def row_of(folder: Path, section: str, commit: str, loaded: bool) -> dict[str, str]:
+    """One run folder as a row."""
+    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    with open(folder / "eval.csv", encoding="utf-8") as f:
+        evals = [(int(r["env_steps"]), float(r["success_rate"])) for r in csv.DictReader(f)]
+    hits = [s >= SOLVED for _, s in evals]
+    first = next((x for (x, _), h in zip(evals, hits, strict=True) if h), None)
+    tail = len(hits)
+    while tail > 0 and hits[tail - 1]:
+        tail -= 1
+    late = [h for (x, _), h in zip(evals, hits, strict=True) if x >= 50_000]
+    kept = summary.get("kept_policy_agent_steps")
+    return {
+        "section": section, "commit": commit, "env": summary["env"],
+        "method": summary["method"], "seed": str(summary["seed"]),
+        "first_solved": "" if first is None else str(first),
+        "solved_from": str(evals[tail][0]) if tail < len(evals) else "",
+        "share_from_50k": f"{sum(late) / len(late):.2f}" if late else "",
+        "ended_at": str(summary["env_steps"]),
+        "final_success": f"{summary['success_rate']:.2f}",
+        "final_length": f"{summary['mean_length']:.1f}",
+        "kept_at": "" if kept is None else str(kept),
+        "check_steps": str(summary.get("check_env_steps", 0)),
+        "wall_min": f"{summary['wall_s'] / 60:.1f}", "loaded": "1" if loaded else "0",
+        "episodes": str(summary["episodes"]),
+    }
+
+
+def read() -> list[dict[str, str]]:
+    if not CSV.is_file():
+        return []
+    with open(CSV, encoding="utf-8", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def add(folders: list[Path], section: str, commit: str, loaded: bool) -> None:
+    rows = read()
+    known = {(r["section"], r["env"], r["method"], r["seed"]) for r in rows}
+    for folder in folders:
+        row = row_of(folder, section, commit, loaded)
+        key = (row["section"], row["env"], row["method"], row["seed"])
+        if key in known:
+            sys.exit(f"neural_runs.py: {folder}: {key} is in {CSV.name} already")
+        known.add(key)
+        rows.append(row)
+    with open(CSV, "w", encoding="utf-8", newline="") as f:
+        w = csv.DictWriter(f, FIELDS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _n(text: str) -> str:
+    return f"{int(text):,}"
+
+
+def _wall(row: dict[str, str]) -> str:
+    return f"{row['wall_min']} min" + (" (loaded)" if row["loaded"] == "1" else "")
+
+
+def table_rows(rows: list[dict[str, str]]) -> str:
+    """The per-run table of docs/results.md."""
+    out = ["| env | method | seed | first solved (env steps) | solved from then on | share "
+           "from 50k | final greedy success | final length | kept at (agent env steps) | "
+           "checks (env steps) | wall | episodes |", "|" + "---|" * 12]
+    for r in rows:
+        first = _n(r["first_solved"]) if r["first_solved"] else f"not in {_n(r['ended_at'])}"
+        since = (_n(r["solved_from"]) if r["solved_from"] else
+                 "never" if r["first_solved"] else "")
+        share = r["share_from_50k"] or f"- (ended at {_n(r['ended_at'])})"
+        success = float(r["final_success"])
+        final = f"**{success:.2f}**" if success >= 0.9 else f"{success:.2f}"
+        kept = _n(r["kept_at"]) if r["kept_at"] else "none"
+        out.append(f"| `{r['env']}` | `{r['method']}` | {r['seed']} | {first} | {since} | "
+                   f"{share} | {final} | {float(r['final_length']):.0f} | {kept} | "
+                   f"{_n(r['check_steps'])} | {_wall(r)} | {r['episodes']} |")
+    return "\n".join(out)
+
+
+def latest(rows: list[dict[str, str]]) -> dict[tuple[str, str, str], dict[str, str]]:
+    """One row per (env, method, seed): a later row of the same run (timed again) replaces
+    an earlier one, and a clean wall time replaces a loaded one."""
+    by: dict[tuple[str, str, str], dict[str, str]] = {}
+    for r in rows:
+        key = (r["env"], r["method"], r["seed"])
+        old = by.get(key)
+        if old is None or not (old["loaded"] == "0" and r["loaded"] == "1"):
+            by[key] = r
+    return by
+
+
+def matrix(rows: list[dict[str, str]]) -> str:
+    """Per env and method: runs that ended at >= 0.9 of those made, the median env steps to
+    the first solved evaluation (over the runs that ended at >= 0.9), and the wall times of
+    the runs made without other load."""
+    by = latest(rows)
+    out = ["| env | method | ended >= 0.9 | seeds | median first solved (env steps) of these | "
+           "wall, no other load |", "|---|---|---|---|---|---|"]
+    for env in ENVS:
+        for method in METHODS:
+            runs = [r for (e, m, _), r in sorted(by.items()) if e == env and m == method]
+            if not runs:
+                continue
+            ok = sum(float(r["final_success"]) >= 0.9 for r in runs)
+            firsts = [int(r["first_solved"]) for r in runs
+                      if r["first_solved"] and float(r["final_success"]) >= 0.9]
+            median = f"{statistics.median(firsts):,.0f}" if firsts else "-"
+            clean = sorted(float(r["wall_min"]) for r in runs if r["loaded"] == "0")
+            wall = ("only loaded" if not clean else f"{clean[0]:.1f} min" if len(clean) == 1
+                    else f"{clean[0]:.1f}-{clean[-1]:.1f} min")
+            if 0 < len(clean) < len(runs):
+                wall += f" ({len(clean)} of the runs)"
+            seeds = ",".join(sorted((r["seed"] for r in runs), key=int))
+            out.append(f"| `{env}` | `{method}` | {ok} of {len(runs)} | {seeds} | {median} | "
+                       f"{wall} |")
+    return "\n".join(out)
+
+
+def counts(rows: list[dict[str, str]]) -> str:
+    """Method by env: the runs that ended at >= 0.9 of those made (bold where all did)."""
+    by = latest(rows)
+    envs = [e for e in ENVS if any(k[0] == e for k in by)]
+    out = ["| method | " + " | ".join(e.removeprefix("rlaf/").removesuffix("-v0")
+                                     for e in envs) + " |", "|---|" + "---|" * len(envs)]
+    for method in METHODS:
+        cells = []
+        for env in envs:
+            runs = [r for (e, m, _), r in by.items() if e == env and m == method]
+            ok = sum(float(r["final_success"]) >= 0.9 for r in runs)
+            cell = f"{ok} of {len(runs)}" if runs else "not run"
+            cells.append(f"**{cell}**" if runs and ok == len(runs) else cell)
+        if any(c != "not run" for c in cells):
+            out.append(f"| `{method}` | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def figure(rows: list[dict[str, str]], path: Path) -> None:
+    """Per env, one line per method: each seed's env steps to its first solved evaluation
+    (a dot if the run ended at >= 0.9, a ring if it did not hold), a cross at the right edge
+    for a run never solved."""
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
+
+    by = latest(rows)
+    envs = [e for e in ENVS if any(k[0] == e for k in by)]
+    fig = Figure(figsize=(4.2 * len(envs), 3.4))
+    axes = fig.subplots(1, len(envs), sharey=True, squeeze=False)[0]
+    budget = 100_000
+    for ax, env in zip(axes, envs, strict=True):
+        for y, method in enumerate(METHODS):
+            runs = [r for (e, m, _), r in by.items() if e == env and m == method]
+            held = [int(r["first_solved"]) for r in runs
+                    if r["first_solved"] and float(r["final_success"]) >= 0.9]
+            lost = [int(r["first_solved"]) for r in runs
+                    if r["first_solved"] and float(r["final_success"]) < 0.9]
+            never = sum(not r["first_solved"] for r in runs)
+            ax.plot(held, [y] * len(held), "o", color="C0", ms=5, alpha=0.7)
+            ax.plot(lost, [y] * len(lost), "o", mfc="none", color="C3", ms=5)
+            if never:
+                ax.plot([budget * 1.04], [y], "x", color="C3", ms=6)
+                ax.annotate(f"{never}", (budget * 1.04, y), xytext=(5, -3),
+                            textcoords="offset points", fontsize=7, color="C3")
+            if not runs:
+                ax.annotate("not run", (budget / 2, y), ha="center", va="center",
+                            fontsize=7, color="0.6")
+        ax.set(title=env.removeprefix("rlaf/").removesuffix("-v0"), xlim=(0, budget * 1.12),
+               xlabel="env steps to the first greedy success >= 0.95")
+        ax.axvline(budget, color="0.7", lw=0.8)
+        ax.grid(alpha=0.3, axis="x")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
+    axes[0].set_yticks(range(len(METHODS)), METHODS)
+    axes[0].set_ylim(len(METHODS) - 0.5, -0.5)
+    fig.suptitle("TD3 at the current default, one mark per seed: dot = ended solved, ring = "
+                 "solved, then lost; x = never solved (count beside it)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    a = sub.add_parser("add", help="append the rows of run folders")
+    a.add_argument("--section", required=True)
+    a.add_argument("--commit", required=True)
+    a.add_argument("--loaded", action="store_true")
+    a.add_argument("folders", nargs="+", type=Path)
+    r = sub.add_parser("rows", help="the per-run table")
+    r.add_argument("--section")
+    sub.add_parser("matrix", help="the env x method summary")
+    sub.add_parser("counts", help="method x env: the runs that ended solved")
+    sub.add_parser("figure", help=f"draw {FIGURE.name}")
+    args = p.parse_args()
+    if args.command == "add":
+        add(args.folders, args.section, args.commit, args.loaded)
+    elif args.command == "rows":
+        print(table_rows([x for x in read() if args.section in (None, x["section"])]))
+    elif args.command == "matrix":
+        print(matrix(read()))
+    elif args.command == "counts":
+        print(counts(read()))
+    else:
+        figure(read(), FIGURE)
+
+
+if __name__ == "__main__":
+    main()
