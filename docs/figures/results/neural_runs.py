@@ -1,16 +1,19 @@
 """The record of the neural route's runs on the continuous tasks, and the tables made from it.
 
-docs/results.md's tables of TD3 runs ("Tenth runs" on) are this script's output. Each run of
-``rlaf train`` is one row of ``neural_runs.csv`` (beside this file), computed from its run
+docs/results.md's tables of TD3 runs from "Twelfth runs" on are this script's output. Each run
+of ``rlaf train`` is one row of ``neural_runs.csv`` (beside this file), computed from its run
 folder's ``summary.json`` and ``eval.csv``; run folders are large and do not live in the
 repository, the rows do, so that the five-seed tables can be made from runs of several
-sessions.
+sessions. The rows of "Tenth runs" and "Eleventh runs" made at the current default's training
+were read back from results.md's tables (which a script had made from their run folders);
+they lack ``ended_at`` where the table did not give it.
 
-    python docs/figures/results/neural_runs.py add --section S --commit C DIR... [--loaded]
-    python docs/figures/results/neural_runs.py rows [--section S]    # per-run table
-    python docs/figures/results/neural_runs.py matrix                # env x method summary
-    python docs/figures/results/neural_runs.py counts                # method x env, k of n
-    python docs/figures/results/neural_runs.py figure                # neural_runs.png
+    cd docs/figures/results
+    ../../../.venv/bin/python neural_runs.py add --section S --commit C --load L DIR...
+    ../../../.venv/bin/python neural_runs.py rows [--section S]   # the per-run table
+    ../../../.venv/bin/python neural_runs.py matrix               # env x method summary
+    ../../../.venv/bin/python neural_runs.py counts               # method x env, k of n
+    ../../../.venv/bin/python neural_runs.py figure               # draws neural_runs.png
 
 Columns of a row (the env steps are those of the fair clock: the agent's, the reward data's
 and the checks'):
@@ -25,8 +28,10 @@ and the checks'):
 - ``kept_at``: agent env steps of the checked policy the run delivered (empty: none kept).
 - ``ended_at``: env steps of the whole run (empty in rows read back from results.md's
   tables, which give it only for runs that were not solved or stopped early).
-- ``loaded``: 1 when other processes shared the two cores for part of the run (its wall
-  time is then an upper bound).
+- ``load``: what ran beside it on the two cores: ``alone`` (nothing: the user's case of one
+  ``rlaf train``), ``two`` (one other run, as most runs were made) or ``loaded`` (more
+  processes for part of its time: its wall time is an upper bound). Runs are deterministic,
+  so a run made again only to time it has the same results and another row.
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ CSV = HERE / "neural_runs.csv"
 FIGURE = HERE / "neural_runs.png"
 FIELDS = ("section", "commit", "env", "method", "seed", "first_solved", "solved_from",
           "share_from_50k", "ended_at", "final_success", "final_length", "kept_at",
-          "check_steps", "wall_min", "loaded", "episodes")
+          "check_steps", "wall_min", "load", "episodes")
+LOADS = ("alone", "two", "loaded")
 SOLVED = 0.95
 ENVS = ("rlaf/BuildingBridgeContinuous-v0", "rlaf/DungeonQuestContinuous-v0",
         "rlaf/WarehouseRobotics-v0", "rlaf/IronSwordContinuous-v0",
@@ -51,7 +57,7 @@ ENVS = ("rlaf/BuildingBridgeContinuous-v0", "rlaf/DungeonQuestContinuous-v0",
 METHODS = ("static", "dynamic", "crm", "online", "known", "shaping", "rm", "lpopl")
 
 
-def row_of(folder: Path, section: str, commit: str, loaded: bool) -> dict[str, str]:
+def row_of(folder: Path, section: str, commit: str, load: str) -> dict[str, str]:
     """One run folder as a row."""
     summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     with open(folder / "eval.csv", encoding="utf-8") as f:
@@ -74,7 +80,7 @@ def row_of(folder: Path, section: str, commit: str, loaded: bool) -> dict[str, s
         "final_length": f"{summary['mean_length']:.1f}",
         "kept_at": "" if kept is None else str(kept),
         "check_steps": str(summary.get("check_env_steps", 0)),
-        "wall_min": f"{summary['wall_s'] / 60:.1f}", "loaded": "1" if loaded else "0",
+        "wall_min": f"{summary['wall_s'] / 60:.1f}", "load": load,
         "episodes": str(summary["episodes"]),
     }
 
@@ -86,11 +92,11 @@ def read() -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def add(folders: list[Path], section: str, commit: str, loaded: bool) -> None:
+def add(folders: list[Path], section: str, commit: str, load: str) -> None:
     rows = read()
     known = {(r["section"], r["env"], r["method"], r["seed"]) for r in rows}
     for folder in folders:
-        row = row_of(folder, section, commit, loaded)
+        row = row_of(folder, section, commit, load)
         key = (row["section"], row["env"], row["method"], row["seed"])
         if key in known:
             sys.exit(f"neural_runs.py: {folder}: {key} is in {CSV.name} already")
@@ -107,7 +113,8 @@ def _n(text: str) -> str:
 
 
 def _wall(row: dict[str, str]) -> str:
-    return f"{row['wall_min']} min" + (" (loaded)" if row["loaded"] == "1" else "")
+    return f"{row['wall_min']} min" + {"alone": " (alone)", "two": "", "loaded": " (loaded)"}[
+        row["load"]]
 
 
 def table_rows(rows: list[dict[str, str]]) -> str:
@@ -130,24 +137,28 @@ def table_rows(rows: list[dict[str, str]]) -> str:
 
 
 def latest(rows: list[dict[str, str]]) -> dict[tuple[str, str, str], dict[str, str]]:
-    """One row per (env, method, seed): a later row of the same run (timed again) replaces
-    an earlier one, and a clean wall time replaces a loaded one."""
-    by: dict[tuple[str, str, str], dict[str, str]] = {}
-    for r in rows:
-        key = (r["env"], r["method"], r["seed"])
-        old = by.get(key)
-        if old is None or not (old["loaded"] == "0" and r["loaded"] == "1"):
-            by[key] = r
-    return by
+    """The last row of each (env, method, seed): its results (a run made again has the same)."""
+    return {(r["env"], r["method"], r["seed"]): r for r in rows}
+
+
+def _walls(rows: list[dict[str, str]], env: str, method: str, load: str) -> str:
+    """The range of the wall times of the seeds of ``env`` and ``method`` run at ``load``."""
+    by = {r["seed"]: float(r["wall_min"]) for r in rows
+          if r["env"] == env and r["method"] == method and r["load"] == load}
+    if not by:
+        return "-"
+    lo, hi = min(by.values()), max(by.values())
+    text = f"{lo:.1f} min" if lo == hi else f"{lo:.1f}-{hi:.1f} min"
+    return f"{text} ({len(by)} run{'s' * (len(by) != 1)})"
 
 
 def matrix(rows: list[dict[str, str]]) -> str:
     """Per env and method: runs that ended at >= 0.9 of those made, the median env steps to
     the first solved evaluation (over the runs that ended at >= 0.9), and the wall times of
-    the runs made without other load."""
+    the runs made alone and two at a time without other load."""
     by = latest(rows)
     out = ["| env | method | ended >= 0.9 | seeds | median first solved (env steps) of these | "
-           "wall, no other load |", "|---|---|---|---|---|---|"]
+           "wall, alone | wall, two at a time |", "|---|---|---|---|---|---|---|"]
     for env in ENVS:
         for method in METHODS:
             runs = [r for (e, m, _), r in sorted(by.items()) if e == env and m == method]
@@ -157,14 +168,10 @@ def matrix(rows: list[dict[str, str]]) -> str:
             firsts = [int(r["first_solved"]) for r in runs
                       if r["first_solved"] and float(r["final_success"]) >= 0.9]
             median = f"{statistics.median(firsts):,.0f}" if firsts else "-"
-            clean = sorted(float(r["wall_min"]) for r in runs if r["loaded"] == "0")
-            wall = ("only loaded" if not clean else f"{clean[0]:.1f} min" if len(clean) == 1
-                    else f"{clean[0]:.1f}-{clean[-1]:.1f} min")
-            if 0 < len(clean) < len(runs):
-                wall += f" ({len(clean)} of the runs)"
             seeds = ",".join(sorted((r["seed"] for r in runs), key=int))
             out.append(f"| `{env}` | `{method}` | {ok} of {len(runs)} | {seeds} | {median} | "
-                       f"{wall} |")
+                       f"{_walls(rows, env, method, 'alone')} | "
+                       f"{_walls(rows, env, method, 'two')} |")
     return "\n".join(out)
 
 
@@ -234,7 +241,7 @@ def main() -> None:
     a = sub.add_parser("add", help="append the rows of run folders")
     a.add_argument("--section", required=True)
     a.add_argument("--commit", required=True)
-    a.add_argument("--loaded", action="store_true")
+    a.add_argument("--load", required=True, choices=LOADS)
     a.add_argument("folders", nargs="+", type=Path)
     r = sub.add_parser("rows", help="the per-run table")
     r.add_argument("--section")
@@ -243,7 +250,7 @@ def main() -> None:
     sub.add_parser("figure", help=f"draw {FIGURE.name}")
     args = p.parse_args()
     if args.command == "add":
-        add(args.folders, args.section, args.commit, args.loaded)
+        add(args.folders, args.section, args.commit, args.load)
     elif args.command == "rows":
         print(table_rows([x for x in read() if args.section in (None, x["section"])]))
     elif args.command == "matrix":
