@@ -164,7 +164,7 @@ class TD3Config(OffPolicyConfig):
     and with it every run of the three methods on the three tasks, seeds 0-4, ended
     solved: 45 of 45, against 40 of 45 at 500 ("Eleventh runs"). Its cost is wall time,
     between a few percent and about 30% here: two runs at a time, crm took 8.0-9.8 minutes
-    and one static run 10.0."""
+    and one static run 10.0; alone the slowest of them took 4.7-7.4 ("Twelfth runs")."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor (lr is the critics')."""
     tau: float = 0.005

@@ -112,8 +112,9 @@ def solved(success: np.ndarray, length: np.ndarray, optimal: float | None) -> np
 
 
 #: The budget of a run on the neural route (DQN, TD3), whose env steps cost a gradient
-#: update each: about 10 minutes of TD3 at the default network size on this 2-core machine
-#: (benchmarks/td3_bench.py measured 150-220 updates a second).
+#: update each: 4.7-7.4 minutes of TD3 at the default network size on this 2-core machine for
+#: the slowest of the continuous tasks' runs made alone (218-312 updates a second), up to 10
+#: with two runs at once (150-192; docs/results.md, "Twelfth runs").
 NEURAL_BUDGET = 100_000
 
 #: Largest seed: numpy's seed sequences take any non-negative integer; this keeps seeds
