@@ -14,6 +14,7 @@ they lack ``ended_at`` where the table did not give it.
     ../../../.venv/bin/python neural_runs.py matrix               # env x method summary
     ../../../.venv/bin/python neural_runs.py counts               # method x env, k of n
     ../../../.venv/bin/python neural_runs.py figure               # draws neural_runs.png
+    ../../../.venv/bin/python neural_runs.py claim                # the paper's claim, tested
 
 Columns of a row (the env steps are those of the fair clock: the agent's, the reward data's
 and the checks'):
@@ -235,6 +236,44 @@ def figure(rows: list[dict[str, str]], path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+#: The paper's claim for continuous control: the preference methods beat these.
+OURS, BASELINES = ("static", "dynamic"), ("known", "shaping")
+BUDGET = 100_000
+
+
+def claim(rows: list[dict[str, str]]) -> str:
+    """Per env, each preference method against each baseline: env steps to the first
+    greedy evaluation at >= 0.95 (a run never solved counts as the budget, 100,000: censored,
+    tied with the others never solved), two-sided Mann-Whitney U on the seeds' values,
+    Holm-corrected over the env's pairs (rlaf_learn.experiments.stats, as `rlaf compare`)."""
+    from rlaf_learn.experiments.stats import holm, mann_whitney_u
+
+    by = latest(rows)
+    out = ["| env | pair | seeds | median env steps to the first >= 0.95 (never: 100,000) | "
+           "ended >= 0.9 | p (Holm) |", "|---|---|---|---|---|---|"]
+
+    def steps(env: str, method: str) -> list[float]:
+        return [float(r["first_solved"] or BUDGET) for (e, m, _), r in sorted(by.items())
+                if e == env and m == method]
+
+    def ended(env: str, method: str) -> int:
+        return sum(float(r["final_success"]) >= 0.9 for (e, m, _), r in by.items()
+                   if e == env and m == method)
+
+    for env in ENVS:
+        pairs = [(a, b) for a in OURS for b in BASELINES
+                 if len(steps(env, a)) >= 2 and len(steps(env, b)) >= 2]
+        if not pairs:
+            continue
+        ps = holm([mann_whitney_u(steps(env, a), steps(env, b))[1] for a, b in pairs])
+        for (a, b), p in zip(pairs, ps, strict=True):
+            x, y = steps(env, a), steps(env, b)
+            out.append(f"| `{env}` | `{a}` vs `{b}` | {len(x)} vs {len(y)} | "
+                       f"{statistics.median(x):,.0f} vs {statistics.median(y):,.0f} | "
+                       f"{ended(env, a)} vs {ended(env, b)} | {p:.3f} |")
+    return "\n".join(out)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -248,6 +287,7 @@ def main() -> None:
     sub.add_parser("matrix", help="the env x method summary")
     sub.add_parser("counts", help="method x env: the runs that ended solved")
     sub.add_parser("figure", help=f"draw {FIGURE.name}")
+    sub.add_parser("claim", help="the preference methods against known and shaping")
     args = p.parse_args()
     if args.command == "add":
         add(args.folders, args.section, args.commit, args.load)
@@ -257,6 +297,8 @@ def main() -> None:
         print(matrix(read()))
     elif args.command == "counts":
         print(counts(read()))
+    elif args.command == "claim":
+        print(claim(read()))
     else:
         figure(read(), FIGURE)
 
