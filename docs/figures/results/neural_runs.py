@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import statistics
 import sys
 from pathlib import Path
@@ -51,31 +50,36 @@ FIELDS = ("section", "commit", "env", "method", "seed", "first_solved", "solved_
           "share_from_50k", "ended_at", "final_success", "final_length", "kept_at",
           "check_steps", "wall_min", "load", "episodes")
 LOADS = ("alone", "two", "loaded")
-SOLVED = 0.95
 ENVS = ("rlaf/BuildingBridgeContinuous-v0", "rlaf/DungeonQuestContinuous-v0",
         "rlaf/WarehouseRobotics-v0", "rlaf/IronSwordContinuous-v0",
         "rlaf/BlindCraftsmanContinuous-v0")
 METHODS = ("static", "dynamic", "crm", "online", "known", "shaping", "rm", "lpopl")
+#: A run ended solved when its final evaluation's greedy success is at least this.
+ENDED = 0.9
+BUDGET = 100_000
 
 
 def row_of(folder: Path, section: str, commit: str, load: str) -> dict[str, str]:
-    """One run folder as a row."""
-    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-    with open(folder / "eval.csv", encoding="utf-8") as f:
-        evals = [(int(r["env_steps"]), float(r["success_rate"])) for r in csv.DictReader(f)]
-    hits = [s >= SOLVED for _, s in evals]
-    first = next((x for (x, _), h in zip(evals, hits, strict=True) if h), None)
+    """One run folder as a row (read as `rlaf compare` reads it, judged by its criterion)."""
+    from rlaf_learn.experiments.config import solved
+    from rlaf_learn.experiments.curves import load_run
+
+    run = load_run(folder)
+    summary = run.summary
+    steps = run.eval_steps.astype(int)
+    hits = solved(run.eval_success, run.eval_length, summary.get("optimal_steps"))
+    first = run.solved_at()
     tail = len(hits)
     while tail > 0 and hits[tail - 1]:
         tail -= 1
-    late = [h for (x, _), h in zip(evals, hits, strict=True) if x >= 50_000]
+    late = hits[steps >= 50_000]
     kept = summary.get("kept_policy_agent_steps")
     return {
-        "section": section, "commit": commit, "env": summary["env"],
-        "method": summary["method"], "seed": str(summary["seed"]),
-        "first_solved": "" if first is None else str(first),
-        "solved_from": str(evals[tail][0]) if tail < len(evals) else "",
-        "share_from_50k": f"{sum(late) / len(late):.2f}" if late else "",
+        "section": section, "commit": commit, "env": run.env, "method": run.method,
+        "seed": str(run.seed),
+        "first_solved": "" if first is None else str(int(first)),
+        "solved_from": str(steps[tail]) if tail < len(steps) else "",
+        "share_from_50k": f"{late.mean():.2f}" if late.size else "",
         "ended_at": str(summary["env_steps"]),
         "final_success": f"{summary['success_rate']:.2f}",
         "final_length": f"{summary['mean_length']:.1f}",
@@ -129,7 +133,7 @@ def table_rows(rows: list[dict[str, str]]) -> str:
                  "never" if r["first_solved"] else "")
         share = r["share_from_50k"] or f"- (ended at {_n(r['ended_at'])})"
         success = float(r["final_success"])
-        final = f"**{success:.2f}**" if success >= 0.9 else f"{success:.2f}"
+        final = f"**{success:.2f}**" if _ended(r) else f"{success:.2f}"
         kept = _n(r["kept_at"]) if r["kept_at"] else "none"
         out.append(f"| `{r['env']}` | `{r['method']}` | {r['seed']} | {first} | {since} | "
                    f"{share} | {final} | {float(r['final_length']):.0f} | {kept} | "
@@ -140,6 +144,16 @@ def table_rows(rows: list[dict[str, str]]) -> str:
 def latest(rows: list[dict[str, str]]) -> dict[tuple[str, str, str], dict[str, str]]:
     """The last row of each (env, method, seed): its results (a run made again has the same)."""
     return {(r["env"], r["method"], r["seed"]): r for r in rows}
+
+
+def _ended(row: dict[str, str]) -> bool:
+    return float(row["final_success"]) >= ENDED
+
+
+def _runs(by: dict[tuple[str, str, str], dict[str, str]], env: str, method: str
+          ) -> list[dict[str, str]]:
+    """The runs of ``env`` and ``method`` in :func:`latest`'s ``by``, by seed."""
+    return [r for (e, m, _), r in sorted(by.items()) if e == env and m == method]
 
 
 def _walls(rows: list[dict[str, str]], env: str, method: str, load: str) -> str:
@@ -162,12 +176,11 @@ def matrix(rows: list[dict[str, str]]) -> str:
            "wall, alone | wall, two at a time |", "|---|---|---|---|---|---|---|"]
     for env in ENVS:
         for method in METHODS:
-            runs = [r for (e, m, _), r in sorted(by.items()) if e == env and m == method]
+            runs = _runs(by, env, method)
             if not runs:
                 continue
-            ok = sum(float(r["final_success"]) >= 0.9 for r in runs)
-            firsts = [int(r["first_solved"]) for r in runs
-                      if r["first_solved"] and float(r["final_success"]) >= 0.9]
+            ok = sum(map(_ended, runs))
+            firsts = [int(r["first_solved"]) for r in runs if r["first_solved"] and _ended(r)]
             median = f"{statistics.median(firsts):,.0f}" if firsts else "-"
             seeds = ",".join(sorted((r["seed"] for r in runs), key=int))
             out.append(f"| `{env}` | `{method}` | {ok} of {len(runs)} | {seeds} | {median} | "
@@ -185,8 +198,8 @@ def counts(rows: list[dict[str, str]]) -> str:
     for method in METHODS:
         cells = []
         for env in envs:
-            runs = [r for (e, m, _), r in by.items() if e == env and m == method]
-            ok = sum(float(r["final_success"]) >= 0.9 for r in runs)
+            runs = _runs(by, env, method)
+            ok = sum(map(_ended, runs))
             cell = f"{ok} of {len(runs)}" if runs else "not run"
             cells.append(f"**{cell}**" if runs and ok == len(runs) else cell)
         if any(c != "not run" for c in cells):
@@ -205,27 +218,25 @@ def figure(rows: list[dict[str, str]], path: Path) -> None:
     envs = [e for e in ENVS if any(k[0] == e for k in by)]
     fig = Figure(figsize=(4.2 * len(envs), 3.4))
     axes = fig.subplots(1, len(envs), sharey=True, squeeze=False)[0]
-    budget = 100_000
     for ax, env in zip(axes, envs, strict=True):
         for y, method in enumerate(METHODS):
-            runs = [r for (e, m, _), r in by.items() if e == env and m == method]
-            held = [int(r["first_solved"]) for r in runs
-                    if r["first_solved"] and float(r["final_success"]) >= 0.9]
+            runs = _runs(by, env, method)
+            held = [int(r["first_solved"]) for r in runs if r["first_solved"] and _ended(r)]
             lost = [int(r["first_solved"]) for r in runs
-                    if r["first_solved"] and float(r["final_success"]) < 0.9]
+                    if r["first_solved"] and not _ended(r)]
             never = sum(not r["first_solved"] for r in runs)
             ax.plot(held, [y] * len(held), "o", color="C0", ms=5, alpha=0.7)
             ax.plot(lost, [y] * len(lost), "o", mfc="none", color="C3", ms=5)
             if never:
-                ax.plot([budget * 1.04], [y], "x", color="C3", ms=6)
-                ax.annotate(f"{never}", (budget * 1.04, y), xytext=(5, -3),
+                ax.plot([BUDGET * 1.04], [y], "x", color="C3", ms=6)
+                ax.annotate(f"{never}", (BUDGET * 1.04, y), xytext=(5, -3),
                             textcoords="offset points", fontsize=7, color="C3")
             if not runs:
-                ax.annotate("not run", (budget / 2, y), ha="center", va="center",
+                ax.annotate("not run", (BUDGET / 2, y), ha="center", va="center",
                             fontsize=7, color="0.6")
-        ax.set(title=env.removeprefix("rlaf/").removesuffix("-v0"), xlim=(0, budget * 1.12),
+        ax.set(title=env.removeprefix("rlaf/").removesuffix("-v0"), xlim=(0, BUDGET * 1.12),
                xlabel="env steps to the first greedy success >= 0.95")
-        ax.axvline(budget, color="0.7", lw=0.8)
+        ax.axvline(BUDGET, color="0.7", lw=0.8)
         ax.grid(alpha=0.3, axis="x")
         ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
     axes[0].set_yticks(range(len(METHODS)), METHODS)
@@ -238,7 +249,6 @@ def figure(rows: list[dict[str, str]], path: Path) -> None:
 
 #: The paper's claim for continuous control: the preference methods beat these.
 OURS, BASELINES = ("static", "dynamic"), ("known", "shaping")
-BUDGET = 100_000
 
 
 def claim(rows: list[dict[str, str]]) -> str:
@@ -253,12 +263,10 @@ def claim(rows: list[dict[str, str]]) -> str:
            "ended >= 0.9 | p (Holm) |", "|---|---|---|---|---|---|"]
 
     def steps(env: str, method: str) -> list[float]:
-        return [float(r["first_solved"] or BUDGET) for (e, m, _), r in sorted(by.items())
-                if e == env and m == method]
+        return [float(r["first_solved"] or BUDGET) for r in _runs(by, env, method)]
 
     def ended(env: str, method: str) -> int:
-        return sum(float(r["final_success"]) >= 0.9 for (e, m, _), r in by.items()
-                   if e == env and m == method)
+        return sum(map(_ended, _runs(by, env, method)))
 
     for env in ENVS:
         pairs = [(a, b) for a in OURS for b in BASELINES
