@@ -283,7 +283,7 @@ class NeuralStatic(NeuralLearner):
     settings: StaticSettings
 
     def min_budget(self) -> int:
-        return (self.settings.n_segments or 0) * self.settings.length
+        return self.settings.data_steps
 
     def start(self, rng: np.random.Generator) -> RewardFn:
         s = self.settings

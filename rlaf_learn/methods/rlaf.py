@@ -198,6 +198,12 @@ class StaticSettings(LearnedSettings):
         """``segment_length``, resolved."""
         return _resolved(self, "segment_length")
 
+    @property
+    def data_steps(self) -> int:
+        """Env steps of the coverage segments, at most (a segment may end early): what the
+        method spends before the agent's first step, on either route."""
+        return (self.n_segments or 0) * self.length
+
     def resolve(self, env_id: str, neural: bool = False) -> StaticSettings:
         done = _route_defaults(super().resolve(env_id, neural), neural, ("segment_length",))
         if done.n_segments is not None:
@@ -379,7 +385,7 @@ class StaticMethod(_Learned):
         return NeuralStatic(product, settings, **kwargs)
 
     def min_budget(self) -> int:
-        return (self.settings.n_segments or 0) * self.settings.length
+        return self.settings.data_steps
 
     def start(self, rng: np.random.Generator) -> RewardTable:
         t0 = time.perf_counter()
