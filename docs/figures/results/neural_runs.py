@@ -15,6 +15,7 @@ they lack ``ended_at`` where the table did not give it.
     ../../../.venv/bin/python neural_runs.py counts               # method x env, k of n
     ../../../.venv/bin/python neural_runs.py figure               # draws neural_runs.png
     ../../../.venv/bin/python neural_runs.py claim                # the paper's claim, tested
+    ../../../.venv/bin/python neural_runs.py claim --ours online --against crm   # any pairs
 
 Columns of a row (the env steps are those of the fair clock: the agent's, the reward data's
 and the checks'):
@@ -41,6 +42,7 @@ import argparse
 import csv
 import statistics
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -251,8 +253,10 @@ def figure(rows: list[dict[str, str]], path: Path) -> None:
 OURS, BASELINES = ("static", "dynamic"), ("known", "shaping")
 
 
-def claim(rows: list[dict[str, str]]) -> str:
-    """Per env, each preference method against each baseline: env steps to the first
+def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
+          baselines: Sequence[str] = BASELINES) -> str:
+    """Per env, each of ``ours`` (the paper's claim: the preference methods) against each
+    of ``baselines`` (the claim's: the known reward and DFA shaping): env steps to the first
     greedy evaluation at >= 0.95 (a run never solved counts as the budget, 100,000: censored,
     tied with the others never solved), two-sided Mann-Whitney U on the seeds' values,
     Holm-corrected over the env's pairs (rlaf_learn.experiments.stats, as `rlaf compare`)."""
@@ -269,7 +273,7 @@ def claim(rows: list[dict[str, str]]) -> str:
         return sum(map(_ended, _runs(by, env, method)))
 
     for env in ENVS:
-        pairs = [(a, b) for a in OURS for b in BASELINES
+        pairs = [(a, b) for a in ours for b in baselines
                  if len(steps(env, a)) >= 2 and len(steps(env, b)) >= 2]
         if not pairs:
             continue
@@ -295,7 +299,11 @@ def main() -> None:
     sub.add_parser("matrix", help="the env x method summary")
     sub.add_parser("counts", help="method x env: the runs that ended solved")
     sub.add_parser("figure", help=f"draw {FIGURE.name}")
-    sub.add_parser("claim", help="the preference methods against known and shaping")
+    c = sub.add_parser("claim", help="the preference methods against known and shaping")
+    c.add_argument("--ours", nargs="+", choices=METHODS, default=OURS, metavar="METHOD",
+                   help=f"methods tested (default: {' '.join(OURS)})")
+    c.add_argument("--against", nargs="+", choices=METHODS, default=BASELINES, metavar="METHOD",
+                   help=f"methods they are tested against (default: {' '.join(BASELINES)})")
     args = p.parse_args()
     if args.command == "add":
         add(args.folders, args.section, args.commit, args.load)
@@ -306,7 +314,7 @@ def main() -> None:
     elif args.command == "counts":
         print(counts(read()))
     elif args.command == "claim":
-        print(claim(read()))
+        print(claim(read(), args.ours, args.against))
     else:
         figure(read(), FIGURE)
 
