@@ -254,7 +254,7 @@ OURS, BASELINES = ("static", "dynamic"), ("known", "shaping")
 
 
 def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
-          baselines: Sequence[str] = BASELINES) -> str:
+          baselines: Sequence[str] = BASELINES, envs: Sequence[str] = ENVS) -> str:
     """Per env, each of ``ours`` (the paper's claim: the preference methods) against each
     of ``baselines`` (the claim's: the known reward and DFA shaping): env steps to the first
     greedy evaluation at >= 0.95 (a run never solved counts as the budget, 100,000: censored,
@@ -272,7 +272,7 @@ def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
     def ended(env: str, method: str) -> int:
         return sum(map(_ended, _runs(by, env, method)))
 
-    for env in ENVS:
+    for env in envs:
         pairs = [(a, b) for a in ours for b in baselines
                  if len(steps(env, a)) >= 2 and len(steps(env, b)) >= 2]
         if not pairs:
@@ -304,6 +304,8 @@ def main() -> None:
                    help=f"methods tested (default: {' '.join(OURS)})")
     c.add_argument("--against", nargs="+", choices=METHODS, default=BASELINES, metavar="METHOD",
                    help=f"methods they are tested against (default: {' '.join(BASELINES)})")
+    c.add_argument("--env", nargs="+", choices=ENVS, default=ENVS, metavar="ENV",
+                   help="the envs, in this order (default: all five)")
     args = p.parse_args()
     if args.command == "add":
         add(args.folders, args.section, args.commit, args.load)
@@ -314,7 +316,7 @@ def main() -> None:
     elif args.command == "counts":
         print(counts(read()))
     elif args.command == "claim":
-        print(claim(read(), args.ours, args.against))
+        print(claim(read(), args.ours, args.against, args.env))
     else:
         figure(read(), FIGURE)
 
