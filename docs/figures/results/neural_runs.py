@@ -299,7 +299,9 @@ def main() -> None:
     sub.add_parser("matrix", help="the env x method summary")
     sub.add_parser("counts", help="method x env: the runs that ended solved")
     sub.add_parser("figure", help=f"draw {FIGURE.name}")
-    c = sub.add_parser("claim", help="the preference methods against known and shaping")
+    c = sub.add_parser("claim", help="methods against methods, by env steps to solved "
+                       "(default: the paper's claim, static and dynamic against known "
+                       "and shaping)")
     c.add_argument("--ours", nargs="+", choices=METHODS, default=OURS, metavar="METHOD",
                    help=f"methods tested (default: {' '.join(OURS)})")
     c.add_argument("--against", nargs="+", choices=METHODS, default=BASELINES, metavar="METHOD",
