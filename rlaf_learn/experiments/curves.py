@@ -55,10 +55,13 @@ class Run:
     eval_length: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Mean greedy episode length of each evaluation (empty in folders of older versions)."""
 
+    def solved_evals(self) -> np.ndarray:
+        """Per greedy evaluation, whether it meets the criterion (:func:`solved`)."""
+        return solved(self.eval_success, self.eval_length, self.summary.get("optimal_steps"))
+
     def solved_at(self) -> float | None:
         """Env steps of the first evaluation meeting the criterion (:func:`solved`), or None."""
-        hit = np.flatnonzero(solved(self.eval_success, self.eval_length,
-                                    self.summary.get("optimal_steps")))
+        hit = np.flatnonzero(self.solved_evals())
         return float(self.eval_steps[hit[0]]) if hit.size else None
 
     @property

@@ -63,13 +63,12 @@ BUDGET = 100_000
 
 def row_of(folder: Path, section: str, commit: str, load: str) -> dict[str, str]:
     """One run folder as a row (read as `rlaf compare` reads it, judged by its criterion)."""
-    from rlaf_learn.experiments.config import solved
     from rlaf_learn.experiments.curves import load_run
 
     run = load_run(folder)
     summary = run.summary
     steps = run.eval_steps.astype(int)
-    hits = solved(run.eval_success, run.eval_length, summary.get("optimal_steps"))
+    hits = run.solved_evals()
     first = run.solved_at()
     tail = len(hits)
     while tail > 0 and hits[tail - 1]:
@@ -266,23 +265,20 @@ def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
     out = ["| env | pair | seeds | median env steps to the first >= 0.95 (never: 100,000) | "
            "ended >= 0.9 | p (Holm) |", "|---|---|---|---|---|---|"]
 
-    def steps(env: str, method: str) -> list[float]:
-        return [float(r["first_solved"] or BUDGET) for r in _runs(by, env, method)]
-
-    def ended(env: str, method: str) -> int:
-        return sum(map(_ended, _runs(by, env, method)))
-
     for env in envs:
+        runs = {m: _runs(by, env, m) for m in (*ours, *baselines)}
+        steps = {m: [float(r["first_solved"] or BUDGET) for r in rs] for m, rs in runs.items()}
         pairs = [(a, b) for a in ours for b in baselines
-                 if len(steps(env, a)) >= 2 and len(steps(env, b)) >= 2]
+                 if len(steps[a]) >= 2 and len(steps[b]) >= 2]
         if not pairs:
             continue
-        ps = holm([mann_whitney_u(steps(env, a), steps(env, b))[1] for a, b in pairs])
+        ps = holm([mann_whitney_u(steps[a], steps[b])[1] for a, b in pairs])
         for (a, b), p in zip(pairs, ps, strict=True):
-            x, y = steps(env, a), steps(env, b)
+            x, y = steps[a], steps[b]
             out.append(f"| `{env}` | `{a}` vs `{b}` | {len(x)} vs {len(y)} | "
                        f"{statistics.median(x):,.0f} vs {statistics.median(y):,.0f} | "
-                       f"{ended(env, a)} vs {ended(env, b)} | {p:.3f} |")
+                       f"{sum(map(_ended, runs[a]))} vs {sum(map(_ended, runs[b]))} | "
+                       f"{p:.3f} |")
     return "\n".join(out)
 
 
