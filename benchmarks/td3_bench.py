@@ -9,7 +9,9 @@ gradient update per env step, the same learning starts, tau, noise, gamma and
 learning rate, one torch thread, no counterfactual replay, and training episodes
 from the start state (or, with ``--coverage``, both from DESIGN 5.1's coverage
 starts: a random point and a random live DFA state; SB3 gets them from a reset
-wrapper, and both are evaluated from the start state). SB3 sees
+wrapper, and both are evaluated from the start state; their training episodes then end
+after ``--train-episode-steps``, by default ``TD3Config.train_episode_steps``, SB3's
+through a ``TimeLimit`` whose truncation it bootstraps, as ours does). SB3 sees
 ``ProductWrapper(observation="flat")`` (the env observation and the one-hot DFA
 state, the same information) with the reward put in by ``ProductRewardWrapper``
 (``step_reward``), ours ``observation="dict"`` with the reward as a replay reward
@@ -43,7 +45,8 @@ Usage::
 
     .venv/bin/python benchmarks/td3_bench.py [--env rlaf/BuildingBridgeContinuous-v0]
         [--reward known|METHOD] [--steps 20000] [--updates 2000] [--eval 20]
-        [--eval-every 0] [--coverage] [--pre-activation-weight 0.003] [--seed 0]
+        [--eval-every 0] [--coverage [--train-episode-steps 100]]
+        [--pre-activation-weight 0.003] [--seed 0]
         [--unscaled-boxes] [--probe] [--out FILE.md]
 """
 
@@ -93,6 +96,7 @@ def make_ours(args: argparse.Namespace, hidden: tuple[int, ...]) -> tuple[TD3, P
     product = ProductWrapper(gym.make(args.env), observation="dict")
     config = TD3Config(hidden=hidden, batch_size=args.batch, learning_starts=args.starts,
                        buffer_size=args.steps + 2000, coverage_starts=args.coverage,
+                       train_episode_steps=args.train_episode_steps,
                        pre_activation_weight=args.pre_activation_weight)
     agent = TD3(product, config, reward_fn(product, args.reward),
                 np.random.default_rng(args.seed))
@@ -104,7 +108,10 @@ def make_sb3(args: argparse.Namespace, hidden: tuple[int, ...]) -> Any:
     n = int(np.prod(product.action_space.shape or ()))
     env: gym.Env = (product if args.reward == "known"
                     else ProductRewardWrapper(product, step_reward(args.reward, product)))
-    train_env = CoverageStarts(env, product, args.seed) if args.coverage else env
+    train_env: gym.Env = env
+    if args.coverage:  # our agent's coverage episodes, and their step limit
+        train_env = gym.wrappers.TimeLimit(CoverageStarts(env, product, args.seed),
+                                           args.train_episode_steps)
     model = SB3TD3("MlpPolicy", train_env, learning_rate=1e-3, buffer_size=args.steps + 2000,
                    learning_starts=args.starts, batch_size=args.batch, tau=0.005, gamma=0.99,
                    train_freq=1, gradient_steps=1, policy_delay=2, target_policy_noise=0.2,
@@ -294,6 +301,10 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=1_000)
     ap.add_argument("--coverage", action="store_true",
                     help="both libraries train from coverage starts (evaluation: the start)")
+    ap.add_argument("--train-episode-steps", type=int,
+                    default=TD3Config.train_episode_steps,
+                    help="with --coverage: both libraries' training episodes end after this "
+                         "many steps (evaluations keep the env's limit)")
     ap.add_argument("--pre-activation-weight", type=float,
                     default=TD3Config.pre_activation_weight,
                     help="our actor's pre-activation penalty (SB3's TD3 has none; 0: none)")
@@ -312,7 +323,8 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     res = paired(args, hidden)
     print({k: v if v is None else round(v, 3) for k, v in res.items()}, flush=True)
-    starts = "coverage starts" if args.coverage else "episodes from the start state"
+    starts = (f"coverage starts, {args.train_episode_steps}-step training episodes"
+              if args.coverage else "episodes from the start state")
     cpu = platform.processor() or platform.machine()
     scale = "unscaled" if args.unscaled_boxes else "scaled to [-1, 1]"
     head = (f"TD3 on {args.env} x its spec, {args.reward} reward, {starts}, our box features "
