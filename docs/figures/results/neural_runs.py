@@ -256,9 +256,11 @@ def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
           baselines: Sequence[str] = BASELINES, envs: Sequence[str] = ENVS) -> str:
     """Per env, each of ``ours`` (the paper's claim: the preference methods) against each
     of ``baselines`` (the claim's: the known reward and DFA shaping): env steps to the first
-    greedy evaluation at >= 0.95 (a run never solved counts as the budget, 100,000: censored,
-    tied with the others never solved), two-sided Mann-Whitney U on the seeds' values,
-    Holm-corrected over the env's pairs (rlaf_learn.experiments.stats, as `rlaf compare`)."""
+    greedy evaluation at >= 0.95 (a run not solved within the budget counts as the budget,
+    100,000: censored, tied with the others not solved by then, which includes one first
+    solved by the final evaluation, a few env steps past it), two-sided Mann-Whitney U on the
+    seeds' values, Holm-corrected over the env's pairs (rlaf_learn.experiments.stats, as
+    `rlaf compare`)."""
     from rlaf_learn.experiments.stats import holm, mann_whitney_u
 
     by = latest(rows)
@@ -267,7 +269,8 @@ def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
 
     for env in envs:
         runs = {m: _runs(by, env, m) for m in (*ours, *baselines)}
-        steps = {m: [float(r["first_solved"] or BUDGET) for r in rs] for m, rs in runs.items()}
+        steps = {m: [min(float(r["first_solved"] or BUDGET), BUDGET) for r in rs]
+                 for m, rs in runs.items()}
         pairs = [(a, b) for a in ours for b in baselines
                  if len(steps[a]) >= 2 and len(steps[b]) >= 2]
         if not pairs:
