@@ -256,9 +256,9 @@ def claim(rows: list[dict[str, str]], ours: Sequence[str] = OURS,
           baselines: Sequence[str] = BASELINES, envs: Sequence[str] = ENVS) -> str:
     """Per env, each of ``ours`` (the paper's claim: the preference methods) against each
     of ``baselines`` (the claim's: the known reward and DFA shaping): env steps to the first
-    greedy evaluation at >= 0.95 (a run not solved within the budget counts as the budget,
-    100,000: censored, tied with the others not solved by then, which includes one first
-    solved by the final evaluation, a few env steps past it), two-sided Mann-Whitney U on the
+    greedy evaluation at >= 0.95 (a run not solved within the budget, 100,000, counts as the
+    budget: censored, tied with the others not solved by then, a run first solved only at
+    the final evaluation a few env steps past it among them), two-sided Mann-Whitney U on the
     seeds' values, Holm-corrected over the env's pairs (rlaf_learn.experiments.stats, as
     `rlaf compare`)."""
     from rlaf_learn.experiments.stats import holm, mann_whitney_u
